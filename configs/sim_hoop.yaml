@@ -1,0 +1,29 @@
+# The seed's §5.3: throw the ball into a hoop in simulation, CMA-ES with σ0 = 1.0 for 48 iterations.
+# Run: hilrt run configs/sim_hoop.yaml        Check: hilrt validate configs/sim_hoop.yaml
+name: sim_hoop
+description: Throw the ball into the hoop (simulation, CMA-ES, seed ch. 5.3)
+seed: 1
+generations: 48
+stop:
+  success_streak: null
+task:
+  kind: hoop
+  hoop: {center: [1.5, 0.0, 1.7], radius: 0.25}
+  ball: {radius: 0.13, mass: 0.25}
+demonstration:
+  path: ../data/demo_throw.csv
+policy:
+  codec: mirrored
+  n_basis: 15
+  fit: lwr
+optimizer:
+  name: cmaes
+  sigma0: 1.0
+evaluator:
+  name: process
+backend:
+  name: pybullet
+bus:
+  enabled: true
+output:
+  dir: runs

@@ -1,0 +1,30 @@
+"""Helpers shared by the subcommands: loading an experiment with its plugins, console output."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hilrt.config import ExperimentConfig, load_config, resolve_plugins
+from hilrt.plugins import PluginManager
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """CONFIG and repeated ``--set KEY=VALUE``."""
+    p.add_argument("config", type=Path, metavar="CONFIG", help="experiment file (YAML), e.g. configs/sim_hoop.yaml")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field, e.g. --set optimizer.sigma0=0.5 (repeatable; VALUE is YAML)",
+    )
+
+
+def load_experiment(args: argparse.Namespace) -> tuple[ExperimentConfig, PluginManager]:
+    """Load the experiment and check every plugin it names; errors are ConfigError (exit 2)."""
+    cfg = load_config(args.config, args.overrides)
+    pm = PluginManager.default()
+    resolve_plugins(cfg, pm)
+    return cfg, pm

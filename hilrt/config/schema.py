@@ -1,0 +1,198 @@
+"""The experiment schema: one pydantic model per section of an experiment YAML file.
+
+Every model forbids unknown keys. Sections that name a plugin (``optimizer``, ``evaluator``, ``backend``,
+``sensors.camera``, ``sensors.tracker``) keep their plugin's own options beside ``name``; those options are
+validated by the plugin's config model when the experiment is resolved (:func:`hilrt.config.resolve_plugins`),
+so a plugin's options live next to its implementation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
+
+Vec3 = tuple[float, float, float]
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, values are checked on assignment."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class PluginSection(BaseModel):
+    """A section that selects a plugin by ``name``; the other keys are the plugin's options."""
+
+    model_config = ConfigDict(extra="allow")
+
+    name: str
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """The plugin's own options (everything but ``name``)."""
+        return dict(self.model_extra or {})
+
+
+class RobotConfig(Section):
+    """The dual-arm Manipulator-H robot (numbers: shared/specs/manipulator-h.md)."""
+
+    name: str = Field("basketbot", description="robot name; the bus prefix is hilrt/<name>/…")
+    shoulder_height: float = Field(1.6, gt=0.0, description="shoulder axis height above the floor, m")
+    arm_spacing: float = Field(
+        0.50, gt=0.1, lt=2.0, description="distance between the two arms' base axes along y, m"
+    )
+    base_height: float | None = Field(
+        None, description="height of each arm's base face, m; default shoulder_height - 0.159"
+    )
+    throwing_joints: list[Literal["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"]] = Field(
+        default_factory=lambda: ["joint2", "joint3", "joint4"],
+        description="joints the DMPs drive (seed: shoulder lift, elbow, wrist-1)",
+    )
+    fixed_pose: list[float] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        min_length=6,
+        max_length=6,
+        description="joint1..6 of the left arm for joints neither DMP nor pan drives, rad (mirrored on the right)",
+    )
+
+
+class HoopConfig(Section):
+    center: Vec3 = Field((1.5, 0.0, 1.7), description="centre of the ring in the robot frame, m")
+    radius: float = Field(0.25, gt=0.0, description="inner radius of the ring, m")
+    rim_thickness: float = Field(0.01, gt=0.0, description="radius of the rim tube, m")
+    backboard: bool = False
+
+
+class BallConfig(Section):
+    radius: float = Field(0.13, gt=0.0, description="m")
+    mass: float = Field(0.25, gt=0.0, description="kg")
+
+
+class TaskConfig(Section):
+    """What is rewarded (seed §4.3): ``distance`` (maximise landing distance) or ``hoop`` (minimise the
+    trail's closest approach to the hoop centre)."""
+
+    kind: Literal["distance", "hoop"] = "hoop"
+    hoop: HoopConfig = Field(default_factory=HoopConfig)
+    ball: BallConfig = Field(default_factory=BallConfig)
+    reward: str | None = Field(None, description="reward plugin; default: the one named like `kind`")
+
+
+class DemonstrationConfig(Section):
+    path: Path = Field(Path("../data/demo_throw.csv"), description="CSV or NPZ; relative to the config file")
+    units: Literal["rad", "deg"] = "rad"
+
+
+class PolicyConfig(Section):
+    """The DMP policy and its codec (seed §4.3: 54 mirrored parameters)."""
+
+    codec: Literal["mirrored", "per_arm"] = "mirrored"
+    n_basis: int = Field(15, ge=2, le=200)
+    fit: Literal["lwr", "ridge"] = "lwr"
+    ridge: float = Field(1e-8, ge=0.0, description="regularisation of the ridge fit")
+    duration: float | None = Field(None, gt=0.0, description="DMP duration τ, s; default: the demo's")
+    waypoint_step: float = Field(0.06, gt=0.0, description="max joint distance between waypoints, rad")
+    waypoint_dt: float = Field(0.019, gt=0.0, description="time between waypoints, s")
+    scales: dict[str, float] = Field(
+        default_factory=dict, description="override the normalisation scale of a codec slice by name"
+    )
+    invalid_penalty: float = Field(
+        10.0, description="cost of a rejected plan, added to a term that grows with the violation"
+    )
+
+
+class RuntimeConfig(Section):
+    """The asyncio control core (hilrt.runtime)."""
+
+    rate_hz: float = Field(250.0, gt=0.0, le=2000.0, description="per-arm control rate")
+    barrier_timeout: float = Field(0.25, gt=0.0, description="max wait of one arm for the other at a waypoint, s")
+    goal_tolerance: float = Field(0.05, gt=0.0, description="rad, per joint, at the end of the plan")
+    path_tolerance: float = Field(0.5, gt=0.0, description="rad, per joint, while executing")
+    goal_time_tolerance: float = Field(0.5, ge=0.0, description="s after the nominal end")
+    watchdog_stale_reads: int = Field(5, ge=1, description="consecutive stale reads before hold")
+    watchdog_missed_deadlines: int = Field(25, ge=1, description="missed deadlines in a row before hold")
+    on_shutdown: Literal["hold", "torque_off"] = "hold"
+    timing: Literal["auto", "asyncio", "timerfd", "spin"] = Field(
+        "auto", description="wall-clock wake-up strategy (see docs/architecture.md)"
+    )
+
+
+class StopConfig(Section):
+    success_streak: int | None = Field(None, ge=1, description="stop after this many successes in a row")
+    target_cost: float | None = Field(None, description="stop once the best cost is at or below this")
+
+
+class SensorsConfig(Section):
+    camera: PluginSection | None = None
+    tracker: PluginSection | None = None
+
+
+class BusConfig(Section):
+    """Zenoh (shared/specs/zenoh.md). Loopback by default; multicast scouting off."""
+
+    enabled: bool = True
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+    namespace: str | None = None
+    joint_state_decimation: int = Field(
+        10, ge=1, description="publish every n-th joint state in faster-than-real-time simulation"
+    )
+    user: str | None = None
+    password_file: Path | None = None
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, v: list[str]) -> list[str]:
+        for e in v:
+            if "/" not in e:
+                raise ValueError(f"endpoint {e!r} must look like tcp/HOST:PORT")
+        return v
+
+
+class OutputConfig(Section):
+    dir: Path = Field(Path("runs"), description="parent of the run directories; relative to the cwd")
+    keep_joint_trajectories: bool = False
+    video: bool = False
+
+
+class ExperimentConfig(Section):
+    """One experiment file (configs/*.yaml)."""
+
+    name: str = Field(..., pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    seed: int = 0
+    generations: int = Field(48, ge=1, description="optimiser iterations")
+    max_rollouts: int | None = Field(None, ge=1, description="stop after this many rollouts")
+    stop: StopConfig = Field(default_factory=StopConfig)
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    task: TaskConfig = Field(default_factory=TaskConfig)
+    demonstration: DemonstrationConfig = Field(default_factory=DemonstrationConfig)
+    policy: PolicyConfig = Field(default_factory=PolicyConfig)
+    runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
+    optimizer: PluginSection = Field(default_factory=lambda: PluginSection(name="cmaes"))
+    evaluator: PluginSection = Field(default_factory=lambda: PluginSection(name="process"))
+    backend: PluginSection = Field(default_factory=lambda: PluginSection(name="pybullet"))
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    bus: BusConfig = Field(default_factory=BusConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    # Set by the loader, not by the file: where the file lives (for relative paths and error messages),
+    # the line of every YAML path, and the --set overrides applied.
+    _source: Path | None = PrivateAttr(None)
+    _lines: dict[tuple[str | int, ...], int] = PrivateAttr(default_factory=dict)
+    _overrides: dict[tuple[str, ...], str] = PrivateAttr(default_factory=dict)
+
+    @property
+    def source(self) -> Path | None:
+        """The file this experiment was loaded from, if any."""
+        return self._source
+
+    def resolve_path(self, p: Path) -> Path:
+        """A path from the file, made absolute relative to the config file's folder."""
+        if p.is_absolute() or self.source is None:
+            return p
+        return (self.source.parent / p).resolve()

@@ -1,0 +1,44 @@
+"""The core's own plugins: evaluators, rewards and the random-search baseline.
+
+They reach the plugin manager through the entry point ``builtin`` like any other plugin, so the manager
+treats built-ins and third-party plugins alike.
+"""
+
+from __future__ import annotations
+
+from hilrt.plugins import PluginSpec, hookimpl
+
+_NOT_BUILT = "not built yet (tracked in issue #6)"
+
+
+@hookimpl
+def hilrt_evaluators() -> list[PluginSpec]:
+    return [
+        PluginSpec(kind="evaluator", name=n, factory=None, description=d, available=False, status=_NOT_BUILT)
+        for n, d in [
+            ("inline", "rollouts one after another in this process"),
+            ("process", "a pool of simulator worker processes"),
+            ("ray", "rollouts on a Ray cluster (extra: hilrt[ray])"),
+        ]
+    ]
+
+
+@hookimpl
+def hilrt_rewards() -> list[PluginSpec]:
+    return [
+        PluginSpec(kind="reward", name=n, factory=None, description=d, available=False, status=_NOT_BUILT)
+        for n, d in [
+            ("distance", "landing distance from the arms (maximised)"),
+            ("hoop", "closest approach of the trail to the hoop centre (minimised)"),
+        ]
+    ]
+
+
+@hookimpl
+def hilrt_optimizers() -> list[PluginSpec]:
+    return [
+        PluginSpec(
+            kind="optimizer", name="random", factory=None, description="random search baseline",
+            available=False, status=_NOT_BUILT,
+        )
+    ]
