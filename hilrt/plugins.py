@@ -216,7 +216,9 @@ class PluginManager:
             raise UnknownPluginError(f"unknown {kind} {name!r}; installed {kind}s: {installed}")
         return found.spec
 
-    def create(self, kind: Kind, name: str, options: BaseModel | dict[str, Any] | None = None, **context: Any) -> Any:
+    def create(
+        self, kind: Kind, name: str, options: BaseModel | dict[str, Any] | None = None, **context: Any
+    ) -> Any:
         """Validate ``options`` with the plugin's model (if a dict) and call its factory."""
         spec = self.get(kind, name)
         if not spec.available or spec.factory is None:

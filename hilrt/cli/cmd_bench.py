@@ -8,7 +8,11 @@ from hilrt.cli import CLIError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks: loop, sim, bus, motion, learn [not built yet]", description="benchmarks: loop, sim, bus, motion, learn")
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks: loop, sim, bus, motion, learn [not built yet]",
+        description="benchmarks: loop, sim, bus, motion, learn",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 

@@ -8,7 +8,11 @@ from hilrt.cli import CLIError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bus", help="record and replay the Zenoh bus [not built yet]", description="record and replay the Zenoh bus")
+    p = sub.add_parser(
+        "bus",
+        help="record and replay the Zenoh bus [not built yet]",
+        description="record and replay the Zenoh bus",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 

@@ -8,7 +8,11 @@ from hilrt.cli import CLIError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("dxl", help="Dynamixel PRO bus tools (scan, emulator) [not built yet]", description="Dynamixel PRO bus tools (scan, emulator)")
+    p = sub.add_parser(
+        "dxl",
+        help="Dynamixel PRO bus tools (scan, emulator) [not built yet]",
+        description="Dynamixel PRO bus tools (scan, emulator)",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 

@@ -8,7 +8,11 @@ from hilrt.cli import CLIError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("robot", help="robot model tools (hilrt robot urdf --out FILE) [not built yet]", description="robot model tools (hilrt robot urdf --out FILE)")
+    p = sub.add_parser(
+        "robot",
+        help="robot model tools (hilrt robot urdf --out FILE) [not built yet]",
+        description="robot model tools (hilrt robot urdf --out FILE)",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 

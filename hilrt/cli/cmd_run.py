@@ -19,14 +19,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="random seed (overrides the config's)")
     p.add_argument("--out", type=Path, help="run directory (default: <output.dir>/<name>-<time>)")
     p.add_argument("--generations", type=int, help="optimiser iterations (overrides the config)")
-    p.add_argument("--resume", type=Path, metavar="DIR", help="continue an interrupted run from its directory")
+    p.add_argument(
+        "--resume", type=Path, metavar="DIR", help="continue an interrupted run from its directory"
+    )
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    cfg, pm = load_experiment(args)
+    _cfg, _pm = load_experiment(args)
     raise CLIError(
         f"{args.config} is valid, but the experiment runner is not built yet (tracked in issue #6)",
         exit_code=3,

@@ -8,7 +8,16 @@ import platform
 
 from hilrt import __version__
 
-_LIBS = ("numpy", "pydantic", "pluggy", "eclipse-zenoh", "cma", "pybullet", "opencv-python-headless", "pyserial-asyncio")
+_LIBS = (
+    "numpy",
+    "pydantic",
+    "pluggy",
+    "eclipse-zenoh",
+    "cma",
+    "pybullet",
+    "opencv-python-headless",
+    "pyserial-asyncio",
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -8,7 +8,11 @@ from hilrt.cli import CLIError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("vision", help="ball tracker tools (calibrate, track a recording) [not built yet]", description="ball tracker tools (calibrate, track a recording)")
+    p = sub.add_parser(
+        "vision",
+        help="ball tracker tools (calibrate, track a recording) [not built yet]",
+        description="ball tracker tools (calibrate, track a recording)",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 

@@ -11,7 +11,9 @@ from hilrt.plugins import PluginManager
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
     """CONFIG and repeated ``--set KEY=VALUE``."""
-    p.add_argument("config", type=Path, metavar="CONFIG", help="experiment file (YAML), e.g. configs/sim_hoop.yaml")
+    p.add_argument(
+        "config", type=Path, metavar="CONFIG", help="experiment file (YAML), e.g. configs/sim_hoop.yaml"
+    )
     p.add_argument(
         "--set",
         dest="overrides",

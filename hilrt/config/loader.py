@@ -50,7 +50,11 @@ def _valid_keys(model: type[BaseModel] | None, loc: Sequence[str | int]) -> list
             return None
         ann = model.model_fields[part].annotation
         model = next(
-            (a for a in (ann, *getattr(ann, "__args__", ())) if isinstance(a, type) and issubclass(a, BaseModel)),
+            (
+                a
+                for a in (ann, *getattr(ann, "__args__", ()))
+                if isinstance(a, type) and issubclass(a, BaseModel)
+            ),
             None,
         )
     return sorted(model.model_fields) if model is not None else None
@@ -149,7 +153,9 @@ def read_yaml(path: Path) -> tuple[dict[str, Any], dict[tuple[str | int, ...], i
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of sections at the top level; found {type(data).__name__}")
+        raise ConfigError(
+            f"{path}: expected a mapping of sections at the top level; found {type(data).__name__}"
+        )
     return data, (_line_index(node) if node is not None else {})
 
 

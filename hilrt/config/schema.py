@@ -107,7 +107,9 @@ class RuntimeConfig(Section):
     """The asyncio control core (hilrt.runtime)."""
 
     rate_hz: float = Field(250.0, gt=0.0, le=2000.0, description="per-arm control rate")
-    barrier_timeout: float = Field(0.25, gt=0.0, description="max wait of one arm for the other at a waypoint, s")
+    barrier_timeout: float = Field(
+        0.25, gt=0.0, description="max wait of one arm for the other at a waypoint, s"
+    )
     goal_tolerance: float = Field(0.05, gt=0.0, description="rad, per joint, at the end of the plan")
     path_tolerance: float = Field(0.5, gt=0.0, description="rad, per joint, while executing")
     goal_time_tolerance: float = Field(0.5, ge=0.0, description="s after the nominal end")

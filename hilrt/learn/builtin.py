@@ -38,7 +38,11 @@ def hilrt_rewards() -> list[PluginSpec]:
 def hilrt_optimizers() -> list[PluginSpec]:
     return [
         PluginSpec(
-            kind="optimizer", name="random", factory=None, description="random search baseline",
-            available=False, status=_NOT_BUILT,
+            kind="optimizer",
+            name="random",
+            factory=None,
+            description="random search baseline",
+            available=False,
+            status=_NOT_BUILT,
         )
     ]

@@ -14,4 +14,13 @@ _NOT_BUILT = "not built yet (tracked in issue #6)"
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
-    return [PluginSpec(kind="optimizer", name="cmaes", factory=None, description="CMA-ES optimiser on the cma library.", available=False, status=_NOT_BUILT)]
+    return [
+        PluginSpec(
+            kind="optimizer",
+            name="cmaes",
+            factory=None,
+            description="CMA-ES optimiser on the cma library.",
+            available=False,
+            status=_NOT_BUILT,
+        )
+    ]

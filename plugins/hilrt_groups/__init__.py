@@ -14,4 +14,13 @@ _NOT_BUILT = "not built yet (tracked in issue #6)"
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
-    return [PluginSpec(kind="optimizer", name="groups", factory=None, description="GrouPS (group factor policy search) and its PoWER reduction.", available=False, status=_NOT_BUILT)]
+    return [
+        PluginSpec(
+            kind="optimizer",
+            name="groups",
+            factory=None,
+            description="GrouPS (group factor policy search) and its PoWER reduction.",
+            available=False,
+            status=_NOT_BUILT,
+        )
+    ]

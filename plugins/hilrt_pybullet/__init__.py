@@ -14,4 +14,13 @@ _NOT_BUILT = "not built yet (tracked in issue #5)"
 
 @hookimpl
 def hilrt_backends() -> list[PluginSpec]:
-    return [PluginSpec(kind="backend", name="pybullet", factory=None, description="PyBullet simulation of the dual-arm Manipulator-H, the soft ball and the hoop.", available=False, status=_NOT_BUILT)]
+    return [
+        PluginSpec(
+            kind="backend",
+            name="pybullet",
+            factory=None,
+            description="PyBullet simulation of the dual-arm Manipulator-H, the soft ball and the hoop.",
+            available=False,
+            status=_NOT_BUILT,
+        )
+    ]

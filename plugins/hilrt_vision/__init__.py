@@ -14,4 +14,13 @@ _NOT_BUILT = "not built yet (tracked in issue #9)"
 
 @hookimpl
 def hilrt_trackers() -> list[PluginSpec]:
-    return [PluginSpec(kind="tracker", name="hsv", factory=None, description="Ball tracker (HSV threshold, contours, depth) and cameras (replay, OpenCV, Kinect v2).", available=False, status=_NOT_BUILT)]
+    return [
+        PluginSpec(
+            kind="tracker",
+            name="hsv",
+            factory=None,
+            description="Ball tracker (HSV threshold, contours, depth) and cameras (replay, OpenCV, Kinect v2).",
+            available=False,
+            status=_NOT_BUILT,
+        )
+    ]
