@@ -1,0 +1,170 @@
+"""The ROBOTIS Manipulator-H and the seed's dual-arm robot, as numbers (shared/specs/manipulator-h.md).
+
+One source of truth for forward kinematics (:mod:`hilrt.motion.kinematics`), validation (collision boxes),
+the URDF writer and the simulator. Lengths in metres, angles in radians, masses in kg, inertias in kg·m²
+about the link's centre of mass in the link frame.
+
+Conventions (docs/architecture.md): the robot frame has its origin on the floor below the midpoint between
+the shoulders, x toward the hoop, z up, the left arm at +y. Each arm's base (link1) frame sits at
+``(0, ±arm_spacing/2, base_height)`` with identity rotation. The right arm mirrors the left with joints 1, 4
+and 6 negated (:data:`MIRROR`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_JOINTS = 6
+JOINTS: tuple[str, ...] = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
+SEED_NAMES: dict[str, str] = {
+    "joint1": "shoulder pan",
+    "joint2": "shoulder lift",
+    "joint3": "elbow",
+    "joint4": "wrist-1",
+    "joint5": "wrist-2",
+    "joint6": "wrist-3",
+}
+SHOULDER_ABOVE_BASE = 0.159
+"""Height of the shoulder (joint2) axis above the base face, m."""
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One revolute joint: parent → child link, origin in the parent frame, axis in the child frame."""
+
+    name: str
+    parent: str
+    child: str
+    origin: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    velocity: float
+    effort: float
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """Mass properties and collision box of one link (link frame)."""
+
+    name: str
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[float, float, float, float, float, float]  # ixx, ixy, ixz, iyy, iyz, izz
+    box_center: tuple[float, float, float]
+    box_size: tuple[float, float, float]
+
+
+_PI = float(np.pi)
+_VMAX = _PI  # rad/s, the seed's 180 °/s
+
+JOINT_SPECS: tuple[JointSpec, ...] = (
+    JointSpec("joint1", "link1", "link2", (0.0, 0.0, 0.126), (0, 0, 1), -_PI, _PI, _VMAX, 44.7),
+    JointSpec("joint2", "link2", "link3", (0.0, 0.069, 0.033), (0, 1, 0), -_PI / 2, _PI / 2, _VMAX, 44.7),
+    JointSpec(
+        "joint3", "link3", "link4", (0.030, -0.0115, 0.264), (0, 1, 0), -_PI / 2, 3 * _PI / 4, _VMAX, 25.3
+    ),
+    JointSpec("joint4", "link4", "link5", (0.195, -0.0575, 0.030), (1, 0, 0), -_PI, _PI, _VMAX, 25.3),
+    JointSpec("joint5", "link5", "link6", (0.063, 0.045, 0.0), (0, 1, 0), -_PI / 2, _PI / 2, _VMAX, 5.1),
+    JointSpec("joint6", "link6", "end_link", (0.123, -0.045, 0.0), (1, 0, 0), -_PI, _PI, _VMAX, 5.1),
+)
+
+FLANGE_OFFSET: tuple[float, float, float] = (0.0115, 0.0, 0.0)
+"""Fixed joint end_link → flange (tool), m."""
+
+LINK_SPECS: tuple[LinkSpec, ...] = (
+    LinkSpec(
+        "link1",
+        0.85644,
+        (0.00023, 0, 0.06223),
+        (1.2106e-3, 0, 1.100e-5, 1.2089e-3, 0, 3.810e-4),
+        (0, 0, 0.063),
+        (0.054, 0.054, 0.126),
+    ),
+    LinkSpec(
+        "link2",
+        0.94658,
+        (0, 0.00080, 0.03183),
+        (1.5255e-3, 0, 0, 4.595e-4, -1.086e-5, 1.5174e-3),
+        (0, 0, 0.030),
+        (0.060, 0.138, 0.060),
+    ),
+    LinkSpec(
+        "link3",
+        1.30260,
+        (0.01768, -0.06881, 0.20524),
+        (1.11102e-2, 1.331e-5, -1.3421e-3, 1.04664e-2, 1.6235e-4, 2.0208e-3),
+        (0.0189, -0.069, 0.1386),
+        (0.0958, 0.144, 0.3243),
+    ),
+    LinkSpec(
+        "link4",
+        1.15977,
+        (0.12475, -0.05716, 0.02979),
+        (9.673e-4, 4.383e-5, -2.771e-5, 3.1880e-3, 6.27e-6, 3.4148e-3),
+        (0.100, -0.0575, 0.0177),
+        (0.247, 0.120, 0.0825),
+    ),
+    LinkSpec(
+        "link5",
+        0.44688,
+        (0.05642, -0.00217, 0.00002),
+        (3.029e-4, 7.61e-6, 3.1e-7, 2.234e-4, -1.5e-8, 3.977e-4),
+        (0.041, 0, -0.0003),
+        (0.086, 0.090, 0.0485),
+    ),
+    LinkSpec(
+        "link6",
+        0.43273,
+        (0.06831, -0.04457, 0),
+        (2.151e-4, 1.009e-5, 0, 4.283e-4, 0, 5.144e-4),
+        (0.0527, -0.045, 0),
+        (0.1405, 0.096, 0.042),
+    ),
+    LinkSpec(
+        "end_link",
+        0.01919,
+        (0.00337, 0, 0),
+        (9.38e-6, 0, 0, 3.38e-6, 0, 6.35e-6),
+        (0.0057, 0, 0),
+        (0.0115, 0.048, 0.042),
+    ),
+)
+
+LOWER = np.array([j.lower for j in JOINT_SPECS])
+UPPER = np.array([j.upper for j in JOINT_SPECS])
+VELOCITY = np.array([j.velocity for j in JOINT_SPECS])
+EFFORT = np.array([j.effort for j in JOINT_SPECS])
+
+MIRROR = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
+"""q_right = MIRROR * q_left for a motion mirrored about the robot's x-z plane."""
+
+ZERO_POSE_FLANGE = np.array([0.4225, 0.0, 0.453])
+"""Flange position at q = 0 in the arm's base (link1) frame, from the spec."""
+
+
+def base_height(shoulder_height: float, override: float | None = None) -> float:
+    """Height of an arm's base face above the floor, m."""
+    return override if override is not None else shoulder_height - SHOULDER_ABOVE_BASE
+
+
+def base_position(
+    side: str, arm_spacing: float, shoulder_height: float, override: float | None = None
+) -> np.ndarray:
+    """Origin of one arm's base frame in the robot frame, array shape (3,)."""
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' or 'right', not {side!r}")
+    y = arm_spacing / 2 if side == "left" else -arm_spacing / 2
+    return np.array([0.0, y, base_height(shoulder_height, override)])
+
+
+def joint_names(side: str) -> tuple[str, ...]:
+    """``left_joint1`` … ``left_joint6`` (or right)."""
+    return tuple(f"{side}_{j}" for j in JOINTS)
+
+
+def mirror(q: np.ndarray) -> np.ndarray:
+    """The right arm's joints for the left arm's ``q`` (or back); ``q`` has shape (..., 6)."""
+    return np.asarray(q) * MIRROR
