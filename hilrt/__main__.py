@@ -1,0 +1,5 @@
+"""``python -m hilrt`` runs the CLI."""
+
+from hilrt.cli import run
+
+run()
