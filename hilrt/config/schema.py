@@ -164,9 +164,11 @@ class OutputConfig(Section):
 class ExperimentConfig(Section):
     """One experiment file (configs/*.yaml)."""
 
-    name: str = Field(..., pattern=r"^[A-Za-z0-9_.-]+$")
-    description: str = ""
-    seed: int = 0
+    name: str = Field(
+        ..., pattern=r"^[A-Za-z0-9_.-]+$", description="experiment name; run directories are <name>-<time>"
+    )
+    description: str = Field("", description="one line shown in reports and on the monitor")
+    seed: int = Field(0, description="seeds the optimiser and every rollout (`--seed` overrides)")
     generations: int = Field(48, ge=1, description="optimiser iterations")
     max_rollouts: int | None = Field(None, ge=1, description="stop after this many rollouts")
     stop: StopConfig = Field(default_factory=StopConfig)
@@ -175,9 +177,17 @@ class ExperimentConfig(Section):
     demonstration: DemonstrationConfig = Field(default_factory=DemonstrationConfig)
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
     runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
-    optimizer: PluginSection = Field(default_factory=lambda: PluginSection(name="cmaes"))
-    evaluator: PluginSection = Field(default_factory=lambda: PluginSection(name="process"))
-    backend: PluginSection = Field(default_factory=lambda: PluginSection(name="pybullet"))
+    optimizer: PluginSection = Field(
+        default_factory=lambda: PluginSection(name="cmaes"), description="optimiser plugin and its options"
+    )
+    evaluator: PluginSection = Field(
+        default_factory=lambda: PluginSection(name="process"),
+        description="evaluator plugin (inline, process, ray)",
+    )
+    backend: PluginSection = Field(
+        default_factory=lambda: PluginSection(name="pybullet"),
+        description="where rollouts run (pybullet, dynamixel)",
+    )
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     bus: BusConfig = Field(default_factory=BusConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
