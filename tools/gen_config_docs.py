@@ -1,7 +1,7 @@
 """Write docs/configuration.md from the pydantic experiment schema, so the reference cannot drift.
 
-    python tools/gen_config_docs.py          # rewrite docs/configuration.md
-    python tools/gen_config_docs.py --check  # exit 1 if it is out of date (the test suite runs this)
+python tools/gen_config_docs.py          # rewrite docs/configuration.md
+python tools/gen_config_docs.py --check  # exit 1 if it is out of date (the test suite runs this)
 """
 
 from __future__ import annotations
@@ -41,6 +41,8 @@ def _type_name(ann: object) -> str:
 def _default(field: typing.Any) -> str:
     if field.default_factory is not None:
         value = field.default_factory()
+        if isinstance(value, PluginSection):
+            return f"`name: {value.name}`"
         if isinstance(value, BaseModel):
             return "(section)"
         return f"`{value!r}`"
@@ -49,7 +51,9 @@ def _default(field: typing.Any) -> str:
     return f"`{field.default!r}`"
 
 
-def _section(model: type[BaseModel], path: str, out: list[str], nested: list[tuple[str, type[BaseModel]]]) -> None:
+def _section(
+    model: type[BaseModel], path: str, out: list[str], nested: list[tuple[str, type[BaseModel]]]
+) -> None:
     out.append(f"\n## `{path}`\n")
     doc = (model.__doc__ or "").strip()
     if doc and model is not ExperimentConfig:
@@ -58,7 +62,8 @@ def _section(model: type[BaseModel], path: str, out: list[str], nested: list[tup
     for name, field in model.model_fields.items():
         ann = field.annotation
         sub = next(
-            (a for a in (ann, *typing.get_args(ann)) if isinstance(a, type) and issubclass(a, BaseModel)), None
+            (a for a in (ann, *typing.get_args(ann)) if isinstance(a, type) and issubclass(a, BaseModel)),
+            None,
         )
         if sub is not None and not issubclass(sub, PluginSection):
             nested.append((f"{path}.{name}" if path != "top level" else name, sub))
