@@ -1,5 +1,5 @@
 """The layering of docs/architecture.md: each layer imports only the layers below it; the core never imports a
-plugin package by name; nothing outside hilrt.bus imports zenoh."""
+plugin package by name; nothing outside hilrt.bus (and the benchmarks' baselines) imports zenoh."""
 
 from __future__ import annotations
 
@@ -77,6 +77,7 @@ def test_only_the_bus_imports_zenoh() -> None:
     bad = [
         mod
         for mod, path in _modules()
-        if not mod.startswith("hilrt.bus") and any(i.split(".")[0] == "zenoh" for i in _imports(path))
+        # Benchmarks measure raw Zenoh as their baseline, so they may import it.
+        if not mod.startswith(("hilrt.bus", "hilrt.cli.bench_")) and any(i.split(".")[0] == "zenoh" for i in _imports(path))
     ]
     assert not bad, bad
