@@ -1,35 +1,162 @@
-"""``hilrt run CONFIG``: learn the experiment (demonstration → DMP → optimiser ↔ rollouts)."""
+"""``hilrt run CONFIG``: learn the experiment (demonstration → DMP → optimiser ↔ rollouts).
+
+``hilrt run --resume DIR`` continues an interrupted run (Ctrl-C, kill -9, a crash) from its last finished
+generation.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import sys
 from pathlib import Path
 
 from hilrt.cli import CLIError
-from hilrt.cli.common import add_config_args, load_experiment
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
         help="run an experiment (the main job), e.g. hilrt run configs/sim_hoop.yaml",
-        description="Run an experiment: fit the demonstration, then optimise the throw with rollouts on the backend.",
+        description="Run an experiment: fit the demonstration, then optimise the throw with rollouts on the backend. "
+        "The run directory (config.yaml, rollouts.jsonl, generations.jsonl, checkpoint, best.json) is printed "
+        "at the start; `hilrt report DIR` draws its figures.",
     )
-    add_config_args(p)
+    p.add_argument(
+        "config",
+        type=Path,
+        metavar="CONFIG",
+        nargs="?",
+        help="experiment file (YAML), e.g. configs/sim_hoop.yaml (not with --resume)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field, e.g. --set optimizer.sigma0=0.5 (repeatable; VALUE is YAML)",
+    )
     p.add_argument("--seed", type=int, help="random seed (overrides the config's)")
     p.add_argument("--out", type=Path, help="run directory (default: <output.dir>/<name>-<time>)")
-    p.add_argument("--generations", type=int, help="optimiser iterations (overrides the config)")
+    p.add_argument(
+        "--generations", type=int, help="optimiser iterations (overrides the config; extends a resumed run)"
+    )
     p.add_argument(
         "--resume", type=Path, metavar="DIR", help="continue an interrupted run from its directory"
     )
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress display, only the summary")
     p.set_defaults(func=main)
 
 
+def _setup_logging(quiet: bool) -> None:
+    logger = logging.getLogger("hilrt")
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname).1s %(message)s", "%H:%M:%S"))
+        logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+
+
+def _publisher(cfg, run_id: str):  # type: ignore[no-untyped-def]
+    """The bus publisher of the run's summaries, when the bus is enabled and built; else None."""
+    if not cfg.bus.enabled:
+        return None
+    try:
+        from hilrt.bus.run_publisher import RunPublisher  # type: ignore[import-not-found]
+    except ImportError:
+        return None
+    try:
+        return RunPublisher.open(cfg, run_id)
+    except Exception as exc:  # the bus is never required for a run
+        logging.getLogger("hilrt.learn").warning("bus: not publishing (%s)", exc)
+        return None
+
+
+def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
+    from hilrt.config import PluginSection
+
+    model = pm.get("backend", cfg.backend.name).config_model
+    if "gui" not in model.model_fields:
+        raise CLIError(f"--gui: backend {cfg.backend.name!r} has no GUI")
+    cfg.backend = PluginSection(name=cfg.backend.name, **{**cfg.backend.options, "gui": True})
+    cfg.evaluator = PluginSection(name="inline")
+    return cfg
+
+
 def main(args: argparse.Namespace) -> int:
-    _cfg, _pm = load_experiment(args)
-    raise CLIError(
-        f"{args.config} is valid, but the experiment runner is not built yet (tracked in issue #6)",
-        exit_code=3,
+    from hilrt.cli.common import load_experiment
+    from hilrt.learn.evaluator import EvaluatorError
+    from hilrt.learn.progress import Progress
+    from hilrt.learn.runner import Runner, prepare_config
+    from hilrt.plugins import PluginManager
+
+    _setup_logging(args.quiet)
+    for flag in ("generations", "workers", "seed"):
+        v = getattr(args, flag)
+        if v is not None and v < (0 if flag == "seed" else 1):
+            raise CLIError(f"--{flag} must be at least {0 if flag == 'seed' else 1}; found {v}")
+    progress = Progress(quiet=args.quiet)
+    parts = getattr(args, "parts", None)  # set by programs that embed the CLI with their own policy/runtime
+    if args.resume is not None:
+        if args.config is not None or args.overrides or args.seed is not None or args.out is not None:
+            raise CLIError(
+                "--resume DIR continues a run with its own config.yaml and seed; "
+                "give no CONFIG, --set, --seed or --out with it (only --generations and --workers)"
+            )
+        if not (args.resume / "config.yaml").exists():
+            raise CLIError(f"--resume {args.resume}: not a run directory (no config.yaml)")
+        pm = PluginManager.default()
+        runner = Runner.resume(
+            args.resume,
+            generations=args.generations,
+            workers=args.workers,
+            manager=pm,
+            progress=progress,
+            parts=parts,
+        )
+    else:
+        if args.config is None:
+            raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
+        cfg, pm = load_experiment(args)
+        cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
+        if args.gui:
+            cfg = _with_gui(cfg, pm)
+        try:
+            runner = Runner.start(cfg, out=args.out, manager=pm, progress=progress, parts=parts)
+        except FileExistsError as exc:
+            raise CLIError(str(exc)) from None
+    runner.publisher = _publisher(runner.cfg, runner.run_dir.path.name)
+    print(f"run directory: {runner.run_dir.path}", file=sys.stderr)
+    try:
+        summary = runner.run()
+    except KeyboardInterrupt:
+        c = runner.counters
+        print(
+            f"hilrt run: interrupted; {c.generation} generations ({c.rollouts} rollouts) are saved in "
+            f"{runner.run_dir.path}\ncontinue with: hilrt run --resume {runner.run_dir.path}",
+            file=sys.stderr,
+        )
+        return 130
+    except EvaluatorError as exc:
+        raise CLIError(str(exc), exit_code=exc.exit_code) from None
+    finally:
+        if runner.publisher is not None:
+            close = getattr(runner.publisher, "close", None)
+            if callable(close):
+                close()
+    c = summary.counters
+    first = c.first_success
+    print(
+        f"{runner.cfg.name}: {c.generation} generations, {c.rollouts} rollouts in {summary.wall_time:.1f} s "
+        f"(stopped: {summary.stop_reason}); best cost {summary.best_cost:.4g}"
+        + (
+            f"; first success at generation {first['generation'] + 1} (rollout {first['rollout_id']})"
+            if first
+            else "; no success"
+        )
+        + f"; {c.successes} successes\n{summary.path}"
     )
+    return 0

@@ -13,13 +13,14 @@ _NOT_BUILT = "not built yet (tracked in issue #6)"
 
 @hookimpl
 def hilrt_evaluators() -> list[PluginSpec]:
+    from hilrt.learn.evaluator import EvaluatorOptions, make_inline
+    from hilrt.learn.process_pool import make_process
+    from hilrt.learn.ray_pool import RayOptions, make_ray
+
     return [
-        PluginSpec(kind="evaluator", name=n, factory=None, description=d, available=False, status=_NOT_BUILT)
-        for n, d in [
-            ("inline", "rollouts one after another in this process"),
-            ("process", "a pool of simulator worker processes"),
-            ("ray", "rollouts on a Ray cluster (extra: hilrt[ray])"),
-        ]
+        PluginSpec("evaluator", "inline", make_inline, EvaluatorOptions, "rollouts one after another in this process"),
+        PluginSpec("evaluator", "process", make_process, EvaluatorOptions, "a pool of simulator worker processes"),
+        PluginSpec("evaluator", "ray", make_ray, RayOptions, "rollouts on a Ray cluster (extra: hilrt[ray])"),
     ]
 
 

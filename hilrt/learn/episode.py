@@ -1,0 +1,270 @@
+"""One rollout: decode → plan → validate → prepare → execute → finish → reward → :class:`RolloutResult`.
+
+An :class:`Episode` owns one backend (one PyBullet client, or the robot) and runs rollouts on it one after
+another. Evaluators build one per worker from an :class:`EpisodeSpec`, which is small and picklable so a
+spawned worker process or a Ray actor can rebuild the same episode from it.
+
+The pieces come from three places:
+
+- the policy (demonstration → DMP fit → codec → waypoints) from ``parts.policy(cfg)``, by default
+  :meth:`hilrt.motion.policy.ThrowPolicy.from_config`;
+- the runtime (250 Hz control tasks + waypoint barrier) from ``parts.runtime(arms, clock, cfg.runtime)``, by
+  default :class:`hilrt.runtime.Runtime`;
+- the backend and the reward from the plugin manager (``backend: {name: …}``, ``task.reward``).
+
+A rejected plan costs ``policy.penalty(violation)`` and uses no backend time. Every rollout gets its own
+seed, derived from the run seed and the rollout id (:func:`rollout_seed`), so the result of a rollout does
+not depend on which worker ran it or what ran before it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from hilrt.config import ExperimentConfig
+from hilrt.plugins import NotBuiltError, PluginManager
+from hilrt.types import Fault, RolloutResult, Trajectory, WaypointPlan
+
+
+class PlanResultLike(Protocol):
+    plan: WaypointPlan | None
+    trajectories: Any
+    violation: Any
+
+
+class Policy(Protocol):
+    """What the runner needs from a policy (:class:`hilrt.motion.policy.ThrowPolicy` is one).
+
+    ``x0``/``lower``/``upper`` are arrays, shape (dim,), in the normalised space the optimiser searches;
+    ``groups`` maps a group name to parameter indices (GrouPS); ``names`` has one name per parameter;
+    ``slices`` maps a codec slice name to its ``slice`` of the vector.
+    """
+
+    dim: int
+    x0: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    groups: Mapping[str, Sequence[int]]
+    names: Sequence[str]
+    slices: Mapping[str, slice]
+
+    def decode(self, x: np.ndarray) -> Any: ...
+
+    def plan(self, x: np.ndarray) -> PlanResultLike: ...
+
+    def penalty(self, violation: Any) -> float: ...
+
+
+class RuntimeLike(Protocol):
+    async def execute(self, plan: WaypointPlan) -> Any: ...
+
+
+def default_policy(cfg: ExperimentConfig) -> Policy:
+    """The DMP throw policy of :mod:`hilrt.motion.policy`."""
+    try:
+        from hilrt.motion.policy import ThrowPolicy
+    except ImportError as exc:
+        raise NotBuiltError(f"the DMP throw policy (hilrt.motion.policy) is not available: {exc}") from None
+    return ThrowPolicy.from_config(cfg)
+
+
+def default_runtime(arms: Any, clock: Any, config: Any, observers: Sequence[Any] = ()) -> RuntimeLike:
+    """The asyncio control core of :mod:`hilrt.runtime`."""
+    try:
+        from hilrt.runtime import Runtime  # type: ignore[attr-defined]
+    except ImportError as exc:
+        raise NotBuiltError(f"the runtime (hilrt.runtime.Runtime) is not available: {exc}") from None
+    return Runtime(arms, clock, config, observers=tuple(observers))
+
+
+@dataclass(frozen=True)
+class Parts:
+    """How a run builds the parts that are not plugins. Each field must be a top-level callable (picklable
+    by reference), so worker processes can rebuild them; tests pass fakes here."""
+
+    policy: Callable[[ExperimentConfig], Policy] = default_policy
+    runtime: Callable[..., RuntimeLike] = default_runtime
+
+
+@dataclass(frozen=True)
+class RolloutTask:
+    """One rollout to run: which vector, under which ids and seed."""
+
+    rollout_id: int
+    generation: int
+    x: np.ndarray
+    seed: int
+
+
+def rollout_seed(run_seed: int, rollout_id: int) -> int:
+    """The seed of one rollout, a pure function of the run seed and the rollout id.
+
+    >>> rollout_seed(1, 0) == rollout_seed(1, 0) != rollout_seed(1, 1)
+    True
+    """
+    return int(np.random.SeedSequence([int(run_seed), int(rollout_id)]).generate_state(1, np.uint32)[0])
+
+
+def make_tasks(run_seed: int, generation: int, first_id: int, x: np.ndarray) -> list[RolloutTask]:
+    """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``."""
+    return [
+        RolloutTask(
+            first_id + i, generation, np.asarray(row, dtype=float), rollout_seed(run_seed, first_id + i)
+        )
+        for i, row in enumerate(np.atleast_2d(x))
+    ]
+
+
+def _faults(raw: Any) -> list[Fault]:
+    out = []
+    for f in raw or ():
+        out.append(f if isinstance(f, Fault) else Fault(kind="runtime", message=str(f)))
+    return out
+
+
+def _timing(raw: Any) -> dict[str, Any]:
+    if raw is None:
+        return {}
+    if isinstance(raw, Mapping):
+        return dict(raw)
+    from hilrt.learn.records import to_jsonable
+
+    value = to_jsonable(raw)
+    return value if isinstance(value, dict) else {"value": value}
+
+
+@dataclass
+class Episode:
+    """Runs rollouts on one backend. Use :meth:`from_config`; call :meth:`close` when done.
+
+    Attributes:
+        worker: name recorded in every result (``inline``, ``process-1``, ``ray-0`` …).
+    """
+
+    experiment: ExperimentConfig
+    policy: Policy
+    backend: Any
+    reward: Callable[[Any, Any], Any]
+    runtime_factory: Callable[..., RuntimeLike]
+    worker: str = "inline"
+    observers: Sequence[Any] = field(default_factory=tuple)
+
+    @classmethod
+    def from_config(
+        cls,
+        cfg: ExperimentConfig,
+        manager: PluginManager | None = None,
+        parts: Parts | None = None,
+        worker: str = "inline",
+        observers: Sequence[Any] = (),
+    ) -> Episode:
+        """Build the policy, the backend (seeded with the run seed) and the reward of an experiment."""
+        pm = manager or PluginManager.default()
+        parts = parts or Parts()
+        policy = parts.policy(cfg)
+        reward = pm.create("reward", cfg.task.reward or cfg.task.kind, None, experiment=cfg)
+        backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
+        return cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
+
+    async def run(self, task: RolloutTask) -> RolloutResult:
+        """One rollout of ``task.x``; never raises for a rejected plan (that is a cost)."""
+        t0 = time.perf_counter()
+        x = np.asarray(task.x, dtype=float)
+        planned = self.policy.plan(x)
+        if planned.plan is None:
+            return RolloutResult(
+                rollout_id=task.rollout_id,
+                generation=task.generation,
+                x=x,
+                cost=float(self.policy.penalty(planned.violation)),
+                valid=False,
+                violation=str(planned.violation),
+                worker=self.worker,
+                wall_time=time.perf_counter() - t0,
+            )
+        reseed = getattr(self.backend, "reseed", None)
+        if callable(reseed):
+            reseed(task.seed)
+        await self.backend.prepare(planned.plan)
+        runtime = self.runtime_factory(
+            self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
+        )
+        executed = await runtime.execute(planned.plan)
+        trail = await self.backend.finish()
+        value = self.reward(trail, self.experiment.task)
+        faults = _faults(getattr(executed, "faults", ()))
+        trajectories: dict[str, Trajectory] | None = None
+        if self.experiment.output.keep_joint_trajectories:
+            trajectories = getattr(executed, "trajectories", None)
+        return RolloutResult(
+            rollout_id=task.rollout_id,
+            generation=task.generation,
+            x=x,
+            cost=float(value.cost),
+            reward_parts={k: float(v) for k, v in dict(value.parts).items()},
+            success=bool(value.success),
+            valid=True,
+            trail=trail,
+            joint_trajectories=trajectories,
+            timing=_timing(getattr(executed, "timing", None)),
+            faults=faults,
+            worker=self.worker,
+            wall_time=time.perf_counter() - t0,
+        )
+
+    def run_sync(self, task: RolloutTask, loop: asyncio.AbstractEventLoop | None = None) -> RolloutResult:
+        """:meth:`run` on ``loop`` (a fresh loop when None)."""
+        if loop is None:
+            return asyncio.run(self.run(task))
+        return loop.run_until_complete(self.run(task))
+
+    def close(self) -> None:
+        close = getattr(self.backend, "close", None)
+        if callable(close):
+            close()
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything a worker needs to build its :class:`Episode`; picklable.
+
+    ``plugin_modules`` are modules to register with the worker's plugin manager before building (plugins the
+    parent registered by hand, e.g. a test's fake backend; entry-point plugins load by themselves).
+    """
+
+    experiment: ExperimentConfig
+    parts: Parts = field(default_factory=Parts)
+    plugin_modules: tuple[str, ...] = ()
+
+    @classmethod
+    def for_run(
+        cls, cfg: ExperimentConfig, manager: PluginManager, parts: Parts | None = None
+    ) -> EpisodeSpec:
+        """The spec of an experiment, naming the modules that provide its backend and reward."""
+        wanted = {("backend", cfg.backend.name), ("reward", cfg.task.reward or cfg.task.kind)}
+        modules = tuple(
+            sorted(
+                {
+                    i.module
+                    for i in manager.infos(("backend", "reward"))
+                    if (i.spec.kind, i.spec.name) in wanted
+                }
+            )
+        )
+        return cls(cfg, parts or Parts(), modules)
+
+    def build(self, worker: str, manager: PluginManager | None = None) -> Episode:
+        pm = manager or PluginManager.default()
+        for name in self.plugin_modules:
+            # An object registered by hand is not a module: then entry points must provide it.
+            with contextlib.suppress(ImportError):
+                pm.register(importlib.import_module(name))
+        return Episode.from_config(self.experiment, pm, self.parts, worker=worker)

@@ -1,0 +1,175 @@
+"""The run directory: ``runs/<name>-<time>/`` with append-only records and an atomic checkpoint.
+
+Layout (fields in docs/learning.md)::
+
+    config.yaml         the resolved experiment (paths absolute, --seed/--generations/--workers applied)
+    rollouts.jsonl      one line per finished rollout, appended and flushed as it arrives
+    generations.jsonl   one line per finished generation, after its rollouts
+    checkpoint.pkl      optimiser state + counters after the last finished generation (temp file + rename)
+    best.json           the best rollout so far
+    status.json         running | finished | interrupted | failed, with the reason
+    report/             figures written by ``hilrt report``
+
+A crash can leave rollout lines of a generation that never finished (and, between the two appends, a
+generation line without a checkpoint). :meth:`RunDir.truncate` drops everything after the checkpointed
+generation, so a resumed run neither loses nor repeats a finished generation.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+CHECKPOINT_VERSION = 1
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_jsonl(path: Path) -> Iterator[dict[str, Any]]:
+    """The records of a JSONL file; a torn last line (a crash mid-write) is skipped."""
+    if not path.exists():
+        return
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                yield json.loads(line)
+            except json.JSONDecodeError:
+                continue
+
+
+class RunDir:
+    """One run's directory. Create with :meth:`create`, reopen with :meth:`open`."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._files: dict[str, IO[str]] = {}
+
+    @classmethod
+    def create(cls, parent: Path, name: str, out: Path | None = None) -> RunDir:
+        """A new directory ``parent/<name>-<YYYYmmdd-HHMMSS>`` (or ``out``); it must not hold a run yet."""
+        if out is None:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            out = Path(parent) / f"{name}-{stamp}"
+            n = 1
+            while out.exists():
+                n += 1
+                out = Path(parent) / f"{name}-{stamp}-{n}"
+        out = Path(out)
+        if (out / "checkpoint.pkl").exists() or (out / "rollouts.jsonl").exists():
+            raise FileExistsError(f"{out} already holds a run; continue it with --resume {out}")
+        out.mkdir(parents=True, exist_ok=True)
+        return cls(out)
+
+    @classmethod
+    def open(cls, path: Path) -> RunDir:
+        path = Path(path)
+        if not (path / "config.yaml").exists():
+            raise FileNotFoundError(f"{path} is not a run directory (no config.yaml)")
+        return cls(path)
+
+    # paths
+    @property
+    def config_path(self) -> Path:
+        return self.path / "config.yaml"
+
+    @property
+    def rollouts_path(self) -> Path:
+        return self.path / "rollouts.jsonl"
+
+    @property
+    def generations_path(self) -> Path:
+        return self.path / "generations.jsonl"
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.path / "checkpoint.pkl"
+
+    @property
+    def best_path(self) -> Path:
+        return self.path / "best.json"
+
+    @property
+    def status_path(self) -> Path:
+        return self.path / "status.json"
+
+    # writing
+    def write_config(self, text: str) -> None:
+        _atomic_write(self.config_path, text.encode())
+
+    def _append(self, path: Path, record: dict[str, Any]) -> None:
+        f = self._files.get(path.name)
+        if f is None:
+            f = self._files[path.name] = open(path, "a", encoding="utf-8")  # noqa: SIM115 - kept open, closed by close()
+        f.write(json.dumps(record, separators=(",", ":")) + "\n")
+        f.flush()
+
+    def append_rollout(self, record: dict[str, Any]) -> None:
+        self._append(self.rollouts_path, record)
+
+    def append_generation(self, record: dict[str, Any]) -> None:
+        self._append(self.generations_path, record)
+
+    def save_checkpoint(self, state: dict[str, Any]) -> None:
+        """Atomically replace the checkpoint (temp file, fsync, rename)."""
+        state = {"version": CHECKPOINT_VERSION, **state}
+        _atomic_write(self.checkpoint_path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def write_best(self, best: dict[str, Any]) -> None:
+        _atomic_write(self.best_path, (json.dumps(best, indent=2) + "\n").encode())
+
+    def write_status(self, status: str, **extra: Any) -> None:
+        record = {"status": status, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra}
+        _atomic_write(self.status_path, (json.dumps(record, indent=2) + "\n").encode())
+
+    # reading
+    def load_checkpoint(self) -> dict[str, Any] | None:
+        if not self.checkpoint_path.exists():
+            return None
+        with open(self.checkpoint_path, "rb") as f:
+            state = pickle.load(f)
+        if state.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(
+                f"{self.checkpoint_path}: checkpoint version {state.get('version')} not supported"
+            )
+        return state
+
+    def rollouts(self) -> list[dict[str, Any]]:
+        return list(read_jsonl(self.rollouts_path))
+
+    def generations(self) -> list[dict[str, Any]]:
+        return list(read_jsonl(self.generations_path))
+
+    def status(self) -> dict[str, Any]:
+        if not self.status_path.exists():
+            return {}
+        return json.loads(self.status_path.read_text())
+
+    def truncate(self, generations_done: int) -> None:
+        """Keep only records of generations ``< generations_done`` (rewritten atomically)."""
+        self.close()
+        for path in (self.rollouts_path, self.generations_path):
+            if not path.exists():
+                continue
+            kept = [r for r in read_jsonl(path) if int(r.get("generation", -1)) < generations_done]
+            text = "".join(json.dumps(r, separators=(",", ":")) + "\n" for r in kept)
+            _atomic_write(path, text.encode())
+
+    def close(self) -> None:
+        for f in self._files.values():
+            f.close()
+        self._files.clear()

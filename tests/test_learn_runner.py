@@ -1,0 +1,193 @@
+"""The runner, the run directory and resume, on the fake policy/backend/optimiser (hilrt.learn.fakes)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hilrt.learn.fakes as fakes
+from hilrt.config import ExperimentConfig, PluginSection, load_config
+from hilrt.learn.episode import Parts, rollout_seed
+from hilrt.learn.rundir import RunDir
+from hilrt.learn.runner import Runner, prepare_config
+from hilrt.plugins import PluginManager
+
+PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+
+
+@pytest.fixture
+def pm() -> PluginManager:
+    pm = PluginManager.default()
+    pm.register(fakes)
+    return pm
+
+
+def fake_cfg(
+    tmp_path: Path, generations: int = 4, evaluator: str = "inline", **backend: object
+) -> ExperimentConfig:
+    cfg = ExperimentConfig(name="fake", seed=3, generations=generations)
+    cfg.task.reward = "fake"
+    cfg.optimizer = PluginSection(name="fake", popsize=6)
+    cfg.evaluator = PluginSection(name=evaluator)
+    cfg.backend = PluginSection(name="fake", **backend)
+    cfg.bus.enabled = False
+    cfg.output.dir = tmp_path
+    return cfg
+
+
+def run(cfg: ExperimentConfig, pm: PluginManager, out: Path) -> Runner:
+    runner = Runner.start(prepare_config(cfg), out=out, manager=pm, parts=PARTS)
+    runner.run()
+    return runner
+
+
+def test_run_writes_the_run_directory(tmp_path: Path, pm: PluginManager) -> None:
+    runner = run(fake_cfg(tmp_path), pm, tmp_path / "r")
+    rd = RunDir.open(tmp_path / "r")
+    rolls, gens = rd.rollouts(), rd.generations()
+    assert len(rolls) == 24 and len(gens) == 4
+    assert sorted(r["rollout_id"] for r in rolls) == list(range(24))
+    r0 = rolls[0]
+    for key in (
+        "generation",
+        "x",
+        "params",
+        "cost",
+        "reward_parts",
+        "success",
+        "release_velocity",
+        "timing",
+        "worker",
+        "seed",
+    ):
+        assert key in r0
+    assert r0["seed"] == rollout_seed(3, r0["rollout_id"])
+    assert r0["params"]["pan"] == pytest.approx(0.1 * r0["x"][2])
+    assert [g["generation"] for g in gens] == [0, 1, 2, 3]
+    assert gens[-1]["rollouts_total"] == 24
+    best = json.loads(rd.best_path.read_text())
+    assert best["cost"] == min(r["cost"] for r in rolls)
+    assert rd.status()["status"] == "finished"
+    # the optimiser learned: the best cost of the last generation beats the first's
+    assert gens[-1]["cost_mean"] < gens[0]["cost_mean"]
+    assert runner.counters.generation == 4
+    # config.yaml reproduces the run
+    cfg2 = load_config(rd.config_path)
+    assert cfg2.seed == 3 and cfg2.generations == 4
+
+
+def test_same_seed_same_run(tmp_path: Path, pm: PluginManager) -> None:
+    a = run(fake_cfg(tmp_path), pm, tmp_path / "a")
+    b = run(fake_cfg(tmp_path), pm, tmp_path / "b")
+    assert a.counters.best == b.counters.best
+    cfg = fake_cfg(tmp_path)
+    cfg.seed = 4
+    c = run(cfg, pm, tmp_path / "c")
+    assert c.counters.best["cost"] != a.counters.best["cost"]
+
+
+def test_stop_on_success_streak_and_budget(tmp_path: Path, pm: PluginManager) -> None:
+    cfg = fake_cfg(tmp_path, generations=40)
+    cfg.stop.target_cost = 0.5
+    r = run(cfg, pm, tmp_path / "t")
+    assert r.counters.best["cost"] <= 0.5 and r.counters.generation < 40
+    cfg = fake_cfg(tmp_path, generations=40)
+    cfg.max_rollouts = 20
+    r = run(cfg, pm, tmp_path / "m")
+    assert r.counters.rollouts == 18  # 3 full generations of 6 fit in 20
+
+
+def test_rejected_plan_costs_the_penalty_without_the_backend(tmp_path: Path, pm: PluginManager) -> None:
+    cfg = fake_cfg(tmp_path, generations=1)
+    cfg.optimizer = PluginSection(name="fake", popsize=6, sigma0=20.0)
+    run(cfg, pm, tmp_path / "p")
+    rolls = RunDir.open(tmp_path / "p").rollouts()
+    bad = [r for r in rolls if not r["valid"]]
+    assert bad and all(r["cost"] == 10.0 and "out of range" in r["violation"] for r in bad)
+    assert all(r["release_velocity"] is None for r in bad)
+
+
+def test_resume_continues_from_the_last_generation(tmp_path: Path, pm: PluginManager) -> None:
+    full = run(fake_cfg(tmp_path, generations=5), pm, tmp_path / "full")
+    # the first 2 generations, then a torn third generation (rollout lines without a checkpoint)
+    part = run(fake_cfg(tmp_path, generations=2), pm, tmp_path / "part")
+    rd = part.run_dir
+    with open(rd.rollouts_path, "a") as f:
+        f.write(json.dumps({"rollout_id": 12, "generation": 2, "cost": -1.0}) + "\n")
+        f.write('{"rollout_id": 13, "gener')  # torn line of a kill -9
+    resumed = Runner.resume(rd.path, generations=5, manager=pm, parts=PARTS)
+    resumed.run()
+    a, b = full.counters, resumed.counters
+    assert (a.generation, a.rollouts, a.successes, a.best) == (b.generation, b.rollouts, b.successes, b.best)
+    ra = sorted(RunDir.open(tmp_path / "full").rollouts(), key=lambda r: r["rollout_id"])
+    rb = sorted(RunDir.open(rd.path).rollouts(), key=lambda r: r["rollout_id"])
+    assert [r["cost"] for r in ra] == [r["cost"] for r in rb]
+    assert np.allclose(full.optimizer.state_dict()["mean"], resumed.optimizer.state_dict()["mean"])
+
+
+_SCRIPT = """
+import sys
+import hilrt.learn.fakes as fakes
+from hilrt.cli import build_parser
+from hilrt.learn.episode import Parts
+from hilrt.plugins import PluginManager
+PluginManager.default().register(fakes)
+args = build_parser().parse_args(sys.argv[1:])
+args.parts = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+sys.exit(args.func(args))
+"""
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-c", _SCRIPT, *args]
+
+
+def _write_cfg(tmp_path: Path, sleep_s: float = 0.0) -> Path:
+    p = tmp_path / "fake.yaml"
+    p.write_text(
+        "name: fake\nseed: 5\ngenerations: 6\ntask: {reward: fake}\noptimizer: {name: fake, popsize: 4}\n"
+        f"evaluator: {{name: inline}}\nbackend: {{name: fake, sleep_s: {sleep_s}}}\nbus: {{enabled: false}}\n"
+    )
+    return p
+
+
+def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path) -> None:
+    cfg = _write_cfg(tmp_path, sleep_s=0.05)
+    ref = subprocess.run(
+        _cli("run", str(cfg), "--out", str(tmp_path / "ref"), "-q"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert ref.returncode == 0, ref.stderr
+    proc = subprocess.Popen(
+        _cli("run", str(cfg), "--out", str(tmp_path / "kill"), "-q"), stderr=subprocess.PIPE
+    )
+    gens = tmp_path / "kill" / "generations.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if gens.exists() and len(gens.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.01)
+    time.sleep(0.07)  # into the third generation
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert not (tmp_path / "kill" / "status.json").read_text().count("finished")
+    res = subprocess.run(
+        _cli("run", "--resume", str(tmp_path / "kill"), "-q"), capture_output=True, text=True, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    a, b = RunDir.open(tmp_path / "ref"), RunDir.open(tmp_path / "kill")
+    ga, gb = a.generations(), b.generations()
+    assert [g["generation"] for g in gb] == list(range(6))
+    assert [g["cost_best"] for g in ga] == [g["cost_best"] for g in gb]
+    assert sorted(r["rollout_id"] for r in b.rollouts()) == list(range(24))
+    assert json.loads(a.best_path.read_text())["cost"] == json.loads(b.best_path.read_text())["cost"]
