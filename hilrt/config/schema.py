@@ -143,10 +143,16 @@ class BusConfig(Section):
     joint_state_decimation: int = Field(
         10, ge=1, description="publish every n-th joint state in faster-than-real-time simulation"
     )
-    user: str | None = None
-    password_file: Path | None = None
+    certs: Path | None = Field(
+        None, description="TLS certificate directory (`hilrt bus certs`); enables authenticated commands"
+    )
+    tls_listen: list[str] = Field(
+        default_factory=lambda: ["tls/127.0.0.1:7448"],
+        description="the hub's mutual-TLS endpoint for commanding sessions (used only with `certs`)",
+    )
+    connect_timeout: float = Field(5.0, gt=0.0, description="s a client waits for the hub when opening")
 
-    @field_validator("listen", "connect")
+    @field_validator("listen", "connect", "tls_listen")
     @classmethod
     def _endpoints(cls, v: list[str]) -> list[str]:
         for e in v:

@@ -1,0 +1,121 @@
+"""Who may command a robot: TLS client certificates plus a Zenoh access-control rule on the hub.
+
+The hub (the run's or robot's main process) listens on plain TCP for telemetry, which anyone who can reach
+the port may read, and, when a certificate directory is configured, on a TLS endpoint that demands a client
+certificate signed by the rig's own CA (mutual TLS). Its access-control rule drops every ``put``/``delete``
+on ``hilrt/*/cmd/**`` that arrives over any link other than TLS, so commands count only from sessions that
+proved who they are; without certificates no remote session can command at all. Zenoh's user/password
+authentication was not used because a hub that has it refuses every session without credentials, which
+would make the read-only monitor impossible (verified with eclipse-zenoh 1.10).
+
+Certificates: ``hilrt bus certs --out DIR`` (openssl) writes ``ca.pem``/``ca.key`` (keep the key private),
+``hub.pem``/``hub.key`` (the hub's server certificate, valid for localhost, 127.0.0.1 and any ``--host``),
+and ``operator.pem``/``operator.key`` (the credential a monitor needs to send commands).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+CERT_FILES = ("ca.pem", "hub.pem", "hub.key", "operator.pem", "operator.key")
+PLAIN_LINKS = ["tcp", "udp", "ws", "quic", "unixsock-stream", "unixpipe", "serial", "vsock"]
+"""Link protocols on which a remote session has not proved an identity."""
+
+
+class CertError(RuntimeError):
+    """A certificate directory that cannot be used."""
+
+
+def check_certs(certs: Path, identity: str) -> dict[str, Path]:
+    """Paths of the CA and of ``identity``'s certificate and key ("hub" or "operator"), or CertError."""
+    certs = Path(certs)
+    paths = {"ca": certs / "ca.pem", "cert": certs / f"{identity}.pem", "key": certs / f"{identity}.key"}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        raise CertError(
+            f"certificate directory {certs} lacks {', '.join(missing)} (create one with `hilrt bus certs --out DIR`)"
+        )
+    return paths
+
+
+def tls_transport(certs: Path, identity: str) -> dict[str, Any]:
+    """The ``transport.link.tls`` section for the hub (``identity="hub"``) or a commanding client."""
+    p = check_certs(certs, identity)
+    tls: dict[str, Any] = {"root_ca_certificate": str(p["ca"]), "enable_mtls": True}
+    if identity == "hub":
+        tls.update(listen_certificate=str(p["cert"]), listen_private_key=str(p["key"]))
+    else:
+        tls.update(connect_certificate=str(p["cert"]), connect_private_key=str(p["key"]))
+    return {"link": {"tls": tls}}
+
+
+def command_acl(tls_commands: bool) -> dict[str, Any]:
+    """Access control for the hub: commands are refused unless they came over mutual TLS.
+
+    Deny rules are checked on ingress only, so the hub still forwards an accepted command to the arm
+    processes connected over TCP.
+    """
+    links = list(PLAIN_LINKS) if tls_commands else [*PLAIN_LINKS, "tls"]
+    return {
+        "enabled": True,
+        "default_permission": "allow",
+        "rules": [
+            {
+                "id": "no_unauthenticated_commands",
+                "messages": ["put", "delete"],
+                "flows": ["ingress"],
+                "permission": "deny",
+                "key_exprs": ["hilrt/*/cmd/**"],
+            }
+        ],
+        "subjects": [{"id": "unauthenticated_links", "link_protocols": links}],
+        "policies": [
+            {
+                "id": "commands",
+                "rules": ["no_unauthenticated_commands"],
+                "subjects": ["unauthenticated_links"],
+            }
+        ],
+    }
+
+
+def _openssl(*args: str, cwd: Path) -> None:
+    res = subprocess.run(["openssl", *args], cwd=cwd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise CertError(f"openssl {args[0]} failed: {res.stderr.strip()[-400:]}")
+
+
+def generate_certs(
+    out: Path, hosts: list[str] | None = None, days: int = 825, force: bool = False
+) -> list[Path]:
+    """Create a CA, a hub certificate (for localhost, 127.0.0.1 and ``hosts``) and an operator certificate.
+
+    Returns the files written. Needs the ``openssl`` command. Refuses to overwrite unless ``force``.
+    """
+    if shutil.which("openssl") is None:
+        raise CertError("`openssl` is not on PATH; install it to create certificates")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not force and any((out / f).exists() for f in CERT_FILES):
+        raise CertError(f"{out} already holds certificates (use --force to replace them)")
+    san = ["DNS:localhost", "IP:127.0.0.1"]
+    for h in hosts or []:
+        san.append(f"IP:{h}" if h.replace(".", "").isdigit() or ":" in h else f"DNS:{h}")
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    _openssl("req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", str(days),
+             "-subj", "/CN=hilrt-ca", cwd=out)  # fmt: skip
+    for name in ("hub", "operator"):
+        (out / f"{name}.ext").write_text(f"subjectAltName={','.join(san)}\n")
+        _openssl(
+            "req", *ec, "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", f"/CN=hilrt-{name}", cwd=out
+        )
+        _openssl("x509", "-req", "-in", f"{name}.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
+                 "-out", f"{name}.pem", "-days", str(days), "-extfile", f"{name}.ext", cwd=out)  # fmt: skip
+        (out / f"{name}.csr").unlink()
+        (out / f"{name}.ext").unlink()
+    for key in out.glob("*.key"):
+        key.chmod(0o600)
+    return [out / f for f in ("ca.pem", "ca.key", *CERT_FILES[1:])]

@@ -1,0 +1,259 @@
+"""What components publish: robot telemetry (:class:`BusObserver`) and a run's progress (:class:`RunPublisher`).
+
+Both run their ``put`` calls on the caller's thread with ``CongestionControl.DROP`` (microseconds, never
+blocking), so they are safe to call from a control task on the asyncio loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from hilrt.bus import codec, keys
+from hilrt.bus.commands import Command, CommandListener
+from hilrt.bus.session import BusSession
+from hilrt.types import SIDES, BallObservation, Fault, JointState, RolloutResult
+
+
+class BusObserver:
+    """A runtime observer (``hilrt.runtime.Runtime(..., observers=[obs])``) publishing to the bus.
+
+    Publishes every ``decimation``-th joint state per arm on ``hilrt/<robot>/arm/<side>/state`` (use 1 on
+    hardware, ``bus.joint_state_decimation`` in faster-than-real-time simulation), loop statistics on
+    ``hilrt/<robot>/loop/stats``, faults on ``hilrt/<robot>/fault`` and ball observations on
+    ``hilrt/<robot>/vision/ball``; holds a liveliness token per arm loop (``arm_left``, ``arm_right``) while
+    open. ``on_*`` methods never raise into the control task: a failed put is counted in ``errors``.
+    """
+
+    def __init__(
+        self,
+        bus: BusSession,
+        robot: str,
+        *,
+        decimation: int = 1,
+        sides: Iterable[str] = SIDES,
+        tokens: bool = True,
+        express: bool = True,
+    ) -> None:
+        if decimation < 1:
+            raise ValueError("decimation must be >= 1")
+        self.bus = bus
+        self.robot = keys.check_robot(robot)
+        self.decimation = int(decimation)
+        self._pubs = {
+            s: bus.publisher(keys.arm_state(robot, s), "joint_state", express=express) for s in sides
+        }
+        self._ticks = dict.fromkeys(self._pubs, 0)
+        self._seq = dict.fromkeys(self._pubs, 0)
+        self._tokens = [bus.token(robot, f"arm_{s}") for s in self._pubs] if tokens else []
+        self.published = 0
+        self.errors = 0
+
+    @classmethod
+    def for_config(cls, bus: BusSession, cfg: Any, *, realtime: bool, **kw: Any) -> BusObserver:
+        """From an ExperimentConfig: full rate on the wall clock, decimated in simulation."""
+        dec = 1 if realtime else int(cfg.bus.joint_state_decimation)
+        return cls(bus, cfg.robot.name, decimation=dec, **kw)
+
+    def on_joint_state(self, side: str, state: JointState) -> None:
+        n = self._ticks.get(side)
+        if n is None:
+            return
+        self._ticks[side] = n + 1
+        if n % self.decimation:
+            return
+        seq = self._seq[side]
+        self._seq[side] = seq + 1
+        try:
+            self._pubs[side].put(codec.joint_state(self.robot, side, state, seq))
+            self.published += 1
+        except Exception:
+            self.errors += 1
+
+    def _put(self, key: str, msg: dict[str, Any]) -> None:
+        try:
+            self.bus.put(key, msg)
+            self.published += 1
+        except Exception:
+            self.errors += 1
+
+    def on_stats(self, stats: dict[str, Any]) -> None:
+        self._put(keys.loop_stats(self.robot), codec.loop_stats(self.robot, stats))
+
+    def on_fault(self, fault: Fault) -> None:
+        self._put(keys.fault(self.robot), codec.fault(self.robot, fault))
+
+    def on_ball(self, obs: BallObservation, source: str = "sim", rollout_id: int | None = None) -> None:
+        self._put(keys.ball(self.robot), codec.ball(self.robot, obs, source=source, rollout_id=rollout_id))
+
+    def close(self) -> None:
+        for p in self._pubs.values():
+            self.bus.forget(p.zenoh)
+        for t in self._tokens:
+            self.bus.forget(t)
+        self._pubs.clear()
+        self._tokens.clear()
+
+
+class BallPublisher:
+    """A camera/tracker component: ball observations plus the ``camera`` liveliness token."""
+
+    def __init__(self, bus: BusSession, robot: str, *, source: str = "camera") -> None:
+        self.bus = bus
+        self.robot = keys.check_robot(robot)
+        self.source = source
+        self._key = keys.ball(robot)
+        self._token = bus.token(robot, "camera")
+
+    def publish(self, obs: BallObservation, rollout_id: int | None = None) -> None:
+        self.bus.put(self._key, codec.ball(self.robot, obs, source=self.source, rollout_id=rollout_id))
+
+    def close(self) -> None:
+        self.bus.forget(self._token)
+
+
+class RunPublisher:
+    """A run's progress on ``hilrt/run/<run-id>/…`` and its queryables (config, best, status).
+
+    >>> bus = BusSession.open(cfg.bus, role="runner")  # doctest: +SKIP
+    >>> pub = RunPublisher(bus, cfg.robot.name, run_id, generations=cfg.generations)  # doctest: +SKIP
+    >>> pub.set_config(cfg); pub.status("running")  # doctest: +SKIP
+    >>> pub.rollout(result); pub.generation(g, costs, best_cost=opt.best_cost)  # doctest: +SKIP
+    >>> pub.set_best(x_best, cost); pub.on_command(handle, loop=asyncio.get_running_loop())  # doctest: +SKIP
+    >>> pub.status("finished"); pub.close(); bus.close()  # doctest: +SKIP
+
+    The status is sticky: every call merges its fields into the previous status, and :meth:`rollout` and
+    :meth:`generation` keep ``rollouts``, ``generation``, ``best_cost``, ``successes`` and the per-generation
+    ``history`` of best costs current, so a monitor joining late gets the whole picture from one ``get``.
+    """
+
+    def __init__(
+        self,
+        bus: BusSession,
+        robot: str,
+        run_id: str,
+        *,
+        generations: int | None = None,
+        token: bool = True,
+    ) -> None:
+        self.bus = bus
+        self.robot = keys.check_robot(robot)
+        self.run_id = keys.check_chunk(run_id, "run id")
+        self._lock = threading.Lock()
+        self._status: dict[str, Any] = {
+            "state": "starting",
+            "generation": 0,
+            "generations": generations,
+            "rollouts": 0,
+            "successes": 0,
+            "best_cost": None,
+            "history": [],
+            "started": time.time(),
+            "message": "",
+            "last_command": None,
+            "host": bus.instance,
+        }
+        self._config: dict[str, Any] | None = None
+        self._best: dict[str, Any] | None = None
+        self._pubs = {t: bus.publisher(keys.run_key(run_id, t), t) for t in keys.RUN_TOPICS}
+        self._queryables = [
+            bus.queryable(keys.run_key(run_id, "config"), lambda: self._config),
+            bus.queryable(keys.run_key(run_id, "best"), lambda: self._best),
+            bus.queryable(keys.run_key(run_id, "status"), self._status_msg),
+        ]
+        self._token = bus.token(robot, "runner", instance=self.run_id) if token else None
+        self._listeners: list[CommandListener] = []
+
+    def _status_msg(self) -> dict[str, Any]:
+        with self._lock:
+            s = dict(self._status)
+            s["history"] = list(s["history"])
+        state = s.pop("state")
+        return codec.status(self.run_id, self.robot, state, **s)
+
+    def status(self, state: str | None = None, **fields: Any) -> dict[str, Any]:
+        """Publish the run's status (``state`` one of :data:`hilrt.bus.codec.RUN_STATES`, or unchanged)."""
+        if state is not None and state not in codec.RUN_STATES:
+            raise ValueError(f"unknown run state {state!r}; one of {', '.join(codec.RUN_STATES)}")
+        with self._lock:
+            if state is not None:
+                self._status["state"] = state
+            self._status.update({k: v for k, v in fields.items() if v is not None})
+        msg = self._status_msg()
+        self._pubs["status"].put(msg)
+        return msg
+
+    def rollout(self, result: RolloutResult | dict[str, Any]) -> dict[str, Any]:
+        """Publish a rollout summary (no trajectories)."""
+        msg = codec.rollout(self.run_id, result)
+        with self._lock:
+            self._status["rollouts"] += 1
+            if msg.get("success"):
+                self._status["successes"] += 1
+        self._pubs["rollout"].put(msg)
+        return msg
+
+    def generation(
+        self,
+        generation: int,
+        costs: Any,
+        best_cost: float,
+        successes: int = 0,
+        total_successes: int | None = None,
+        **extra: Any,
+    ) -> dict[str, Any]:
+        """Publish a generation summary; ``costs`` shape (n_rollouts,), ``best_cost`` the best so far."""
+        with self._lock:
+            total = self._status["successes"] if total_successes is None else total_successes
+        msg = codec.generation(self.run_id, generation, costs, best_cost, successes, total, **extra)
+        with self._lock:
+            self._status["generation"] = int(generation)
+            self._status["best_cost"] = msg["best_cost"]
+            self._status["successes"] = int(total)
+            self._status["history"].append(msg["generation_best_cost"])
+        self._pubs["generation"].put(msg)
+        return msg
+
+    def set_best(self, x: Any, cost: float, **extra: Any) -> None:
+        """What the ``best`` queryable answers: parameters ``x`` shape (n_params,) and their cost."""
+        self._best = codec.best(self.run_id, x, cost, **extra)
+        with self._lock:
+            self._status["best_cost"] = self._best["cost"]
+
+    def set_config(self, cfg: Any) -> None:
+        """What the ``config`` queryable answers (an ExperimentConfig or a dict)."""
+        self._config = codec.config(self.run_id, cfg)
+
+    def on_command(
+        self, callback: Callable[[Command], Any], loop: asyncio.AbstractEventLoop | None = None
+    ) -> CommandListener:
+        """Call ``callback(Command)`` for every accepted command to this robot or run (on ``loop`` if given).
+
+        The verbs: ``pause`` (after the current generation), ``resume``, ``stop`` (after the current
+        rollout), ``estop`` (now). The accepted command is also recorded in the status as ``last_command``.
+        """
+
+        def _cb(cmd: Command) -> Any:
+            with self._lock:
+                self._status["last_command"] = {"verb": cmd.verb, "sender": cmd.sender, "wall": cmd.wall}
+            return callback(cmd)
+
+        lst = CommandListener(self.bus, self.robot, _cb, run_id=self.run_id, loop=loop)
+        self._listeners.append(lst)
+        return lst
+
+    def close(self) -> None:
+        for lst in self._listeners:
+            lst.close()
+        for p in self._pubs.values():
+            self.bus.forget(p.zenoh)
+        for q in self._queryables:
+            self.bus.forget(q)
+        if self._token is not None:
+            self.bus.forget(self._token)
+        self._listeners.clear()
+        self._pubs.clear()
+        self._queryables.clear()
