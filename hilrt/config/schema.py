@@ -110,15 +110,36 @@ class RuntimeConfig(Section):
     barrier_timeout: float = Field(
         0.25, gt=0.0, description="max wait of one arm for the other at a waypoint, s"
     )
-    goal_tolerance: float = Field(0.05, gt=0.0, description="rad, per joint, at the end of the plan")
-    path_tolerance: float = Field(0.5, gt=0.0, description="rad, per joint, while executing")
+    goal_tolerance: float | list[float] = Field(
+        0.05, description="rad at the end of the plan: one value for every joint or one per joint"
+    )
+    path_tolerance: float | list[float] = Field(
+        0.5, description="rad, |desired - measured| while executing: one value or one per joint"
+    )
+    waypoint_tolerance: float | list[float] | None = Field(
+        None,
+        description="rad; if set, an arm has finished a waypoint only when measured this close to it "
+        "(default: when its command reached it)",
+    )
     goal_time_tolerance: float = Field(0.5, ge=0.0, description="s after the nominal end")
     watchdog_stale_reads: int = Field(5, ge=1, description="consecutive stale reads before hold")
     watchdog_missed_deadlines: int = Field(25, ge=1, description="missed deadlines in a row before hold")
-    on_shutdown: Literal["hold", "torque_off"] = "hold"
-    timing: Literal["auto", "asyncio", "timerfd", "spin"] = Field(
-        "auto", description="wall-clock wake-up strategy (see docs/architecture.md)"
+    watchdog_disable_after: float = Field(
+        0.1, gt=0.0, description="s of hold after a watchdog trip; if the fault persists, torque off"
     )
+    on_shutdown: Literal["hold", "torque_off"] = "hold"
+    on_estop: Literal["hold", "torque_off"] = Field("hold", description="what an e-stop does to the arms")
+    timing: Literal["auto", "asyncio", "timerfd", "spin"] = Field(
+        "auto", description="wall-clock wake-up strategy (see docs/runtime.md)"
+    )
+
+    @field_validator("goal_tolerance", "path_tolerance", "waypoint_tolerance")
+    @classmethod
+    def _positive_tolerances(cls, v: float | list[float] | None) -> float | list[float] | None:
+        values = [] if v is None else (v if isinstance(v, list) else [v])
+        if (v is not None and not values) or any(x <= 0 for x in values):
+            raise ValueError("tolerances must be > 0 (one value, or one per joint)")
+        return v
 
 
 class StopConfig(Section):

@@ -1,1 +1,31 @@
-"""hilrt.runtime."""
+"""hilrt.runtime: the asyncio control core (layer 3).
+
+Clocks (:class:`WallClock`, :class:`VirtualClock`), the seams (:class:`HardwareInterface`, :class:`Clock`,
+:class:`~hilrt.runtime.backend.Backend`), the ideal test arm (:class:`IdealArm`) and :class:`Runtime`, which
+executes a :class:`~hilrt.types.WaypointPlan` on per-arm 250 Hz control tasks with a waypoint barrier,
+safety and statistics. See docs/runtime.md.
+"""
+
+from hilrt.runtime.clock import Clock
+from hilrt.runtime.hardware import HardwareInterface
+from hilrt.runtime.ideal_arm import IdealArm, manipulator_h_limits
+from hilrt.runtime.result import ExecutionResult
+from hilrt.runtime.runtime import Runtime
+from hilrt.runtime.sensor_tasks import SensorTask
+from hilrt.runtime.trajectory_controller import JointTrajectoryController, Tolerances
+from hilrt.runtime.virtual_clock import VirtualClock
+from hilrt.runtime.wall_clock import WallClock
+
+__all__ = [
+    "Clock",
+    "ExecutionResult",
+    "HardwareInterface",
+    "IdealArm",
+    "JointTrajectoryController",
+    "Runtime",
+    "SensorTask",
+    "Tolerances",
+    "VirtualClock",
+    "WallClock",
+    "manipulator_h_limits",
+]

@@ -1,0 +1,77 @@
+"""Loop statistics: what each control tick cost and how punctual it was.
+
+The hot path only appends floats to lists (:class:`LoopStats`); percentiles are computed on demand
+(:func:`summarize`), once per second for observers and once at the end of an execution. Every figure is in
+seconds so the dictionaries are JSON-able as they are.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def summarize(x: list[float] | np.ndarray) -> dict[str, float]:
+    """p50/p99/max/mean of a sample (zeros for an empty one)."""
+    a = np.asarray(x, dtype=float)
+    if a.size == 0:
+        return {"n": 0, "p50": 0.0, "p99": 0.0, "max": 0.0, "mean": 0.0}
+    p50, p99 = np.percentile(a, [50.0, 99.0])
+    return {
+        "n": int(a.size),
+        "p50": float(p50),
+        "p99": float(p99),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+    }
+
+
+class LoopStats:
+    """Per-arm tick records.
+
+    Attributes:
+        period: the nominal period, s.
+        wake: clock time of every tick's wake-up.
+        lateness: wake - deadline, s.
+        read, write: durations of ``arm.read()`` / ``arm.write()`` in wall (perf_counter) time, s.
+        busy: wall time from wake-up to the end of the tick, s (the tick's CPU-ish cost).
+        overruns: deadlines skipped because the tick ended after them.
+        clamped: ticks whose command had to be clamped.
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = float(period)
+        self.wake: list[float] = []
+        self.lateness: list[float] = []
+        self.read: list[float] = []
+        self.write: list[float] = []
+        self.busy: list[float] = []
+        self.overruns = 0
+        self.clamped = 0
+        self.stale_reads = 0
+
+    @property
+    def ticks(self) -> int:
+        return len(self.wake)
+
+    def summary(self, start: int = 0) -> dict[str, Any]:
+        """Statistics of ticks ``start:`` (all by default)."""
+        wake = np.asarray(self.wake[start:], dtype=float)
+        period = np.diff(wake) if wake.size > 1 else np.zeros(0)
+        dev = period - self.period
+        return {
+            "ticks": int(wake.size),
+            "period": summarize(period) | {"min": float(period.min()) if period.size else 0.0},
+            "jitter": {
+                "std": float(dev.std()) if dev.size else 0.0,
+                "p99_abs": float(np.percentile(np.abs(dev), 99.0)) if dev.size else 0.0,
+            },
+            "lateness": summarize(self.lateness[start:]),
+            "read_latency": summarize(self.read[start:]),
+            "write_latency": summarize(self.write[start:]),
+            "busy": summarize(self.busy[start:]),
+            "overruns": int(self.overruns),
+            "clamped": int(self.clamped),
+            "stale_reads": int(self.stale_reads),
+        }

@@ -1,0 +1,134 @@
+"""The joint trajectory controller: one arm's part of a :class:`~hilrt.types.WaypointPlan`, segment by segment.
+
+Like ros2_control's joint_trajectory_controller it samples a cubic between waypoints, checks path tolerances
+while moving and goal tolerances (within a goal-time tolerance) at the end. Unlike it, time is *per segment*:
+when an arm reaches waypoint k+1 it stops there (``waiting``) until the runtime's barrier releases it with
+the start time of the next segment, so the two arms stay synchronised per waypoint (seed §4.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hilrt.runtime.hermite import eval_segment, hermite_coefficients
+from hilrt.types import WaypointPlan
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Per-joint tolerances of one arm.
+
+    Attributes:
+        path: array, shape (n_joints,), rad: max |desired - measured| while executing.
+        goal: array, shape (n_joints,), rad: max |final waypoint - measured| to count as arrived.
+        goal_time: s after the last segment ends by which the goal must be reached.
+        waypoint: array, shape (n_joints,), rad, or None: if set, an arm only counts as having finished a
+            waypoint once it is measured this close to it (else finishing = the command reached it).
+    """
+
+    path: np.ndarray
+    goal: np.ndarray
+    goal_time: float
+    waypoint: np.ndarray | None = None
+
+    @classmethod
+    def build(
+        cls,
+        n_joints: int,
+        path: float | list[float],
+        goal: float | list[float],
+        goal_time: float,
+        waypoint: float | list[float] | None = None,
+    ) -> Tolerances:
+        def vec(x: float | list[float]) -> np.ndarray:
+            v = np.broadcast_to(np.asarray(x, dtype=float), (n_joints,)).copy()
+            if np.any(v <= 0):
+                raise ValueError("tolerances must be > 0")
+            return v
+
+        return cls(vec(path), vec(goal), float(goal_time), None if waypoint is None else vec(waypoint))
+
+
+class JointTrajectoryController:
+    """Executes one arm's waypoints. Pure state machine: the runtime feeds it times and measurements.
+
+    Phases: moving along segment ``k`` (from waypoint k to k+1); ``waiting`` at waypoint k+1 for the barrier;
+    ``settling`` at the last waypoint until the goal tolerance is met or the goal time runs out.
+
+    Args:
+        plan: the plan; side: which arm's part.
+        tolerances: see :class:`Tolerances`.
+    """
+
+    def __init__(self, plan: WaypointPlan, side: str, tolerances: Tolerances) -> None:
+        self.side = side
+        self.tol = tolerances
+        self.q_wp = np.asarray(plan.q[side], dtype=float)
+        self.coeffs = hermite_coefficients(plan.t, self.q_wp, plan.qd[side])
+        self.h = np.diff(np.asarray(plan.t, dtype=float))
+        self.n_segments = int(self.h.shape[0])
+        self._zero = np.zeros(self.q_wp.shape[1])
+        self.k = 0
+        self.seg_start = 0.0
+        self.waiting = False
+        self.settling = False
+        self.t_end: float | None = None
+
+    def begin(self, t0: float) -> None:
+        """Start segment 0 at clock time ``t0``."""
+        self.k, self.seg_start, self.waiting, self.settling, self.t_end = 0, float(t0), False, False, None
+
+    @property
+    def next_waypoint(self) -> int:
+        """Index of the waypoint the arm is heading to (or waiting at)."""
+        return self.k + 1
+
+    def segment_end(self) -> float:
+        """Nominal clock time at which the current segment ends."""
+        return self.seg_start + float(self.h[self.k])
+
+    def due(self, t: float, q_measured: np.ndarray) -> bool:
+        """True when the arm has finished the current segment at time ``t`` (and is not yet waiting)."""
+        if self.waiting or self.settling or t < self.segment_end():
+            return False
+        if self.tol.waypoint is not None:
+            return bool(np.all(np.abs(q_measured - self.q_wp[self.k + 1]) <= self.tol.waypoint))
+        return True
+
+    def arrive(self) -> int:
+        """Enter the waiting phase at the next waypoint; returns its index."""
+        self.waiting = True
+        return self.k + 1
+
+    def release(self, t_start: float) -> None:
+        """The barrier let both arms go: start the next segment at ``t_start`` (or settle after the last)."""
+        self.waiting = False
+        self.k += 1
+        if self.k >= self.n_segments:
+            self.k = self.n_segments - 1
+            self.settling = True
+            self.t_end = float(t_start)
+        else:
+            self.seg_start = float(t_start)
+
+    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired (position, velocity), shape (n_joints,) each, at clock time ``t``."""
+        if self.settling:
+            return self.q_wp[-1], self._zero
+        if self.waiting:
+            return self.q_wp[self.k + 1], self._zero
+        tau = min(max(t - self.seg_start, 0.0), float(self.h[self.k]))
+        return eval_segment(self.coeffs[self.k], tau)
+
+    def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
+        """Index of the first joint outside the path tolerance, or None."""
+        bad = np.abs(q_measured - q_desired) > self.tol.path
+        return int(np.argmax(bad)) if bad.any() else None
+
+    def goal_reached(self, q_measured: np.ndarray) -> bool:
+        return bool(np.all(np.abs(q_measured - self.q_wp[-1]) <= self.tol.goal))
+
+    def goal_overdue(self, t: float) -> bool:
+        return self.settling and self.t_end is not None and t - self.t_end > self.tol.goal_time
