@@ -146,9 +146,13 @@ class FakeBackend:
 
     @staticmethod
     def _first_time(path: Path | None) -> bool:
-        if path is None or path.exists():
+        """True for the first caller across processes (the file is created atomically)."""
+        if path is None:
             return False
-        path.write_text("x")
+        try:
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return False
         return True
 
     async def prepare(self, plan: WaypointPlan) -> None:
