@@ -42,6 +42,7 @@ RUN_STATES: tuple[str, ...] = (
     "stopping",
     "stopped",
     "estopped",
+    "interrupted",
     "finished",
     "failed",
 )
@@ -218,6 +219,29 @@ def generation(
         mean_cost=_f(finite.mean()) if finite.size else None,
         successes=int(successes),
         total_successes=int(successes if total_successes is None else total_successes),
+        **extra,
+    )
+
+
+_GEN_RECORD_EXTRA = (
+    "popsize", "rollouts_total", "cost_median", "cost_worst", "cost_std", "best_rollout_id", "successes",
+    "success_streak", "invalid", "faults", "overruns", "wall_time", "elapsed", "rollouts_per_s",
+)  # fmt: skip
+
+
+def generation_from_record(run_id: str, rec: Mapping[str, Any]) -> dict[str, Any]:
+    """A generation message from a line of the run directory's ``generations.jsonl`` (hilrt.learn.records)."""
+    best_so_far = rec.get("best_so_far") or {}
+    extra = {k: rec[k] for k in _GEN_RECORD_EXTRA if k in rec}
+    return _msg(
+        "generation",
+        run_id=run_id,
+        generation=int(rec["generation"]),
+        n_rollouts=int(rec.get("popsize", 0)),
+        best_cost=_f(best_so_far.get("cost", rec.get("cost_best"))),
+        generation_best_cost=_f(rec.get("cost_best")),
+        mean_cost=_f(rec.get("cost_mean")),
+        total_successes=int(rec.get("successes_total", rec.get("successes", 0))),
         **extra,
     )
 

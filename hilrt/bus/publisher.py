@@ -7,15 +7,18 @@ blocking), so they are safe to call from a control task on the asyncio loop.
 from __future__ import annotations
 
 import asyncio
+import logging
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from hilrt.bus import codec, keys
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.session import BusSession
 from hilrt.types import SIDES, BallObservation, Fault, JointState, RolloutResult
+
+log = logging.getLogger(__name__)
 
 
 class BusObserver:
@@ -166,6 +169,28 @@ class RunPublisher:
         ]
         self._token = bus.token(robot, "runner", instance=self.run_id) if token else None
         self._listeners: list[CommandListener] = []
+        self._owns_bus = False
+        self.control = RunControl()
+        """What accepted commands asked for (filled by :meth:`open`'s command subscription)."""
+
+    @classmethod
+    def open(cls, cfg: Any, run_id: str, *, role: str = "runner") -> RunPublisher:
+        """Open this process's bus session from an ExperimentConfig and publish the run on it.
+
+        The publisher owns the session (closed by :meth:`close`), answers the config queryable with ``cfg``,
+        and subscribes to commands, recording them in :attr:`control` for the runner to act on.
+        """
+        bus = BusSession.open(cfg.bus, role=role)
+        try:
+            pub = cls(bus, cfg.robot.name, keys.sanitize_chunk(run_id), generations=cfg.generations)
+            pub._owns_bus = True
+            pub.set_config(cfg)
+            pub.on_command(pub.control.handle)
+            pub.status("starting")
+        except BaseException:
+            bus.close()
+            raise
+        return pub
 
     def _status_msg(self) -> dict[str, Any]:
         with self._lock:
@@ -174,8 +199,14 @@ class RunPublisher:
         state = s.pop("state")
         return codec.status(self.run_id, self.robot, state, **s)
 
-    def status(self, state: str | None = None, **fields: Any) -> dict[str, Any]:
-        """Publish the run's status (``state`` one of :data:`hilrt.bus.codec.RUN_STATES`, or unchanged)."""
+    def status(self, state: str | Mapping[str, Any] | None = None, **fields: Any) -> dict[str, Any]:
+        """Publish the run's status (``state`` one of :data:`hilrt.bus.codec.RUN_STATES`, or unchanged).
+
+        Also takes one dict (``{"status": "running", "generation": 3}``, as the runner writes status.json).
+        """
+        if isinstance(state, Mapping):
+            fields = {**state, **fields}
+            state = fields.pop("status", None) or fields.pop("state", None)
         if state is not None and state not in codec.RUN_STATES:
             raise ValueError(f"unknown run state {state!r}; one of {', '.join(codec.RUN_STATES)}")
         with self._lock:
@@ -186,33 +217,47 @@ class RunPublisher:
         self._pubs["status"].put(msg)
         return msg
 
-    def rollout(self, result: RolloutResult | dict[str, Any]) -> dict[str, Any]:
-        """Publish a rollout summary (no trajectories)."""
+    def rollout(self, result: RolloutResult | Mapping[str, Any]) -> dict[str, Any]:
+        """Publish a rollout summary (a RolloutResult, or a ``rollouts.jsonl`` record of hilrt.learn).
+
+        A record carrying ``x`` that beats the best so far also becomes what the ``best`` queryable answers.
+        """
         msg = codec.rollout(self.run_id, result)
         with self._lock:
             self._status["rollouts"] += 1
             if msg.get("success"):
                 self._status["successes"] += 1
+        cost = msg.get("cost")
+        better = cost is not None and (
+            self._best is None or self._best["cost"] is None or cost < self._best["cost"]
+        )
+        if better and isinstance(result, Mapping) and result.get("x") is not None:
+            extra = {k: result[k] for k in ("rollout_id", "generation", "params", "success") if k in result}
+            self.set_best(result["x"], cost, **extra)
         self._pubs["rollout"].put(msg)
         return msg
 
     def generation(
         self,
-        generation: int,
-        costs: Any,
-        best_cost: float,
+        generation: int | Mapping[str, Any],
+        costs: Any = None,
+        best_cost: float | None = None,
         successes: int = 0,
         total_successes: int | None = None,
         **extra: Any,
     ) -> dict[str, Any]:
-        """Publish a generation summary; ``costs`` shape (n_rollouts,), ``best_cost`` the best so far."""
+        """Publish a generation summary: ``costs`` shape (n_rollouts,), ``best_cost`` the best so far; or one
+        ``generations.jsonl`` record of hilrt.learn as the only argument."""
+        if isinstance(generation, Mapping):
+            msg = codec.generation_from_record(self.run_id, generation)
+        else:
+            with self._lock:
+                total = self._status["successes"] if total_successes is None else total_successes
+            msg = codec.generation(self.run_id, generation, costs, best_cost, successes, total, **extra)
         with self._lock:
-            total = self._status["successes"] if total_successes is None else total_successes
-        msg = codec.generation(self.run_id, generation, costs, best_cost, successes, total, **extra)
-        with self._lock:
-            self._status["generation"] = int(generation)
+            self._status["generation"] = int(msg["generation"]) + 1  # generations finished
             self._status["best_cost"] = msg["best_cost"]
-            self._status["successes"] = int(total)
+            self._status["successes"] = int(msg["total_successes"])
             self._status["history"].append(msg["generation_best_cost"])
         self._pubs["generation"].put(msg)
         return msg
@@ -257,3 +302,54 @@ class RunPublisher:
         self._listeners.clear()
         self._pubs.clear()
         self._queryables.clear()
+        if self._owns_bus:
+            self.bus.close()
+
+
+class RunControl:
+    """The commands a run has accepted, for a runner to poll (thread-safe).
+
+    ``pause``: :meth:`wait_while_paused` blocks at the next generation boundary until ``resume``;
+    ``stop``/``estop``: :attr:`stop_requested` names the verb (the runner stops after the current rollout,
+    resp. now); ``estop`` also calls every :meth:`on_estop` callback at once (e.g. a runtime's
+    ``estop_threadsafe``), from the Zenoh thread.
+    """
+
+    def __init__(self) -> None:
+        self._resume = threading.Event()
+        self._resume.set()
+        self._lock = threading.Lock()
+        self.stop_requested: str | None = None
+        self.reason = ""
+        self.history: list[Command] = []
+        self._estop_callbacks: list[Callable[[str], Any]] = []
+
+    @property
+    def paused(self) -> bool:
+        return not self._resume.is_set()
+
+    def on_estop(self, callback: Callable[[str], Any]) -> None:
+        self._estop_callbacks.append(callback)
+
+    def handle(self, cmd: Command) -> None:
+        with self._lock:
+            self.history.append(cmd)
+            if cmd.verb == "pause":
+                self._resume.clear()
+            elif cmd.verb == "resume":
+                self._resume.set()
+            elif cmd.verb in ("stop", "estop"):
+                if self.stop_requested != "estop":
+                    self.stop_requested = cmd.verb
+                    self.reason = cmd.reason
+                self._resume.set()
+        if cmd.verb == "estop":
+            for cb in list(self._estop_callbacks):
+                try:
+                    cb(cmd.reason or "bus e-stop")
+                except Exception:
+                    log.exception("bus: e-stop callback failed")
+
+    def wait_while_paused(self, timeout: float | None = None) -> bool:
+        """Block while paused (True when free to go on, False on timeout)."""
+        return self._resume.wait(timeout)
