@@ -37,13 +37,14 @@ def hilrt_rewards() -> list[PluginSpec]:
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
+    from hilrt.learn.random_search import RandomSearchConfig, make_random_search
+
     return [
         PluginSpec(
             kind="optimizer",
             name="random",
-            factory=None,
-            description="random search baseline",
-            available=False,
-            status=_NOT_BUILT,
+            factory=make_random_search,
+            config_model=RandomSearchConfig,
+            description="random search around x0 (Gaussian or uniform, within bounds): the baseline floor",
         )
     ]

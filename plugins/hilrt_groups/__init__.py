@@ -1,6 +1,8 @@
 """GrouPS (group factor policy search) and its PoWER reduction.
 
-Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`).
+Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`). The update is in
+:mod:`hilrt_groups.vb`, the optimiser in :mod:`hilrt_groups.optimizer`, the group structure in
+:mod:`hilrt_groups.grouping`.
 """
 
 from __future__ import annotations
@@ -9,18 +11,24 @@ from hilrt.plugins import PluginSpec, hookimpl
 
 __version__ = "0.1.0"
 
-_NOT_BUILT = "not built yet (tracked in issue #6)"
-
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
+    from hilrt_groups.optimizer import GroupsConfig, PowerConfig, make_groups, make_power
+
     return [
         PluginSpec(
             kind="optimizer",
             name="groups",
-            factory=None,
-            description="GrouPS (group factor policy search) and its PoWER reduction.",
-            available=False,
-            status=_NOT_BUILT,
-        )
+            factory=make_groups,
+            config_model=GroupsConfig,
+            description="GrouPS: reward-weighted policy search with a shared latent space across groups (arms)",
+        ),
+        PluginSpec(
+            kind="optimizer",
+            name="power",
+            factory=make_power,
+            config_model=PowerConfig,
+            description="PoWER: return-weighted averaging of the elites (GrouPS with W = 0)",
+        ),
     ]

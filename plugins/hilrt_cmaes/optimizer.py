@@ -1,0 +1,266 @@
+"""CMA-ES (pycma's ``CMAEvolutionStrategy``) behind hilrt's ask/tell :class:`~hilrt.learn.optimizer.Optimizer`.
+
+Randomness. pycma draws its samples from numpy's *global* generator (``np.random.randn`` is the default of its
+``randn`` option, and a few internals - mirrored sampling's stochastic rounding, TPA checks - call
+``np.random`` directly; its ``seed`` option re-seeds the global generator). So that two optimisers in one
+process neither disturb each other nor the user's global state, every call into pycma runs inside
+:func:`_private_global_rng`, which swaps a private ``RandomState`` state into numpy's global generator and
+swaps it back afterwards. The private state is part of :meth:`CMAES.state_dict`, so a resumed run draws
+the same numbers as an uninterrupted one. Not thread-safe: another thread drawing from ``np.random`` during
+an ``ask()`` would interleave with pycma (hilrt code never uses the global generator).
+
+Resume. ``state_dict()`` holds the pickled strategy (bytes) and the private generator state. pycma's sampler
+keeps a reference to ``np.random.randn``; the checkpoint stores that as a reference to numpy's global
+generator (not a copy of it), so a restored strategy draws from the swapped-in private state exactly as an
+uninterrupted one. The state is pickle-able, not JSON-able.
+
+Files. pycma writes ``outcmaes/`` data files and reads a ``cma_signals.in`` file in the working directory by
+default. Here logging is off (``verb_log=0``) and the signals file is disabled unless ``log_dir`` is set,
+in which case pycma's data files go there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import pickle
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import cma
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from hilrt.learn.ask_tell import BestSoFar, Problem, check_tell, finite_costs
+
+__all__ = ["CMAES", "CMAESConfig", "make_cmaes"]
+
+# Options this wrapper owns; setting them through ``cma_options`` would break seeding or the no-files promise.
+_RESERVED = {
+    "seed",
+    "randn",
+    "bounds",
+    "popsize",
+    "CMA_stds",
+    "verbose",
+    "verb_disp",
+    "verb_log",
+    "verb_filenameprefix",
+    "signals_filename",
+}
+
+
+class CMAESConfig(BaseModel):
+    """Options of the ``cmaes`` optimiser (the keys beside ``name`` in ``optimizer:``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    sigma0: float = Field(
+        1.0, gt=0.0, description="initial step size in the normalised space (seed: 0.85 / 1.0)"
+    )
+    popsize: int | None = Field(None, ge=2, description="rollouts per generation; default 4 + ⌊3 ln d⌋")
+    bounds: bool = Field(True, description="respect the codec's bounds (pycma's BoundTransform)")
+    active: bool = Field(True, description="active CMA (negative covariance update)")
+    verbose: bool = Field(False, description="print pycma's one-line progress every generation")
+    log_dir: str | None = Field(None, description="write pycma's data files (outcmaes) here; none by default")
+    cma_options: dict[str, Any] = Field(
+        default_factory=dict, description="further pycma options, passed as given (e.g. tolx, CMA_diagonal)"
+    )
+
+    @field_validator("cma_options")
+    @classmethod
+    def _not_reserved(cls, v: dict[str, Any]) -> dict[str, Any]:
+        clash = sorted(set(v) & _RESERVED)
+        if clash:
+            raise ValueError(
+                f"cma_options may not set {', '.join(clash)}: they are options of this plugin or fixed by it"
+            )
+        known = set(cma.CMAOptions())
+        unknown = sorted(set(v) - known)
+        if unknown:
+            raise ValueError(f"unknown pycma option(s) {', '.join(unknown)}")
+        return v
+
+
+_GLOBAL_RS = np.random.randn.__self__  # numpy's global RandomState, which pycma's default randn is bound to
+_GLOBAL_ID = "numpy-global-randomstate"
+
+
+class _Pickler(pickle.Pickler):
+    # pycma keeps ``np.random.randn`` (a method of the global RandomState) in its options and sampler. Plain
+    # pickling would copy that RandomState into the checkpoint, so a restored strategy would draw from a
+    # detached copy instead of the (swapped-in) global generator; keep it a reference instead.
+    def persistent_id(self, obj: Any) -> str | None:
+        return _GLOBAL_ID if obj is _GLOBAL_RS else None
+
+
+class _Unpickler(pickle.Unpickler):
+    def persistent_load(self, pid: Any) -> Any:
+        if pid == _GLOBAL_ID:
+            return _GLOBAL_RS
+        raise pickle.UnpicklingError(f"unknown persistent id {pid!r}")
+
+
+def _dumps(es: Any) -> bytes:
+    buf = io.BytesIO()
+    _Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(es)
+    return buf.getvalue()
+
+
+def _loads(data: bytes) -> Any:
+    return _Unpickler(io.BytesIO(data)).load()
+
+
+def _cma_seed(seed: int) -> int:
+    # pycma treats seed 0 (and None) as "seed from the clock"; numpy wants 0 <= seed < 2**32.
+    return int(seed) % (2**32 - 1) + 1
+
+
+@contextlib.contextmanager
+def _private_global_rng(holder: CMAES) -> Iterator[None]:
+    """Run pycma with ``holder``'s private generator state in numpy's global slot, then put the caller's back."""
+    outside = np.random.get_state()
+    if holder._np_state is not None:
+        np.random.set_state(holder._np_state)
+    try:
+        yield
+    finally:
+        holder._np_state = np.random.get_state()
+        np.random.set_state(outside)
+
+
+class CMAES:
+    """CMA-ES over the codec's normalised space.
+
+    ``ask()`` returns shape (popsize, d); ``tell(x, costs)`` needs the rows ``ask()`` returned (pycma
+    recognises its own samples to recover their internal, untransformed form). ``state_dict()`` is
+    pickle-able (it holds the pickled strategy as bytes), not JSON-able.
+    """
+
+    def __init__(self, config: CMAESConfig, problem: Problem) -> None:
+        self.config = config
+        self.problem = problem
+        self._np_state: tuple[Any, ...] | None = None
+        self._best = BestSoFar()
+        self._pending = 0
+        self._n_nonfinite = 0
+        self._last_costs: list[float] = []
+        opts: dict[str, Any] = {
+            "seed": _cma_seed(problem.seed),
+            "CMA_active": config.active,
+            # verbose <= -9 also switches pycma's data logging off, so log_dir needs -1 (still quiet).
+            "verbose": 1 if config.verbose else (-1 if config.log_dir is not None else -9),
+            "verb_disp": 1 if config.verbose else 0,
+            "verb_time": False,
+            "signals_filename": "",
+        }
+        if config.log_dir is not None:
+            Path(config.log_dir).mkdir(parents=True, exist_ok=True)
+            opts["verb_log"] = 1
+            opts["verb_filenameprefix"] = os.path.join(config.log_dir, "cma_")
+        else:
+            opts["verb_log"] = 0
+            # Never used with verb_log=0; points away from the working directory should pycma ever write.
+            opts["verb_filenameprefix"] = os.path.join(tempfile.gettempdir(), "hilrt-cma-unused", "")
+        if config.popsize is not None:
+            opts["popsize"] = config.popsize
+        if config.bounds and problem.bounded:
+            opts["bounds"] = [_none_if_inf(problem.lower), _none_if_inf(problem.upper)]
+            opts["BoundaryHandler"] = cma.BoundTransform
+        if not np.all(problem.scales == 1.0):
+            opts["CMA_stds"] = problem.scales.tolist()
+        opts.update(config.cma_options)
+        # pycma's constructor seeds numpy's global generator: inside the swap that seeds the private state.
+        with _private_global_rng(self):
+            self.es = cma.CMAEvolutionStrategy(problem.x0.tolist(), config.sigma0, opts)
+        self.popsize = int(self.es.popsize)
+
+    def ask(self) -> np.ndarray:
+        """Array, shape (popsize, d), inside the bounds when ``bounds`` is on."""
+        with _private_global_rng(self):
+            xs = self.es.ask()
+        self._pending = len(xs)
+        return np.array(xs, dtype=float)
+
+    def tell(self, x: np.ndarray, costs: np.ndarray) -> None:
+        """Costs of the rows of the last ``ask()`` (NaN/inf count as worse than every finite cost)."""
+        x, costs = check_tell(x, costs, self.problem.dim, self._pending or None)
+        costs, self._n_nonfinite = finite_costs(costs)
+        with _private_global_rng(self):
+            self.es.tell(list(x), costs.tolist())
+            if self.config.log_dir is not None:
+                self.es.logger.add()  # pycma writes its data files only when asked to
+            if self.config.verbose:
+                self.es.disp()
+        self._best.update(x, costs)
+        self._pending = 0
+        self._last_costs = costs.tolist()
+
+    @property
+    def best(self) -> tuple[np.ndarray, float]:
+        return self._best.get(self.problem.x0)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "kind": "cmaes",
+            "es": _dumps(self.es),
+            "np_state": self._np_state,
+            "best": self._best.state_dict(),
+            "pending": self._pending,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("kind") != "cmaes":
+            raise ValueError(f"not a cmaes state (kind={state.get('kind')!r})")
+        es = _loads(state["es"])
+        if self.problem.dim != es.N:
+            raise ValueError(f"checkpoint is for dimension {es.N}, this problem has {self.problem.dim}")
+        self.es = es
+        self.popsize = int(es.popsize)
+        self._np_state = state["np_state"]
+        self._best.load_state_dict(state["best"])
+        self._pending = int(state["pending"])
+
+    def diagnostics(self) -> dict[str, Any]:
+        es = self.es
+        stds = np.asarray(es.stds, dtype=float)
+        # check=False: reading the termination status must not change the strategy (diagnostics are optional).
+        stop = {str(k): _jsonable(v) for k, v in es.stop(check=False).items()}
+        c = self._last_costs
+        return {
+            "generation": int(es.countiter),
+            "evaluations": int(es.countevals),
+            "sigma": float(es.sigma),
+            "condition": float(es.sm.condition_number),
+            "axis_ratio": float(math.sqrt(max(es.sm.condition_number, 0.0))),
+            "stds_min": float(stds.min()),
+            "stds_max": float(stds.max()),
+            "mean": np.asarray(es.mean, dtype=float).tolist(),
+            "best_cost": self._best.cost if math.isfinite(self._best.cost) else None,
+            "batch_median_cost": float(np.median(c)) if c else None,
+            "nonfinite_costs": self._n_nonfinite,
+            "stop": stop,
+        }
+
+
+def _none_if_inf(v: np.ndarray) -> list[float | None]:
+    return [float(a) if math.isfinite(a) else None for a in v]
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def make_cmaes(options: CMAESConfig, **context: Any) -> CMAES:
+    """Factory of the ``cmaes`` optimiser plugin: ``options`` + the optimiser context (x0, lower, upper,
+    groups, seed, optional scales; other keys ignored)."""
+    return CMAES(options, Problem.from_context(**context))
