@@ -168,3 +168,40 @@ def joint_names(side: str) -> tuple[str, ...]:
 def mirror(q: np.ndarray) -> np.ndarray:
     """The right arm's joints for the left arm's ``q`` (or back); ``q`` has shape (..., 6)."""
     return np.asarray(q) * MIRROR
+
+
+# -- The rod-cradle gripper (ours: the seed's grippers are custom metal rods; owner: the simulation issue) ----
+# Given in the LEFT arm's flange frame (x along the flange axis, at the zero pose y = robot +y, z = up); the right
+# gripper is its mirror image (y negated), so mirrored joint angles hold the ball symmetrically. Each gripper is
+# a cradle of rods parallel to the flange axis around the ball: a side rod at the ball's equator (squeezing it
+# sideways) and a lower rod under it; the two grippers' lower rods form a V that carries the ball. The cradle
+# is open upward and along the flange axis, the directions the ball leaves in when the swing decelerates.
+GRIPPER_BALL_RADIUS = 0.13
+"""The ball the cradle is built around, m (the seed's 0.13 m ball)."""
+GRIPPER_HOLD_POINT: tuple[float, float, float] = (0.10, -0.252, 0.0)
+"""Where a ball of :data:`GRIPPER_BALL_RADIUS` touches every rod without squeeze, left flange frame, m.
+
+With ``q_joint1 = 0`` the flanges are ``arm_spacing`` apart along y, so the two hold points are
+``2 * 0.252 - arm_spacing`` apart: at the default spacing 0.50 m the ball is squeezed 2 mm per side."""
+GRIPPER_ROD_RADIUS = 0.006
+GRIPPER_ROD_LENGTH = 0.16
+GRIPPER_ROD_ANGLES: tuple[float, ...] = (0.0, -0.87)
+"""Angle of each rod around the hold point in the flange y-z plane, rad: 0 = level with the ball's centre on
+the flange side (toward +y for the left arm), negative = below it (-0.87 rad ≈ 50°)."""
+GRIPPER_MASS = 0.15
+"""Rods and bracket, kg."""
+
+
+def gripper_hold_point(side: str) -> np.ndarray:
+    """:data:`GRIPPER_HOLD_POINT` of one arm in its flange frame, array shape (3,)."""
+    p = np.array(GRIPPER_HOLD_POINT)
+    return p if side == "left" else p * np.array([1.0, -1.0, 1.0])
+
+
+def gripper_rod_axes(side: str) -> np.ndarray:
+    """Centre points of the gripper's rods (axes along flange x) in its flange frame, array shape (n_rods, 3)."""
+    c = gripper_hold_point(side)
+    inward = 1.0 if side == "left" else -1.0  # from the hold point back toward the flange, along y
+    d = GRIPPER_BALL_RADIUS + GRIPPER_ROD_RADIUS
+    a = np.asarray(GRIPPER_ROD_ANGLES)
+    return np.stack([np.full_like(a, c[0]), c[1] + inward * d * np.cos(a), c[2] + d * np.sin(a)], axis=1)

@@ -1,0 +1,110 @@
+"""A simulated Manipulator-H arm: :class:`SimArm`, the :class:`~hilrt.runtime.hardware.HardwareInterface`.
+
+The arm is a view on the backend's servo arrays: ``write`` stores a target, ``read`` returns the state the
+backend measured after its last physics tick. The servo law itself (one vectorised update for both arms
+per control tick) lives in :func:`servo_velocity`, applied by the backend before it steps the physics.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hilrt.motion import robot_model as rm
+from hilrt.types import Fault, JointCommand, JointLimits, JointState
+
+if TYPE_CHECKING:
+    from hilrt_pybullet.backend import PyBulletBackend
+
+
+def servo_velocity(
+    q: np.ndarray, target: np.ndarray, ff: np.ndarray, kp: float, v_max: np.ndarray
+) -> np.ndarray:
+    """The servos' position loop: velocity command ``clip(ff + kp (target − q), ±v_max)``.
+
+    Bullet's velocity motor then reaches it within the joint's torque limit in every physics step, so a
+    joint follows like a Dynamixel PRO in position mode: a profile velocity limit (π rad/s here), a stiff
+    inner loop, and a torque limit that real loads (the other arm, the ball, gravity) can saturate.
+
+    Args:
+        q, target, ff: arrays, shape (n_joints,): measured position, commanded position (rad) and velocity
+            feed-forward (rad/s).
+        kp: position gain, 1/s.
+        v_max: array, shape (n_joints,), rad/s.
+
+    Returns:
+        array, shape (n_joints,), rad/s.
+    """
+    return np.clip(ff + kp * (target - q), -v_max, v_max)
+
+
+def manipulator_h_limits() -> JointLimits:
+    return JointLimits(
+        lower=rm.LOWER.copy(), upper=rm.UPPER.copy(), velocity=rm.VELOCITY.copy(), effort=rm.EFFORT.copy()
+    )
+
+
+class SimArm:
+    """One simulated arm (6 joints) of a :class:`~hilrt_pybullet.backend.PyBulletBackend`.
+
+    Attributes:
+        side: "left" or "right".
+        joint_names: ``<side>_joint1`` … ``<side>_joint6``.
+        limits: the Manipulator-H limits.
+    """
+
+    def __init__(self, backend: PyBulletBackend, side: str, sl: slice) -> None:
+        self.side = side
+        self.joint_names = rm.joint_names(side)
+        self.limits = manipulator_h_limits()
+        self._b = backend
+        self._sl = sl
+        self._faults: list[Fault] = []
+        self._last_write_t: float | None = None
+        self.writes = 0
+
+    async def read(self) -> JointState:
+        b, sl = self._b, self._sl
+        return JointState(
+            t=b.clock.now(), position=b.q[sl].copy(), velocity=b.qd[sl].copy(), effort=b.tau[sl].copy()
+        )
+
+    async def write(self, command: JointCommand) -> None:
+        b, sl = self._b, self._sl
+        target = np.clip(np.asarray(command.position, dtype=float), self.limits.lower, self.limits.upper)
+        t = b.clock.now()
+        if command.velocity is not None:
+            b.ff[sl] = command.velocity
+        elif self._last_write_t is not None and t > self._last_write_t:
+            # No feed-forward given: the servo sees the command's own rate, as a profile does.
+            b.ff[sl] = (target - b.target[sl]) / (t - self._last_write_t)
+        else:
+            b.ff[sl] = 0.0
+        b.target[sl] = target
+        self._last_write_t = t
+        self.writes += 1
+
+    async def enable(self) -> None:
+        self._b.torque[self._sl] = True
+
+    async def disable(self) -> None:
+        self._b.torque[self._sl] = False
+
+    async def hold(self) -> None:
+        b, sl = self._b, self._sl
+        b.target[sl] = b.q[sl]
+        b.ff[sl] = 0.0
+
+    def faults(self) -> list[Fault]:
+        out, self._faults = self._faults, []
+        return out
+
+    def report(self, fault: Fault) -> None:
+        self._faults.append(fault)
+
+    def reset(self) -> None:
+        """Forget the previous rollout's command history."""
+        self._last_write_t = None
+        self._faults = []
+        self.writes = 0

@@ -1,0 +1,275 @@
+"""The ``pybullet`` backend: a :class:`~hilrt.runtime.backend.Backend` on a virtual clock.
+
+One episode::
+
+    await backend.prepare(plan)      # arms reset to the start pose, ball spawned between the grippers, settled
+    await Runtime(backend.arms, backend.clock, cfg.runtime).execute(plan)   # physics steps in on_advance
+    trail = await backend.finish()   # arms hold; the ball flies until it lands, rests or leaves the scene
+
+Time: the backend's :class:`~hilrt.runtime.VirtualClock` starts at 0 at the throw (after settling). Each time
+it advances, :meth:`PyBulletBackend._on_advance` runs the servos once per control tick and steps the physics
+an integer number of substeps (``physics_hz / runtime.rate_hz``), recording the ball every
+``physics_hz / trail_hz`` steps. Nothing here renders unless a video or the GUI was asked for.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pybullet as p
+
+from hilrt.config import ConfigError, ExperimentConfig
+from hilrt.motion import robot_model as rm
+from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt_pybullet.arm import SimArm, servo_velocity
+from hilrt_pybullet.options import PyBulletOptions
+from hilrt_pybullet.world import World
+
+try:
+    from hilrt.runtime import VirtualClock  # type: ignore[attr-defined]
+except ImportError:  # the runtime package exports it once built; the module is there already
+    from hilrt.runtime.virtual_clock import VirtualClock
+
+
+def _ratio(a: float, b: float, what: str) -> int:
+    n = round(a / b)
+    if n < 1 or abs(n * b - a) > 1e-6 * a:
+        raise ConfigError(f"backend: {what} ({a:g} / {b:g}) must be a whole number")
+    return int(n)
+
+
+class PyBulletBackend:
+    """The simulated dual-arm robot, ball and hoop (see the module docstring).
+
+    Args:
+        options: :class:`~hilrt_pybullet.options.PyBulletOptions`.
+        experiment: the experiment (robot mounting, task: hoop and ball, runtime rate).
+        seed: seeds the spawn noise (``options.spawn_noise``); :meth:`reseed` sets it per rollout.
+
+    Attributes:
+        world: the :class:`~hilrt_pybullet.world.World` (PyBullet client and ids).
+        q, qd, tau: arrays, shape (12,): both arms' measured joints after the last tick (left then right).
+        target, ff: arrays, shape (12,): the servos' commanded positions and velocity feed-forward.
+        steps: physics steps since the throw started.
+    """
+
+    name = "pybullet"
+    realtime = False
+
+    def __init__(self, options: PyBulletOptions, experiment: ExperimentConfig, seed: int = 0) -> None:
+        self.options = options
+        self.experiment = experiment
+        self.hz = float(options.physics_hz)
+        self.substeps = _ratio(self.hz, experiment.runtime.rate_hz, "physics_hz / runtime.rate_hz")
+        self.trail_every = _ratio(self.hz, options.trail_hz, "physics_hz / trail_hz")
+        self.world = World(experiment, options)
+        self.q = np.zeros(12)
+        self.qd = np.zeros(12)
+        self.tau = np.zeros(12)
+        self.target = np.zeros(12)
+        self.ff = np.zeros(12)
+        self.torque = np.ones(12, dtype=bool)
+        self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
+        self.arms: dict[str, SimArm] = {
+            "left": SimArm(self, "left", slice(0, 6)),
+            "right": SimArm(self, "right", slice(6, 12)),
+        }
+        self.clock = VirtualClock(0.0, on_advance=self._on_advance)
+        self._rng = np.random.default_rng(seed)
+        self.steps = 0
+        self.stepped_total = 0
+        self._prepared = False
+        self._reset_trail()
+        self._frames: list[np.ndarray] = []
+        self._next_frame_t = 0.0
+        self._wall0 = 0.0
+        self._read_joints()
+        from hilrt_pybullet.camera import set_active_backend
+
+        set_active_backend(self)
+
+    # -- the Backend protocol ------------------------------------------------------------------------------
+    def reseed(self, seed: int) -> None:
+        """Seed the next rollout's random choices (spawn noise); the physics itself is deterministic."""
+        self._rng = np.random.default_rng(seed)
+
+    async def prepare(self, plan: WaypointPlan) -> None:
+        """Reset the world, put the arms at the plan's start pose, spawn the ball between the grippers and let
+        it settle in the squeeze for ``settle_time`` (not part of the trail); the clock restarts at 0."""
+        w = self.world
+        p.restoreState(stateId=w.initial_state, physicsClientId=w.cid)
+        start = {s: np.asarray(plan.start(s), dtype=float) for s in SIDES}
+        for s in SIDES:
+            names = tuple(plan.joint_names[s])
+            if names != rm.joint_names(s):
+                raise ValueError(f"plan joints for {s} are {names}, expected {rm.joint_names(s)}")
+        w.reset_arms(start)
+        q0 = np.concatenate([start["left"], start["right"]])
+        self.target[:] = q0
+        self.ff[:] = 0.0
+        self.torque[:] = True
+        for arm in self.arms.values():
+            arm.reset()
+        spawn = 0.5 * (w.hold_point("left") + w.hold_point("right"))
+        if self.options.spawn_noise > 0:
+            spawn = spawn + self._rng.normal(0.0, self.options.spawn_noise, 3)
+        w.place_ball(spawn)
+        self.spawn_point = spawn
+        self._read_joints()
+        self.steps = 0
+        self._reset_trail()
+        settle = round(self.options.settle_time * self.hz / self.substeps)
+        for _ in range(settle):
+            self._tick(self.substeps, record=False)
+        self.steps = 0
+        self._reset_trail()
+        self._frames = []
+        self._next_frame_t = 0.0
+        self._wall0 = time.perf_counter()
+        self.clock = VirtualClock(0.0, on_advance=self._on_advance)
+        self._record()
+        self._prepared = True
+
+    async def finish(self) -> BallTrail:
+        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out."""
+        if not self._prepared:
+            raise RuntimeError("finish() before prepare()")
+        o = self.options
+        self.ff[:] = 0.0
+        t_end = self.steps / self.hz
+        rest_ticks_needed = max(1, round(o.rest_time * self.hz / self.substeps))
+        rest_ticks = 0
+        while self._landing is None:
+            t = self.steps / self.hz
+            released = not self._contact[-1]
+            if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
+                break
+            x, y, z = self._xyz[-1]
+            if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
+                break
+            rest_ticks = rest_ticks + 1 if np.linalg.norm(self._vel[-1]) < o.rest_speed else 0
+            if released and rest_ticks >= rest_ticks_needed:
+                break
+            self._tick(self.substeps, record=True)
+        self._prepared = False
+        trail = self._trail()
+        if o.video_path is not None:
+            from hilrt_pybullet.video import write_video
+
+            write_video(self._frames, o.video_path, o.video_fps)
+        return trail
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- stepping ------------------------------------------------------------------------------------------
+    def _on_advance(self, t_from: float, t_to: float) -> None:
+        n = round(t_to * self.hz) - self.steps
+        while n > 0:
+            k = min(n, self.substeps)
+            self._tick(k, record=True)
+            n -= k
+
+    def _tick(self, n: int, record: bool) -> None:
+        """One servo update, then ``n`` physics steps."""
+        w = self.world
+        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
+        p.setJointMotorControlArray(
+            w.robot,
+            w.all_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=v.tolist(),
+            forces=(w.effort * self.torque).tolist(),
+            physicsClientId=w.cid,
+        )
+        cid = w.cid
+        every = self.trail_every
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=cid)
+            self.steps += 1
+            if record and self.steps % every == 0:
+                self._record()
+        self.stepped_total += n
+        self._read_joints()
+        if w.gui and self.options.gui_realtime:
+            lag = self._wall0 + self.steps / self.hz - time.perf_counter()
+            if lag > 0:
+                time.sleep(lag)
+        if record and self.options.video_path is not None and self.steps / self.hz >= self._next_frame_t:
+            from hilrt_pybullet.video import render_view
+
+            self._frames.append(render_view(w, self.options.view))
+            self._next_frame_t += 1.0 / self.options.video_fps
+
+    def _read_joints(self) -> None:
+        w = self.world
+        states = p.getJointStates(w.robot, w.all_joints, physicsClientId=w.cid)
+        self.q[:] = [s[0] for s in states]
+        self.qd[:] = [s[1] for s in states]
+        self.tau[:] = [s[3] for s in states]
+
+    # -- the ball's trail ----------------------------------------------------------------------------------
+    def _reset_trail(self) -> None:
+        self._t: list[float] = []
+        self._xyz: list[tuple[float, float, float]] = []
+        self._vel: list[tuple[float, float, float]] = []
+        self._contact: list[bool] = []
+        self._landing: np.ndarray | None = None
+
+    def _record(self) -> None:
+        w = self.world
+        cid = w.cid
+        pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
+        vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
+        touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
+        t = self.steps / self.hz
+        r = self.experiment.task.ball.radius
+        if self._landing is None and pos[2] <= r and self._xyz and self._xyz[-1][2] > r:
+            # First touch of the floor: interpolate to the instant the centre was one radius up.
+            z0, z1 = self._xyz[-1][2], pos[2]
+            a = (z0 - r) / (z0 - z1)
+            xyz = np.asarray(self._xyz[-1]) + a * (np.asarray(pos) - np.asarray(self._xyz[-1]))
+            self._landing = np.array([xyz[0], xyz[1], 0.0])
+        self._t.append(t)
+        self._xyz.append(pos)
+        self._vel.append(vel)
+        self._contact.append(touching)
+
+    def _trail(self) -> BallTrail:
+        t = np.asarray(self._t)
+        xyz = np.asarray(self._xyz, dtype=float).reshape(-1, 3)
+        vel = np.asarray(self._vel, dtype=float).reshape(-1, 3)
+        contact = np.asarray(self._contact, dtype=bool)
+        release_time = None
+        release_velocity = None
+        if contact.any():
+            last = int(np.flatnonzero(contact)[-1])
+            if last + 1 < len(t):
+                release_time = float(t[last + 1])
+                release_velocity = vel[last + 1].copy()
+        return BallTrail(
+            t=t,
+            xyz=xyz,
+            velocity=vel,
+            release_time=release_time,
+            release_velocity=release_velocity,
+            landing_point=None if self._landing is None else self._landing.copy(),
+        )
+
+    @property
+    def in_contact(self) -> bool:
+        """Whether the ball touched the robot at the last trail sample."""
+        return bool(self._contact and self._contact[-1])
+
+
+def make_backend(options: PyBulletOptions, *, experiment: ExperimentConfig, seed: int = 0) -> PyBulletBackend:
+    """The plugin factory (``backend: {name: pybullet, …}``)."""
+    if options.video_path is not None and options.video_path.suffix.lower() == ".mp4":
+        from hilrt_pybullet.video import check_mp4
+
+        check_mp4()
+    return PyBulletBackend(options, experiment, seed)
+
+
+__all__ = ["PyBulletBackend", "make_backend"]

@@ -1,0 +1,277 @@
+"""The simulated scene of the seed's §5.1: floor, the dual-arm robot, the hoop ring (and backboard), the ball.
+
+:class:`World` owns one PyBullet client and the ids in it. It knows nothing of time or the runtime; the
+backend steps it. Every call passes ``physicsClientId`` so several worlds can live in one process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from hilrt.config import ExperimentConfig
+from hilrt.motion import robot_model as rm
+from hilrt.motion.urdf import urdf_from_config
+from hilrt.types import SIDES
+from hilrt_pybullet.options import PyBulletOptions
+
+HOOP_SEGMENTS = 24
+"""Capsules in the ring: adjacent capsules overlap, so the rim is smooth to within 0.1 mm."""
+BALL_COLOR = (1.0, 0.85, 0.05, 1.0)  # the seed's bright yellow ball (what the HSV tracker looks for)
+
+
+def display_available() -> bool:
+    """True when a GUI window can open (X11 or Wayland display set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in (
+        "darwin",
+        "win32",
+    )
+
+
+def ring_capsules(
+    center: tuple[float, float, float], radius: float, tube: float, n: int = HOOP_SEGMENTS
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Capsules approximating a horizontal torus whose inner edge has ``radius``.
+
+    Returns:
+        positions: array, shape (n, 3), each capsule's centre (world frame).
+        quaternions: array, shape (n, 4), xyzw, turning the capsule's z axis along the ring's tangent.
+        length: the capsules' cylinder length, m (a chord between neighbouring centres).
+    """
+    rc = radius + tube
+    a = 2 * np.pi * (np.arange(n) + 0.5) / n
+    pos = np.stack([center[0] + rc * np.cos(a), center[1] + rc * np.sin(a), np.full(n, center[2])], axis=1)
+    # Tangent at angle a is (-sin a, cos a, 0): rotate z onto it = rotate about the radial axis by 90°.
+    quats = np.array([p.getQuaternionFromEuler((0.0, math.pi / 2, float(ai) + math.pi / 2)) for ai in a])
+    return pos, quats, 2 * rc * math.sin(math.pi / n)
+
+
+@dataclass
+class ArmIndices:
+    """PyBullet joint/link indices of one arm."""
+
+    joints: list[int]
+    flange: int
+    gripper: int
+
+
+class World:
+    """One PyBullet client with the robot, the hoop, the floor and the ball.
+
+    Args:
+        experiment: robot mounting, hoop and ball come from here.
+        options: contact, friction, physics rate and GUI.
+    """
+
+    def __init__(self, experiment: ExperimentConfig, options: PyBulletOptions) -> None:
+        self.experiment = experiment
+        self.options = options
+        self.gui = False
+        if options.gui:
+            if display_available():
+                self.gui = True
+            else:
+                print(
+                    "hilrt_pybullet: gui requested but no display is available ($DISPLAY is not set); "
+                    "running headless (use backend.video_path for a video instead)",
+                    file=sys.stderr,
+                )
+        self.cid = p.connect(p.GUI if self.gui else p.DIRECT)
+        if self.cid < 0:
+            raise RuntimeError("could not connect to PyBullet")
+        self.dt = 1.0 / options.physics_hz
+        c = self.cid
+        if self.gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
+            v = options.view
+            d = np.subtract(v.eye, v.target)
+            p.resetDebugVisualizerCamera(
+                float(np.linalg.norm(d)),
+                math.degrees(math.atan2(d[1], d[0])) + 90.0,
+                -math.degrees(math.asin(d[2] / np.linalg.norm(d))),
+                list(v.target),
+                physicsClientId=c,
+            )
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSolverIterations=options.solver_iterations,
+            numSubSteps=0,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        self.floor = self._make_floor()
+        self.robot = self._load_robot()
+        self.arm_indices = self._index_arms()
+        self.hoop = self._make_hoop()
+        self.ball = self._make_ball()
+        self._configure_contacts()
+        self.all_joints = [j for s in SIDES for j in self.arm_indices[s].joints]
+        self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
+        # Servos on, holding zero, before anything else happens.
+        p.setJointMotorControlArray(
+            self.robot,
+            self.all_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * 12,
+            forces=self.effort.tolist(),
+            physicsClientId=c,
+        )
+        self.park_ball()
+        self.initial_state = p.saveState(physicsClientId=c)
+
+    # -- scene ---------------------------------------------------------------------------------------------
+    def _make_floor(self) -> int:
+        c = self.cid
+        col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[8, 8, 0.001], rgbaColor=[0.42, 0.44, 0.47, 1], physicsClientId=c
+        )
+        return p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
+
+    def _load_robot(self) -> int:
+        text = urdf_from_config(self.experiment.robot)
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="hilrt_robot_")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            return p.loadURDF(
+                path,
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=self.cid,
+            )
+        finally:
+            os.unlink(path)
+
+    def _index_arms(self) -> dict[str, ArmIndices]:
+        by_joint: dict[str, int] = {}
+        by_link: dict[str, int] = {}
+        for i in range(p.getNumJoints(self.robot, physicsClientId=self.cid)):
+            info = p.getJointInfo(self.robot, i, physicsClientId=self.cid)
+            by_joint[info[1].decode()] = i
+            by_link[info[12].decode()] = i
+        return {
+            s: ArmIndices(
+                joints=[by_joint[n] for n in rm.joint_names(s)],
+                flange=by_link[f"{s}_flange"],
+                gripper=by_link[f"{s}_gripper"],
+            )
+            for s in SIDES
+        }
+
+    def _make_hoop(self) -> int:
+        c = self.cid
+        hoop = self.experiment.task.hoop
+        tube = hoop.rim_thickness
+        pos, quats, length = ring_capsules(hoop.center, hoop.radius, tube)
+        n = len(pos)
+        shapes = dict(
+            shapeTypes=[p.GEOM_CAPSULE] * n,
+            radii=[tube] * n,
+            lengths=[length] * n,
+            collisionFramePositions=pos.tolist(),
+            collisionFrameOrientations=quats.tolist(),
+        )
+        col = p.createCollisionShapeArray(physicsClientId=c, **shapes)
+        vis = p.createVisualShapeArray(
+            shapeTypes=shapes["shapeTypes"],
+            radii=shapes["radii"],
+            lengths=shapes["lengths"],
+            visualFramePositions=shapes["collisionFramePositions"],
+            visualFrameOrientations=shapes["collisionFrameOrientations"],
+            physicsClientId=c,
+        )  # no rgbaColors here: PyBullet 3.2.7 crashes on that list beyond a few shapes
+        ring = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
+        p.changeVisualShape(ring, -1, rgbaColor=[0.95, 0.35, 0.05, 1], physicsClientId=c)
+        if hoop.backboard:
+            cx, cy, cz = hoop.center
+            half = [0.01, 0.9, 0.525]
+            centre = [cx + hoop.radius + 2 * tube + 0.15, cy, cz + 0.3]
+            bcol = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            bvis = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=half, rgbaColor=[1, 1, 1, 1], physicsClientId=c
+            )
+            self.backboard = p.createMultiBody(0, bcol, bvis, basePosition=centre, physicsClientId=c)
+        else:
+            self.backboard = None
+        return ring
+
+    def _make_ball(self) -> int:
+        c = self.cid
+        ball = self.experiment.task.ball
+        col = p.createCollisionShape(p.GEOM_SPHERE, radius=ball.radius, physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_SPHERE, radius=ball.radius, rgbaColor=BALL_COLOR, physicsClientId=c)
+        return p.createMultiBody(ball.mass, col, vis, basePosition=[0, 0, -5], physicsClientId=c)
+
+    def _configure_contacts(self) -> None:
+        o, c = self.options, self.cid
+        # Stiffness/damping on the ball make every contact it has soft (manipulator-h.md: set both; then
+        # restitution no longer matters and the bounce comes from the damping ratio).
+        p.changeDynamics(
+            self.ball,
+            -1,
+            contactStiffness=o.contact_stiffness,
+            contactDamping=o.contact_damping,
+            lateralFriction=o.ball_friction,
+            rollingFriction=o.rolling_friction,
+            spinningFriction=o.rolling_friction,
+            frictionAnchor=int(o.friction_anchor),
+            linearDamping=0.0,  # Bullet's default 0.04 is a drag the seed's ball does not have
+            angularDamping=0.0,
+            physicsClientId=c,
+        )
+        for s in SIDES:
+            p.changeDynamics(
+                self.robot,
+                self.arm_indices[s].gripper,
+                lateralFriction=o.rod_friction,
+                frictionAnchor=int(o.friction_anchor),
+                physicsClientId=c,
+            )
+        p.changeDynamics(self.floor, -1, lateralFriction=o.floor_friction, physicsClientId=c)
+
+    # -- state ---------------------------------------------------------------------------------------------
+    def park_ball(self) -> None:
+        """Put the ball out of the way (below the floor, asleep in free fall is avoided by disabling it)."""
+        p.resetBasePositionAndOrientation(self.ball, [0, 0, -5], [0, 0, 0, 1], physicsClientId=self.cid)
+        p.resetBaseVelocity(self.ball, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def reset_arms(self, q: dict[str, np.ndarray]) -> None:
+        """Joint positions set directly (no motion), velocities zero."""
+        for s in SIDES:
+            for j, v in zip(self.arm_indices[s].joints, q[s], strict=True):
+                p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=self.cid)
+
+    def flange_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and rotation matrix (3, 3) of a flange in the robot frame."""
+        st = p.getLinkState(
+            self.robot, self.arm_indices[side].flange, computeForwardKinematics=True, physicsClientId=self.cid
+        )
+        rot = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+        return np.array(st[4]), rot
+
+    def hold_point(self, side: str) -> np.ndarray:
+        """Where that gripper holds the ball's centre, robot frame, shape (3,)."""
+        pos, rot = self.flange_pose(side)
+        return pos + rot @ rm.gripper_hold_point(side)
+
+    def place_ball(self, xyz: np.ndarray) -> None:
+        p.resetBasePositionAndOrientation(
+            self.ball, list(map(float, xyz)), [0, 0, 0, 1], physicsClientId=self.cid
+        )
+        p.resetBaseVelocity(self.ball, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def close(self) -> None:
+        if self.cid >= 0:
+            with contextlib.suppress(p.error):
+                p.disconnect(physicsClientId=self.cid)
+            self.cid = -1
