@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -95,11 +96,7 @@ def test_a_worker_that_cannot_start_says_why(pm: PluginManager) -> None:
         evaluate(pm, "process", cfg, tasks(2), workers=1)
 
 
-def test_ray_missing_or_local(pm: PluginManager) -> None:
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        with pytest.raises(EvaluatorError, match=r"pip install 'hilrt\[ray\]'"):
-            evaluate(pm, "ray", cfg_with(), tasks(2))
-        return
-    pytest.skip("ray is installed: tests/test_learn_ray.py covers it")
+def test_ray_missing_says_how_to_install_it(pm: PluginManager, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # what an environment without the extra looks like
+    with pytest.raises(EvaluatorError, match=r"pip install 'hilrt\[ray\]'"):
+        evaluate(pm, "ray", cfg_with(), tasks(2))

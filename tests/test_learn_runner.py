@@ -191,3 +191,45 @@ def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path) -> Non
     assert [g["cost_best"] for g in ga] == [g["cost_best"] for g in gb]
     assert sorted(r["rollout_id"] for r in b.rollouts()) == list(range(24))
     assert json.loads(a.best_path.read_text())["cost"] == json.loads(b.best_path.read_text())["cost"]
+
+
+class _Control:
+    paused = False
+
+    def __init__(self) -> None:
+        self.stop_requested: str | None = None
+
+
+class _Publisher:
+    """Records what the runner publishes; asks to stop after two generations (like `hilrt bus stop`)."""
+
+    def __init__(self) -> None:
+        self.control = _Control()
+        self.seen: list[tuple[str, dict]] = []
+
+    def status(self, payload: dict) -> None:
+        self.seen.append(("status", payload))
+
+    def rollout(self, payload: dict) -> None:
+        self.seen.append(("rollout", payload))
+
+    def generation(self, payload: dict) -> None:
+        self.seen.append(("generation", payload))
+        if payload["generation"] == 1:
+            self.control.stop_requested = "stop"
+
+
+def test_publishes_summaries_and_obeys_a_bus_stop(tmp_path: Path, pm: PluginManager) -> None:
+    pub = _Publisher()
+    runner = Runner.start(
+        prepare_config(fake_cfg(tmp_path, generations=10)), out=tmp_path / "b", manager=pm, parts=PARTS
+    )
+    runner.publisher = pub
+    summary = runner.run()
+    assert summary.stop_reason == "bus stop" and runner.counters.generation == 2
+    kinds = [k for k, _ in pub.seen]
+    assert kinds.count("rollout") == 12 and kinds.count("generation") == 2
+    assert pub.seen[0] == ("status", {"status": "running", "generation": 0})
+    assert pub.seen[-1][1]["status"] == "finished"
+    gen = next(p for k, p in pub.seen if k == "generation")
+    assert gen["overruns"] == 12  # 6 rollouts x 2 arms x 1 overrun in the fake timing

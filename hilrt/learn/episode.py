@@ -226,7 +226,35 @@ class Episode:
             return asyncio.run(self.run(task))
         return loop.run_until_complete(self.run(task))
 
+    _bus: Any = None
+
+    def attach_bus(self) -> None:
+        """Publish this episode's joint states / loop statistics on the bus, if the bus is built and reachable."""
+        try:
+            from hilrt.bus.publisher import BusObserver
+            from hilrt.bus.session import BusSession
+        except ImportError:
+            return
+        try:
+            self._bus = BusSession.open(self.experiment.bus, role="worker")
+            realtime = bool(getattr(self.backend, "realtime", False))
+            self.observers = (
+                *self.observers,
+                BusObserver.for_config(self._bus, self.experiment, realtime=realtime),
+            )
+        except Exception as exc:  # the bus is never required for a rollout
+            import logging
+
+            logging.getLogger("hilrt.learn").warning("bus: %s publishes no telemetry (%s)", self.worker, exc)
+
     def close(self) -> None:
+        for obs in self.observers:
+            with contextlib.suppress(Exception):
+                obs.close()
+        if self._bus is not None:
+            with contextlib.suppress(Exception):
+                self._bus.close()
+            self._bus = None
         close = getattr(self.backend, "close", None)
         if callable(close):
             close()
@@ -261,10 +289,16 @@ class EpisodeSpec:
         )
         return cls(cfg, parts or Parts(), modules)
 
-    def build(self, worker: str, manager: PluginManager | None = None) -> Episode:
+    def build(self, worker: str, manager: PluginManager | None = None, telemetry: bool = False) -> Episode:
+        """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and
+        loop statistics on the bus, through a Zenoh session this worker opens itself (sessions do not
+        survive a fork)."""
         pm = manager or PluginManager.default()
         for name in self.plugin_modules:
             # An object registered by hand is not a module: then entry points must provide it.
             with contextlib.suppress(ImportError):
                 pm.register(importlib.import_module(name))
-        return Episode.from_config(self.experiment, pm, self.parts, worker=worker)
+        episode = Episode.from_config(self.experiment, pm, self.parts, worker=worker)
+        if telemetry and self.experiment.bus.enabled:
+            episode.attach_bus()
+        return episode

@@ -117,7 +117,7 @@ class InlineEvaluator:
 
     def _ensure(self) -> Episode:
         if self._episode is None:
-            self._episode = self.spec.build("inline", self._manager)
+            self._episode = self.spec.build("inline", self._manager, telemetry=True)
             self._loop = asyncio.new_event_loop()
         return self._episode
 

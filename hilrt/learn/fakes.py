@@ -99,7 +99,7 @@ class FakeRuntime:
 
     async def execute(self, plan: WaypointPlan) -> FakeExecution:
         trajs = {s: Trajectory(plan.t, plan.q[s], plan.joint_names[s]) for s in SIDES}
-        timing = {s: {"p50_period": 0.004, "p99_period": 0.004, "overruns": 0} for s in SIDES}
+        timing = {"arms": {s: {"period": {"p50": 0.004, "p99": 0.004}, "overruns": 1} for s in SIDES}}
         return FakeExecution(True, trajs, timing)
 
 

@@ -39,7 +39,7 @@ def _worker_main(conn: Connection, spec: EpisodeSpec, name: str) -> None:
     """Body of one worker process: build the episode, then serve rollouts until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        episode = spec.build(name)
+        episode = spec.build(name, telemetry=name == "process-1")
     except BaseException as exc:
         try:
             conn.send(("init_error", exc, describe(exc)))

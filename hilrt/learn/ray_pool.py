@@ -47,7 +47,7 @@ class _RayWorker:
 
     def __init__(self, spec: EpisodeSpec, name: str) -> None:
         self.name = name
-        self.episode = spec.build(name)
+        self.episode = spec.build(name, telemetry=name == "ray-1")
         self.loop = asyncio.new_event_loop()
 
     def ready(self) -> str:

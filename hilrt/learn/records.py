@@ -102,7 +102,8 @@ def generation_record(
     i_best = int(np.argmin(costs))
     overruns = 0
     for r in results:
-        for arm in (r.timing or {}).values():
+        arms = (r.timing or {}).get("arms", {})
+        for arm in arms.values() if isinstance(arms, Mapping) else ():
             if isinstance(arm, Mapping):
                 v = arm.get("overruns", 0)
                 overruns += int(v) if isinstance(v, int | float) else 0

@@ -178,6 +178,20 @@ class Runner:
             return "target_cost"
         return None
 
+    def _bus_control(self) -> str | None:
+        """Commands accepted on the bus (pause/resume/stop), acted on between generations."""
+        control = getattr(self.publisher, "control", None)
+        if control is None:
+            return None
+        if control.paused:
+            self._publish("status", {"status": "paused", "generation": self.counters.generation})
+            log.info("paused from the bus after generation %d", self.counters.generation)
+            control.wait_while_paused()
+            self._publish("status", {"status": "running", "generation": self.counters.generation})
+        if control.stop_requested:
+            return f"bus {control.stop_requested}"
+        return None
+
     def _on_result(self, result: RolloutResult, attempts: int) -> None:
         params = decoded_parameters(self.policy, result.x)
         rec = rollout_record(result, self._seeds.get(result.rollout_id, 0), params, attempts)
@@ -273,7 +287,7 @@ class Runner:
             )
             self.run_dir.write_status("running", generation=self.counters.generation)
             self._publish("status", {"status": "running", "generation": self.counters.generation})
-            while (reason := self.stop_reason()) is None:
+            while (reason := self.stop_reason() or self._bus_control()) is None:
                 rec = self._generation()
                 history.append(rec["cost_best"])
         except KeyboardInterrupt:
