@@ -233,3 +233,22 @@ def test_publishes_summaries_and_obeys_a_bus_stop(tmp_path: Path, pm: PluginMana
     assert pub.seen[-1][1]["status"] == "finished"
     gen = next(p for k, p in pub.seen if k == "generation")
     assert gen["overruns"] == 12  # 6 rollouts x 2 arms x 1 overrun in the fake timing
+
+
+@pytest.mark.parametrize("optimizer", ["cmaes", "groups"])
+def test_resume_with_a_real_optimiser(tmp_path: Path, pm: PluginManager, optimizer: str) -> None:
+    def cfg(generations: int) -> ExperimentConfig:
+        c = fake_cfg(tmp_path, generations=generations)
+        c.optimizer = PluginSection(
+            name=optimizer, **({"popsize": 6} if optimizer == "cmaes" else {"rollouts": 6, "elites": 3})
+        )
+        return c
+
+    full = run(cfg(4), pm, tmp_path / "full")
+    part = run(cfg(2), pm, tmp_path / "part")
+    resumed = Runner.resume(part.run_dir.path, generations=4, manager=pm, parts=PARTS)
+    resumed.run()
+    assert resumed.counters.best == full.counters.best
+    ga = [g["cost_mean"] for g in RunDir.open(tmp_path / "full").generations()]
+    gb = [g["cost_mean"] for g in RunDir.open(part.run_dir.path).generations()]
+    assert ga == gb

@@ -55,7 +55,7 @@ class FakePolicy:
         self.x0 = np.zeros(DIM)
         self.lower = -np.full(DIM, 4.0)
         self.upper = np.full(DIM, 4.0)
-        self.groups = {"left": list(range(DIM)), "right": list(range(DIM))}
+        self.groups = {"left": list(range(DIM // 2)), "right": list(range(DIM // 2, DIM))}
         self.slices = {"delays": slice(0, 2), "pan": slice(2, 3), "angles": slice(3, 6)}
 
     @classmethod

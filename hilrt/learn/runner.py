@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from hilrt.config import ExperimentConfig, PluginSection, dump_config, load_config
+from hilrt.config import ConfigError, ExperimentConfig, PluginSection, dump_config, load_config
 from hilrt.learn.episode import Parts, make_tasks
 from hilrt.learn.evaluator import Evaluator, log
 from hilrt.learn.progress import Progress
@@ -133,16 +133,23 @@ class Runner:
     def _setup(self) -> None:
         cfg = self.cfg
         self.policy = self.parts.policy(cfg)
-        self.optimizer = self.pm.create(
-            "optimizer",
-            cfg.optimizer.name,
-            cfg.optimizer.options,
-            x0=np.asarray(self.policy.x0, dtype=float),
-            lower=np.asarray(self.policy.lower, dtype=float),
-            upper=np.asarray(self.policy.upper, dtype=float),
-            groups={k: list(v) for k, v in dict(self.policy.groups).items()},
-            seed=cfg.seed,
-        )
+        context: dict[str, Any] = {
+            "x0": np.asarray(self.policy.x0, dtype=float),
+            "lower": np.asarray(self.policy.lower, dtype=float),
+            "upper": np.asarray(self.policy.upper, dtype=float),
+            "groups": {k: list(v) for k, v in dict(self.policy.groups).items()},
+            "seed": cfg.seed,
+        }
+        if getattr(self.policy, "scales", None) is not None:
+            context["scales"] = np.asarray(self.policy.scales, dtype=float)
+        try:
+            self.optimizer = self.pm.create("optimizer", cfg.optimizer.name, cfg.optimizer.options, **context)
+        except ValueError as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(
+                f"optimizer {cfg.optimizer.name!r} cannot start on this policy: {exc}"
+            ) from None
         state = self._resume_state
         if state is not None:
             self.optimizer.load_state_dict(state["optimizer"])
