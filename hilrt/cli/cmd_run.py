@@ -13,6 +13,9 @@ from pathlib import Path
 
 from hilrt.cli import CLIError
 
+PARTS = None
+"""The :class:`hilrt.learn.episode.Parts` to run with; None for the real policy and runtime."""
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -51,10 +54,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is now (it may be replaced after the handler is made)."""
+
+    @property  # type: ignore[override]
+    def stream(self):  # type: ignore[no-untyped-def]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
 def _setup_logging(quiet: bool) -> None:
     logger = logging.getLogger("hilrt")
-    if not logger.handlers:
-        handler = logging.StreamHandler(sys.stderr)
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("%(asctime)s %(levelname).1s %(message)s", "%H:%M:%S"))
         logger.addHandler(handler)
     logger.setLevel(logging.WARNING if quiet else logging.INFO)
@@ -99,7 +114,8 @@ def main(args: argparse.Namespace) -> int:
         if v is not None and v < (0 if flag == "seed" else 1):
             raise CLIError(f"--{flag} must be at least {0 if flag == 'seed' else 1}; found {v}")
     progress = Progress(quiet=args.quiet)
-    parts = getattr(args, "parts", None)  # set by programs that embed the CLI with their own policy/runtime
+    # Programs that embed the CLI with their own policy/runtime (tests) set args.parts or PARTS.
+    parts = getattr(args, "parts", None) or PARTS
     if args.resume is not None:
         if args.config is not None or args.overrides or args.seed is not None or args.out is not None:
             raise CLIError(

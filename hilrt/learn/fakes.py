@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from hilrt.plugins import PluginSpec, hookimpl
 from hilrt.types import SIDES, BallTrail, Trajectory, WaypointPlan
@@ -200,8 +200,8 @@ def fake_reward(options: Any = None, experiment: Any = None) -> Any:
 class FakeOptimizerOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    popsize: int = 6
-    sigma0: float = 0.5
+    popsize: int = Field(6, ge=2)
+    sigma0: float = Field(0.5, gt=0.0)
 
 
 class FakeOptimizer:

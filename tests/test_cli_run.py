@@ -1,0 +1,109 @@
+"""`hilrt run` end to end on the fake parts (hilrt.learn.fakes), and its errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import hilrt.learn.fakes as fakes
+from hilrt.cli import cmd_run, main
+from hilrt.learn.episode import Parts
+from hilrt.plugins import PluginManager
+
+
+@pytest.fixture(autouse=True)
+def fake_parts(monkeypatch) -> None:
+    PluginManager.default().register(fakes)
+    monkeypatch.setattr(
+        cmd_run, "PARTS", Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+    )
+
+
+@pytest.fixture
+def cfg_file(tmp_path: Path) -> Path:
+    p = tmp_path / "fake.yaml"
+    p.write_text(
+        "name: fake\nseed: 2\ngenerations: 48\ntask: {reward: fake}\noptimizer: {name: fake, popsize: 6}\n"
+        f"evaluator: {{name: process}}\nbackend: {{name: fake}}\nbus: {{enabled: false}}\noutput: {{dir: {tmp_path / 'runs'}}}\n"
+    )
+    return p
+
+
+def test_run_writes_a_run_directory(cfg_file: Path, tmp_path: Path, capsys) -> None:
+    code = main(
+        [
+            "run",
+            str(cfg_file),
+            "--generations",
+            "2",
+            "--set",
+            "optimizer.popsize=3",
+            "--workers",
+            "2",
+            "--seed",
+            "9",
+        ]
+    )
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    (run_dir,) = (tmp_path / "runs").iterdir()
+    assert run_dir.name.startswith("fake-")
+    assert "2 generations, 6 rollouts" in out and str(run_dir) in out
+    assert "gen 2/2" in err  # plain progress lines when stderr is not a terminal
+    for name in (
+        "config.yaml",
+        "rollouts.jsonl",
+        "generations.jsonl",
+        "checkpoint.pkl",
+        "best.json",
+        "status.json",
+    ):
+        assert (run_dir / name).exists(), name
+    text = (run_dir / "config.yaml").read_text()
+    assert "seed: 9" in text and "generations: 2" in text and "workers: 2" in text
+    workers = {json.loads(line)["worker"] for line in (run_dir / "rollouts.jsonl").read_text().splitlines()}
+    assert workers <= {"process-1", "process-2"}
+    # extend the finished run by one generation
+    assert main(["run", "--resume", str(run_dir), "--generations", "3", "-q"]) == 0
+    assert len((run_dir / "generations.jsonl").read_text().splitlines()) == 3
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run"], "give an experiment file"),
+        (["run", "CFG", "--generations", "0"], "--generations must be at least 1"),
+        (["run", "CFG", "--resume", "DIR"], "give no CONFIG"),
+        (["run", "--resume", "DIR"], "not a run directory"),
+        (["run", "CFG", "--set", "optimizer.popsize=-1"], "popsize"),
+    ],
+)
+def test_bad_input_is_a_message_and_exit_2(argv, message, cfg_file: Path, tmp_path: Path, capsys) -> None:
+    argv = [str(cfg_file) if a == "CFG" else str(tmp_path / "nope") if a == "DIR" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_out_dir_that_holds_a_run_is_refused(cfg_file: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "r"
+    assert (
+        main(
+            [
+                "run",
+                str(cfg_file),
+                "--generations",
+                "1",
+                "--out",
+                str(out),
+                "-q",
+                "--set",
+                "evaluator.name=inline",
+            ]
+        )
+        == 0
+    )
+    assert main(["run", str(cfg_file), "--generations", "1", "--out", str(out), "-q"]) == 2
+    assert f"--resume {out}" in capsys.readouterr().err
