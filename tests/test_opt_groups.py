@@ -298,3 +298,13 @@ def test_scales_scale_the_exploration():
         scales=scales,
     ).ask()
     assert x.std(axis=0) == pytest.approx(scales * 10**0.75, rel=0.1)
+    y = make(
+        "power",
+        {"rollouts": 2000, "elites": 10, "bounds": False, "scale": 0.5},
+        d=d,
+        x0=np.zeros(d),
+        lower=None,
+        upper=None,
+        scales=scales,
+    ).ask()
+    assert y.std(axis=0) == pytest.approx(0.5 * scales * 10**0.75, rel=0.1)

@@ -12,8 +12,10 @@ Reward transform (our choice; the spec asks for any strictly positive one): with
 (default) ``R = exp(-β (c - c_min) / (c_max - c_min))`` over the batch, so β is independent of the cost's
 units; with ``cost_scale: none``, ``R = exp(-β (c - c_min))``.
 
-The optimiser works on ``x / scales`` (the codec's per-slice scales, ones by default), so exploration is
-scaled per slice. Samples are clipped to the bounds when ``bounds`` is on.
+The optimiser works on ``x / (scale · scales)`` (``scale`` from the config, 1 by default; ``scales`` the
+codec's per-slice scales, ones by default), so exploration is scaled per slice. With the port's priors the
+exploration std settles near 1.2 units of that space whatever the costs (groups.md, "Behaviour"), so
+``scale`` plays the role CMA-ES's σ0 plays. Samples are clipped to the bounds when ``bounds`` is on.
 """
 
 from __future__ import annotations
@@ -51,6 +53,11 @@ class PowerConfig(BaseModel):
         "range", description="scale of the reward transform: the batch's cost range, or 1"
     )
     bounds: bool = Field(True, description="clip samples to the codec's bounds")
+    scale: float = Field(
+        1.0,
+        gt=0.0,
+        description="unit of the space the update works in, per normalised parameter: exploration std ≈ 1.2·scale",
+    )
 
     @model_validator(mode="after")
     def _elites_fit(self) -> PowerConfig:
@@ -111,7 +118,8 @@ class GrouPS:
         )
         self._rng = np.random.default_rng(problem.seed)
         d = problem.dim
-        self.M = problem.x0 / problem.scales
+        self._unit = config.scale * problem.scales  # y = x / unit is the space of the model
+        self.M = problem.x0 / self._unit
         self.W = getattr(config, "init_w_std", 0.0) * self._rng.standard_normal((d, self.k))
         self.tau = np.full(len(self.groups), float(config.init_tau))
         self._pending_Z: np.ndarray | None = None
@@ -129,7 +137,7 @@ class GrouPS:
         E = self._rng.standard_normal((n, d)) / np.sqrt(self.tau[self._group_of])
         y = self.M + Z @ self.W.T + E
         self._pending_Z = Z
-        x = y * self.problem.scales
+        x = y * self._unit
         if self.config.bounds:
             x = np.clip(x, self.problem.lower, self.problem.upper)
         return x
@@ -144,7 +152,7 @@ class GrouPS:
         K = min(self.config.elites, len(costs))
         elite = np.argsort(costs, kind="stable")[:K]
         w = rewards[elite] / rewards[elite].sum()
-        y = x / self.problem.scales
+        y = x / self._unit
         res = vb_update(y[elite], self._pending_Z[elite], w, self.M, self.W, self.groups, self.priors)
         c = self.config.anti_convergence
         self.M = res.mu_M
@@ -164,7 +172,7 @@ class GrouPS:
     @property
     def mean(self) -> np.ndarray:
         """The current mean M in the codec's space, shape (d,)."""
-        return self.M * self.problem.scales
+        return self.M * self._unit
 
     @property
     def alpha_history(self) -> list[list[list[float]]]:
