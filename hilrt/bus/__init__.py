@@ -5,7 +5,7 @@
   without hanging.
 - :class:`AsyncSubscriber` / :class:`LoopInbox`: Zenoh threads → asyncio loop, bounded and drop-oldest.
 - :class:`BusObserver` (runtime telemetry), :class:`RunPublisher` (a run's progress, queryables, commands),
-  :class:`BallPublisher` (camera).
+  :class:`BallPublisher` (camera), :class:`RuntimeLink` (a runtime's telemetry out, e-stop in).
 - :mod:`hilrt.bus.commands`: pause/resume/stop/estop, accepted only from authenticated sessions
   (:mod:`hilrt.bus.auth`).
 
@@ -15,7 +15,8 @@ See docs/bus.md for the layout, an example payload per key, and how to set up au
 from hilrt.bus.bridge import AsyncSubscriber, LoopInbox
 from hilrt.bus.codec import SCHEMA_VERSION, PayloadError
 from hilrt.bus.commands import Command, CommandListener, send_command
-from hilrt.bus.publisher import BallPublisher, BusObserver, RunPublisher
+from hilrt.bus.publisher import BallPublisher, BusObserver, RunControl, RunPublisher
+from hilrt.bus.runtime_link import RuntimeLink
 from hilrt.bus.session import BusError, BusSession
 
 __all__ = [
@@ -29,6 +30,8 @@ __all__ = [
     "CommandListener",
     "LoopInbox",
     "PayloadError",
+    "RunControl",
     "RunPublisher",
+    "RuntimeLink",
     "send_command",
 ]

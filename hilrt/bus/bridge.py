@@ -110,7 +110,7 @@ class AsyncSubscriber:
 
     Must be created on the loop's thread (it captures the running loop), or pass ``loop``.
     ``maxlen`` bounds the queue; ``dropped`` counts samples lost to a slow consumer; malformed payloads are
-    counted in ``invalid`` and skipped.
+    counted in ``invalid`` and skipped, as are messages of another kind when ``kind`` is given.
     """
 
     def __init__(
@@ -121,12 +121,14 @@ class AsyncSubscriber:
         maxlen: int = 1024,
         loop: asyncio.AbstractEventLoop | None = None,
         decode: bool = True,
+        kind: str | None = None,
     ) -> None:
         self.bus = bus
         self.key = key
         self.inbox = LoopInbox(loop or asyncio.get_running_loop(), maxlen)
         self.invalid = 0
         self._decode = decode
+        self._kind = kind
         self._sub = bus.subscribe_raw(key, self._on_sample)
 
     def _on_sample(self, sample: Any) -> None:
@@ -135,7 +137,7 @@ class AsyncSubscriber:
         k = str(sample.key_expr)
         if self._decode:
             try:
-                msg: Any = codec.decode(data)
+                msg: Any = codec.decode(data, kind=self._kind)
             except codec.PayloadError:
                 self.invalid += 1
                 return

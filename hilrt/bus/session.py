@@ -117,10 +117,12 @@ def zenoh_config_dict(
     else:
         if connect:
             eps = list(connect)
+        elif cfg.connect:
+            eps = list(cfg.connect)
         elif identity == "operator" and certs is not None:
             eps = [_client_endpoint(e) for e in cfg.tls_listen]
         else:
-            eps = list(cfg.connect) or [_client_endpoint(e) for e in cfg.listen]
+            eps = [_client_endpoint(e) for e in cfg.listen]
         if identity == "operator" and certs is not None:
             d["transport"] = tls_transport(certs, "operator")
         d.update(
@@ -280,14 +282,17 @@ class BusSession:
         self._check_open()
         return self._keep(self.zenoh.declare_subscriber(key, callback))
 
-    def subscribe(self, key: str, callback: Callable[[str, dict[str, Any]], None]) -> Any:
-        """A subscriber whose callback gets ``(key, message)`` for well-formed messages on a Zenoh thread;
-        malformed ones are logged and skipped."""
+    def subscribe(
+        self, key: str, callback: Callable[[str, dict[str, Any]], None], *, kind: str | None = None
+    ) -> Any:
+        """A subscriber whose callback gets ``(key, message)`` for well-formed messages (of ``kind``, if
+        given) on a Zenoh thread; others are logged and skipped. Filter by kind when the callback reads
+        kind-specific fields: a ``put`` on a wildcard key such as ``hilrt/**`` reaches every subscriber."""
 
         def _cb(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)
             try:
-                msg = codec.decode(sample.payload.to_bytes())
+                msg = codec.decode(sample.payload.to_bytes(), kind=kind)
             except codec.PayloadError as exc:
                 log.debug("bus: skipping %s: %s", k, exc)
                 return

@@ -1,0 +1,120 @@
+"""Commands only from authenticated sessions: mutual TLS to the hub plus its access-control rule.
+
+An IdealArm runtime on the wall clock (hilrt.runtime) executes a slow swing in a worker session connected to
+the hub over plain TCP; an unauthenticated monitor's e-stop and forged commands are refused while its
+telemetry keeps flowing; the operator's e-stop (TLS client certificate, through ``hilrt monitor --send``)
+stops both arms.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from hilrt.bus import BusSession, RunPublisher, RuntimeLink, codec, send_command
+from hilrt.bus.auth import CertError, generate_certs
+from hilrt.bus.testing import test_bus_config
+from hilrt.cli import main as cli
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.realtime]
+
+
+@pytest.fixture(scope="module")
+def certs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("certs")
+    generate_certs(d)
+    return d
+
+
+def test_generate_certs_refuses_to_overwrite(certs):
+    with pytest.raises(CertError, match="already holds"):
+        generate_certs(certs)
+    assert (certs / "operator.key").stat().st_mode & 0o077 == 0
+
+
+def test_tls_without_a_client_certificate_is_refused(certs, tmp_path):
+    cfg = test_bus_config(certs=certs)
+    with BusSession.open(cfg, role="runner"):
+        # a monitor that has the CA (so it trusts the hub) but no operator certificate of its own
+        (tmp_path / "ca.pem").write_bytes((certs / "ca.pem").read_bytes())
+        rc = cli(
+            ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(tmp_path), "--once", "--timeout", "1"]
+        )
+        assert rc == 2  # the certificate directory is incomplete: a clear message, no session
+
+
+async def _until(pred, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        await asyncio.sleep(0.02)
+    return False
+
+
+async def test_only_the_authenticated_estop_stops_the_arms(certs):
+    from hilrt.config.schema import RuntimeConfig
+    from hilrt.runtime import IdealArm, Runtime, WallClock
+    from hilrt.runtime.plans import swing_plan
+    from hilrt.types import SIDES
+
+    cfg = test_bus_config(certs=certs)
+    hub = BusSession.open(cfg, role="runner")
+    worker = BusSession.open(cfg, role="worker")
+    intruder = BusSession.open(cfg, role="monitor")  # plain TCP, no credentials
+    link = None
+    try:
+        assert hub.hub and not worker.hub and not intruder.hub
+        run = RunPublisher(hub, "bot", "r1")
+        run.on_command(run.control.handle)
+
+        plan = swing_plan(duration=8.0)
+        clock = WallClock()
+        arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
+        link = RuntimeLink(worker, "bot", decimation=5)
+        # a bus test, not a timing test: the shared machine may stall the loop, so no watchdog hold
+        rcfg = RuntimeConfig(watchdog_missed_deadlines=100_000)
+        runtime = Runtime(arms, clock, rcfg, observers=[link.observer])
+        link.attach(runtime)
+
+        seen: list[int] = []
+        intruder.subscribe("hilrt/bot/arm/left/state", lambda k, m: seen.append(m["seq"]), kind="joint_state")
+        task = asyncio.create_task(runtime.execute(plan))
+        assert await _until(lambda: len(seen) > 10), "telemetry reaches an unauthenticated monitor"
+
+        # 1. an unauthenticated e-stop on the exact key: dropped by the hub's access rule, never delivered
+        await asyncio.to_thread(
+            send_command, intruder, "bot", "estop", run_id="r1", reason="intruder", wait=1.0
+        )
+        # 2. forged: wildcard keys (which slip past key-based rules) and a run-level stop
+        forged = codec.encode(codec.command("estop", reason="forged"))
+        for key in ("hilrt/**", "hilrt/bot/cmd/*", "hilrt/*/cmd/estop"):
+            intruder.zenoh.put(key, forged, encoding=codec.encoding_for("command"))
+        await asyncio.to_thread(send_command, intruder, "bot", "stop", run_id="r1", wait=0.5)
+        await asyncio.sleep(0.5)
+        assert not task.done() and runtime.estop_reason is None
+        assert run.control.stop_requested is None and link.listener is not None
+        assert link.listener.accepted == 0 and run._listeners[0].accepted == 0
+        reasons = {why for _, why in link.listener.refused}
+        assert reasons and all("wildcard" in why for why in reasons), reasons
+        n = len(seen)
+        assert await _until(lambda: len(seen) > n + 10), "telemetry still flows after the refused commands"
+
+        # 3. the operator, over mutual TLS, through the CLI
+        argv = ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(certs), "--robot", "bot", "--run", "r1",
+                "--send", "estop", "--reason", "operator test", "--timeout", "5"]  # fmt: skip
+        rc = await asyncio.to_thread(cli, argv)
+        assert rc == 0
+        result = await asyncio.wait_for(task, 5.0)
+        assert result.stop_reason == "estop"
+        assert result.duration < 7.0  # stopped well before the 8 s plan's end
+        assert "operator test" in (runtime.estop_reason or "")
+        assert run.control.stop_requested == "estop" and run.control.history[-1].sender == "hilrt-monitor"
+        assert set(result.final_action) == set(SIDES)
+    finally:
+        if link is not None:
+            link.close()
+        for s in (intruder, worker, hub):
+            s.close()
