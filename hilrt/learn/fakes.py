@@ -62,14 +62,23 @@ class FakePolicy:
     def from_config(cls, cfg: Any) -> FakePolicy:
         return cls()
 
-    def decode(self, x: np.ndarray) -> dict[str, float]:
-        return {n: float(v) * 0.1 for n, v in zip(self.names, x, strict=True)}
+    def decode(self, x: np.ndarray) -> dict[str, Any]:
+        """Physical-looking parameters, laid out like a per-arm codec's (delays, pan, per-arm angles)."""
+        v = 0.1 * np.asarray(x, dtype=float)
+        arm = {"lift_start": v[3], "lift_end": v[4], "elbow_end": v[5]}
+        return {
+            "delay_elbow": v[0],
+            "delay_wrist1": v[1],
+            "pan": v[2],
+            "left": {k: float(a) for k, a in arm.items()},
+            "right": {k: float(-a) for k, a in arm.items()},
+        }
 
     def plan(self, x: np.ndarray) -> FakePlanResult:
         x = np.asarray(x, dtype=float)
         t = np.linspace(0.0, 0.2, 5)
         q = np.outer(np.linspace(0.0, 1.0, 5), x)
-        trajs = {s: Trajectory(t, q, tuple(f"{s}_p{i}" for i in range(DIM))) for s in SIDES}
+        trajs = {s: Trajectory(t, q, tuple(f"{s}_joint{i + 1}" for i in range(DIM))) for s in SIDES}
         bad = np.flatnonzero(np.abs(x) > 3.0)
         if bad.size:
             return FakePlanResult(None, trajs, f"parameter {int(bad[0])} out of range: {x[bad[0]]:.2f}")
@@ -77,7 +86,7 @@ class FakePolicy:
             t=t,
             q={s: q for s in SIDES},
             qd={s: np.zeros_like(q) for s in SIDES},
-            joint_names={s: tuple(f"{s}_p{i}" for i in range(DIM)) for s in SIDES},
+            joint_names={s: tuple(f"{s}_joint{i + 1}" for i in range(DIM)) for s in SIDES},
         )
         return FakePlanResult(plan, trajs, None)
 

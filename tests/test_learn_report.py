@@ -1,0 +1,77 @@
+"""`hilrt report` draws every figure from a short run, and --compare overlays runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import hilrt.learn.fakes as fakes
+from hilrt.cli import cmd_report, main
+from hilrt.config import ExperimentConfig, PluginSection
+from hilrt.learn.episode import Parts
+from hilrt.learn.runner import Runner, prepare_config
+from hilrt.plugins import PluginManager
+
+PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> list[Path]:
+    pm = PluginManager.default()
+    pm.register(fakes)
+    base = tmp_path_factory.mktemp("runs")
+    out = []
+    for seed, opt in [(1, "groups"), (2, "groups"), (3, "fake")]:
+        cfg = ExperimentConfig(name="fake", seed=seed, generations=4)
+        cfg.task.reward = "fake"
+        options = {"rollouts": 8, "elites": 4} if opt == "groups" else {"popsize": 8}
+        cfg.optimizer = PluginSection(name=opt, **options)
+        cfg.evaluator = PluginSection(name="inline")
+        cfg.backend = PluginSection(name="fake")
+        cfg.bus.enabled = False
+        runner = Runner.start(prepare_config(cfg), out=base / f"{opt}-{seed}", manager=pm, parts=PARTS)
+        runner.run()
+        out.append(runner.run_dir.path)
+    return out
+
+
+def test_report_draws_every_figure(runs: list[Path], monkeypatch, capsys) -> None:
+    monkeypatch.setattr(cmd_report, "PARTS", PARTS)
+    assert main(["report", str(runs[0])]) == 0
+    rep = runs[0] / "report"
+    names = {
+        "fitness.png",
+        "delays.png",
+        "dmp_trajectories.png",
+        "kde_pan.png",
+        "arm_variation.png",
+        "alpha.png",
+    }
+    for name in names:
+        assert (rep / name).stat().st_size > 5000, name  # a real picture, not an empty canvas
+    page = (rep / "index.html").read_text()
+    assert all(f'src="{n}"' in page for n in names)
+    assert "best cost" in page and "groups" in page and "4 of 4" in page
+    assert str(rep / "index.html") in capsys.readouterr().out
+
+
+def test_report_without_the_policy_still_draws_the_rest(runs: list[Path], tmp_path: Path, capsys) -> None:
+    # the real policy cannot be built for a fake run: the DMP figure is left out, with a note
+    assert main(["report", str(runs[2]), "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "fitness.png").exists() and not (
+        tmp_path / "r" / "dmp_trajectories.png"
+    ).exists()
+    assert "no DMP trajectory figure" in capsys.readouterr().err
+
+
+def test_compare_overlays_runs(runs: list[Path], tmp_path: Path) -> None:
+    assert main(["report", "--compare", *map(str, runs), "--out", str(tmp_path / "c")]) == 0
+    page = (tmp_path / "c" / "index.html").read_text()
+    assert (tmp_path / "c" / "compare_fitness.png").stat().st_size > 5000
+    assert "fake · groups" in page and "2 runs" in page and "fake · fake" in page
+
+
+def test_report_of_a_non_run_is_an_error(tmp_path: Path, capsys) -> None:
+    assert main(["report", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
