@@ -172,3 +172,5 @@ class VirtualClock:
             _, _, fut = heapq.heappop(heap)
             if not fut.done():
                 fut.set_result(None)
+        if heap:  # others still sleep: look again once the woken tasks have run
+            self._queue_check()

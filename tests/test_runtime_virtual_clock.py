@@ -1,0 +1,135 @@
+"""The VirtualClock contract the simulator codes against: time moves only when every task sleeps on it."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from hilrt.runtime import VirtualClock
+
+
+async def test_time_jumps_to_earliest_deadline_and_on_advance_runs_first() -> None:
+    calls: list[tuple[float, float, list[str]]] = []
+    woke: list[str] = []
+    clock = VirtualClock(1.0, on_advance=lambda a, b: calls.append((a, b, list(woke))))
+
+    async def sleeper(name: str, t: float) -> None:
+        await clock.sleep_until(t)
+        woke.append(f"{name}@{clock.now()}")
+
+    await asyncio.gather(sleeper("b", 1.5), sleeper("a", 1.25), sleeper("c", 1.5))
+    # One jump per distinct deadline, physics stepped before anyone due wakes, ties in call order.
+    assert calls == [(1.0, 1.25, []), (1.25, 1.5, ["a@1.25"])]
+    assert woke == ["a@1.25", "b@1.5", "c@1.5"]
+    assert clock.now() == 1.5
+
+
+async def test_tasks_due_together_wake_in_the_same_round() -> None:
+    clock = VirtualClock()
+    seen: list[tuple[str, float]] = []
+    rounds = []
+    clock.set_on_advance(lambda a, b: rounds.append(b))
+
+    async def worker(name: str) -> None:
+        for i in range(1, 4):
+            await clock.sleep_until(i * 0.004)
+            seen.append((name, clock.now()))
+
+    await asyncio.gather(worker("left"), worker("right"))
+    assert rounds == [0.004, 0.008, 0.012]
+    assert seen == [(s, t) for t in (0.004, 0.008, 0.012) for s in ("left", "right")]
+
+
+async def test_ready_work_holds_time_back() -> None:
+    """A task that yields many times without sleeping on the clock (an ``await arm.read()`` that awaits
+    nothing real) must finish before time moves."""
+    clock = VirtualClock()
+    log: list[tuple[str, float]] = []
+
+    async def busy_reader() -> None:
+        for _ in range(200):
+            await asyncio.sleep(0)
+        log.append(("reader done", clock.now()))
+
+    async def ticker() -> None:
+        await clock.sleep_until(0.1)
+        log.append(("ticker", clock.now()))
+
+    async def event_chain() -> None:
+        ev = asyncio.Event()
+        asyncio.get_running_loop().call_soon(ev.set)
+        await ev.wait()
+        log.append(("event", clock.now()))
+
+    await asyncio.gather(ticker(), busy_reader(), event_chain())
+    assert log == [("event", 0.0), ("reader done", 0.0), ("ticker", 0.1)]
+
+
+async def test_busy_holds_time_while_a_thread_works() -> None:
+    clock = VirtualClock()
+    order: list[str] = []
+
+    async def camera() -> None:
+        with clock.busy():
+            await asyncio.to_thread(time.sleep, 0.02)
+            order.append(f"frame@{clock.now()}")
+
+    async def control() -> None:
+        await clock.sleep_until(0.004)
+        order.append(f"tick@{clock.now()}")
+
+    await asyncio.gather(control(), camera())
+    assert order == ["frame@0.0", "tick@0.004"]
+
+
+async def test_no_real_time_passes_and_runs_are_deterministic() -> None:
+    async def run() -> list[tuple[int, float]]:
+        clock = VirtualClock()
+        out: list[tuple[int, float]] = []
+
+        async def task(i: int, period: float) -> None:
+            t = 0.0
+            for _ in range(500):
+                t += period
+                await clock.sleep_until(t)
+                out.append((i, clock.now()))
+
+        await asyncio.gather(*(task(i, p) for i, p in enumerate((0.004, 0.004, 1 / 30))))
+        return out
+
+    w0 = time.perf_counter()
+    a = await run()
+    wall = time.perf_counter() - w0
+    assert a == await run()
+    assert a[-1][1] == pytest.approx(500 / 30)  # 16.7 s of virtual time
+    assert wall < 2.0
+
+
+async def test_past_deadline_only_yields_and_cancelled_sleepers_are_dropped() -> None:
+    clock = VirtualClock(5.0)
+    await clock.sleep_until(4.0)
+    assert clock.now() == 5.0
+    t = asyncio.ensure_future(clock.sleep_until(100.0))
+    await asyncio.sleep(0)
+    t.cancel()
+    await clock.sleep_until(5.5)
+    assert clock.now() == 5.5 and clock.pending == 0
+
+
+async def test_on_advance_failure_reaches_the_sleepers() -> None:
+    def broken(a: float, b: float) -> None:
+        raise RuntimeError("physics exploded")
+
+    clock = VirtualClock(on_advance=broken)
+    with pytest.raises(RuntimeError, match="physics exploded"):
+        await clock.sleep_until(1.0)
+    assert clock.now() == 0.0
+
+
+def test_reusable_across_event_loops() -> None:
+    clock = VirtualClock()
+    asyncio.run(clock.sleep_until(1.0))
+    asyncio.run(clock.sleep_until(2.0))
+    assert clock.now() == 2.0
