@@ -252,3 +252,23 @@ def test_resume_with_a_real_optimiser(tmp_path: Path, pm: PluginManager, optimiz
     ga = [g["cost_mean"] for g in RunDir.open(tmp_path / "full").generations()]
     gb = [g["cost_mean"] for g in RunDir.open(part.run_dir.path).generations()]
     assert ga == gb
+
+
+def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
+    cfg = _write_cfg(tmp_path, sleep_s=0.05)
+    text = cfg.read_text().replace("evaluator: {name: inline}", "evaluator: {name: process, workers: 2}")
+    cfg.write_text(text)
+    out = tmp_path / "int"
+    proc = subprocess.Popen(_cli("run", str(cfg), "--out", str(out)), stderr=subprocess.PIPE, text=True)
+    gens = out / "generations.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (gens.exists() and gens.read_text().count("\n") >= 1):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert f"hilrt run --resume {out}" in err and "Traceback" not in err
+    assert json.loads((out / "status.json").read_text())["status"] == "interrupted"
+    res = subprocess.run(_cli("run", "--resume", str(out), "-q"), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert len(RunDir.open(out).generations()) == 6
