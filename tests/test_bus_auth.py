@@ -118,3 +118,18 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
             link.close()
         for s in (intruder, worker, hub):
             s.close()
+
+
+def test_cli_certs(tmp_path, capsys):
+    assert cli(["bus", "certs", "--out", str(tmp_path / "c"), "--host", "192.168.1.10", "--host", "rig"]) == 0
+    files = capsys.readouterr().out.split()
+    assert {p.rsplit("/", 1)[-1] for p in files} == {
+        "ca.pem",
+        "ca.key",
+        "hub.pem",
+        "hub.key",
+        "operator.pem",
+        "operator.key",
+    }
+    assert cli(["bus", "certs", "--out", str(tmp_path / "c")]) == 2
+    assert cli(["bus"]) == 2

@@ -1,0 +1,247 @@
+"""Recording the bus to JSON lines and replaying it with the original timing.
+
+A recording is one JSON object per line. The first is a header
+``{"hilrt_bus_record": 1, "started": <unix time>, "endpoints": [...]}``; then, in arrival order:
+
+- a sample: ``{"key": "hilrt/basketbot/arm/left/state", "t": <unix time received>, "encoding": "...",
+  "payload": <the JSON message>}`` (``"payload_b64"`` instead for a payload that is not JSON);
+- a liveliness change: ``{"key": "hilrt/basketbot/alive/runner/<run-id>", "t": …, "alive": true|false}``;
+- a queryable's answer (config, best, status of each run, fetched when a run appears and after every
+  generation): the same as a sample plus ``"reply": true``.
+
+Replay republishes samples on their keys with their encodings, re-declares the liveliness tokens, and answers
+the run queryables with the latest recorded reply or status, so ``hilrt monitor`` and reports work against a
+past run. Commands (``hilrt/<robot>/cmd/…``) are recorded but never replayed.
+"""
+
+from __future__ import annotations
+
+import base64
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import orjson
+import zenoh
+
+from hilrt.bus import keys
+from hilrt.bus.session import BusSession
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+
+
+class RecordError(ValueError):
+    """A file that is not a readable bus recording."""
+
+
+class Recorder:
+    """Write every sample under ``key`` (default ``hilrt/**``) to ``out``, until :meth:`close`."""
+
+    def __init__(self, bus: BusSession, out: Path | IO[bytes], key: str = f"{keys.ROOT}/**") -> None:
+        self.bus = bus
+        self._own = not hasattr(out, "write")
+        self._f: IO[bytes] = open(out, "wb") if self._own else out  # type: ignore[arg-type]  # noqa: SIM115
+        self._lock = threading.Lock()
+        self.samples = 0
+        self.replies = 0
+        self.liveliness = 0
+        self._runs: set[str] = set()
+        self._closed = False
+        self._queries: queue.Queue[str | None] = queue.Queue()
+        self._write({"hilrt_bus_record": FORMAT_VERSION, "started": time.time(), "endpoints": bus.endpoints})
+        self._querier = threading.Thread(target=self._query_loop, name="hilrt-bus-record-query", daemon=True)
+        self._querier.start()
+        bus.subscribe_raw(key, self._on_sample)
+        bus._keep(
+            bus.zenoh.liveliness().declare_subscriber(keys.alive_pattern(), self._on_alive, history=True)
+        )
+
+    def _write(self, obj: dict[str, Any]) -> None:
+        line = orjson.dumps(obj) + b"\n"
+        with self._lock:
+            if not self._closed:
+                self._f.write(line)
+
+    @staticmethod
+    def _payload(data: bytes) -> dict[str, Any]:
+        try:
+            return {"payload": orjson.loads(data)}
+        except orjson.JSONDecodeError:
+            return {"payload_b64": base64.b64encode(data).decode()}
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        data = sample.payload.to_bytes()
+        rec = {"key": key, "t": time.time(), "encoding": str(sample.encoding), **self._payload(data)}
+        self._write(rec)
+        self.samples += 1
+        info = keys.parse(key)
+        if info["scope"] == "run":
+            rid = info["run_id"]
+            if rid not in self._runs:
+                self._runs.add(rid)
+                self._queries.put(rid)
+            elif info["topic"] == "generation":
+                self._queries.put(rid)
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        self._write({"key": key, "t": time.time(), "alive": sample.kind == zenoh.SampleKind.PUT})
+        self.liveliness += 1
+        info = keys.parse(key)
+        if info.get("component") == "runner" and sample.kind == zenoh.SampleKind.PUT:
+            self._runs.add(info["instance"])
+            self._queries.put(info["instance"])
+
+    def _query_loop(self) -> None:
+        # gets block, so they run here rather than on a Zenoh callback thread
+        while (rid := self._queries.get()) is not None:
+            for topic in keys.RUN_QUERYABLES:
+                try:
+                    replies = self.bus.zenoh.get(keys.run_key(rid, topic), timeout=1.0)
+                    for reply in replies:
+                        if reply.ok is None:
+                            continue
+                        s = reply.ok
+                        rec = {
+                            "key": str(s.key_expr),
+                            "t": time.time(),
+                            "encoding": str(s.encoding),
+                            "reply": True,
+                        }
+                        self._write(rec | self._payload(s.payload.to_bytes()))
+                        self.replies += 1
+                except Exception as exc:
+                    if self._closed:
+                        return
+                    log.debug("record: query %s/%s: %s", rid, topic, exc)
+
+    def flush(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._f.flush()
+
+    def close(self) -> None:
+        self._queries.put(None)
+        self._querier.join(timeout=3.0)
+        with self._lock:
+            self._closed = True
+            self._f.flush()
+            if self._own:
+                self._f.close()
+
+
+def read_recording(path: Path) -> Iterator[dict[str, Any]]:
+    """The records of a recording after its header (RecordError on anything malformed)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordError(f"{path}: no such file")
+    with open(path, "rb") as f:
+        first = f.readline()
+        try:
+            head = orjson.loads(first)
+        except orjson.JSONDecodeError:
+            head = None
+        if not isinstance(head, dict) or head.get("hilrt_bus_record") != FORMAT_VERSION:
+            raise RecordError(f"{path}: not a hilrt bus recording (line 1 is no v{FORMAT_VERSION} header)")
+        for n, line in enumerate(f, start=2):
+            if not line.strip():
+                continue
+            try:
+                rec = orjson.loads(line)
+            except orjson.JSONDecodeError as exc:
+                raise RecordError(f"{path}:{n}: not JSON ({exc})") from None
+            if not isinstance(rec, dict) or "key" not in rec or not isinstance(rec.get("t"), int | float):
+                raise RecordError(f"{path}:{n}: a record needs 'key' and 't'")
+            yield rec
+
+
+def _data(rec: dict[str, Any]) -> bytes:
+    if "payload_b64" in rec:
+        return base64.b64decode(rec["payload_b64"])
+    return orjson.dumps(rec.get("payload"))
+
+
+class Replayer:
+    """Republish a recording on ``bus`` (see the module docstring)."""
+
+    def __init__(self, bus: BusSession, path: Path) -> None:
+        self.bus = bus
+        self.records = list(read_recording(path))
+        self.records.sort(key=lambda r: r["t"])
+        self.published = 0
+        self.skipped_commands = 0
+        self._answers: dict[str, tuple[bytes, str]] = {}
+        self._tokens: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._queryable = bus._keep(bus.zenoh.declare_queryable(f"{keys.ROOT}/{keys.RUN}/**", self._on_query))
+
+    @property
+    def duration(self) -> float:
+        return self.records[-1]["t"] - self.records[0]["t"] if self.records else 0.0
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        with query:
+            sel = query.key_expr
+            with self._lock:
+                answers = list(self._answers.items())
+            for key, (data, enc) in answers:
+                if sel.intersects(zenoh.KeyExpr(key)):
+                    query.reply(key, data, encoding=enc)
+
+    def run(
+        self,
+        speed: float = 1.0,
+        stop: threading.Event | None = None,
+        sleep: Callable[[float], Any] = time.sleep,
+    ) -> int:
+        """Replay everything at ``speed`` × the original pace (``inf``: as fast as possible); returns the count."""
+        if not self.records:
+            return 0
+        if not speed > 0:
+            raise ValueError("speed must be positive")
+        t_rec0 = self.records[0]["t"]
+        t0 = time.monotonic()
+        for rec in self.records:
+            if stop is not None and stop.is_set():
+                break
+            due = t0 + (rec["t"] - t_rec0) / speed
+            delay = due - time.monotonic()
+            if delay > 0:
+                sleep(delay)
+            key = rec["key"]
+            if "alive" in rec:
+                self._liveliness(key, bool(rec["alive"]))
+                continue
+            if keys.parse(key).get("topic") == "command":
+                self.skipped_commands += 1
+                continue
+            data = _data(rec)
+            enc = rec.get("encoding") or "application/json"
+            info = keys.parse(key)
+            if rec.get("reply") or (info["scope"] == "run" and info["topic"] == "status"):
+                with self._lock:
+                    self._answers[key] = (data, enc)
+                if rec.get("reply"):
+                    continue
+            self.bus.zenoh.put(key, data, encoding=enc, congestion_control=zenoh.CongestionControl.BLOCK)
+            self.published += 1
+        return self.published
+
+    def _liveliness(self, key: str, alive: bool) -> None:
+        if alive and key not in self._tokens:
+            self._tokens[key] = self.bus._keep(self.bus.zenoh.liveliness().declare_token(key))
+        elif not alive and key in self._tokens:
+            self.bus.forget(self._tokens.pop(key))
+
+    def close(self) -> None:
+        for tok in self._tokens.values():
+            self.bus.forget(tok)
+        self._tokens.clear()
+        self.bus.forget(self._queryable)
