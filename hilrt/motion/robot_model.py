@@ -178,17 +178,24 @@ def mirror(q: np.ndarray) -> np.ndarray:
 # is open upward and along the flange axis, the directions the ball leaves in when the swing decelerates.
 GRIPPER_BALL_RADIUS = 0.13
 """The ball the cradle is built around, m (the seed's 0.13 m ball)."""
-GRIPPER_HOLD_POINT: tuple[float, float, float] = (0.10, -0.252, 0.0)
+GRIPPER_HOLD_POINT: tuple[float, float, float] = (0.10, -0.251, 0.0)
 """Where a ball of :data:`GRIPPER_BALL_RADIUS` touches every rod without squeeze, left flange frame, m.
 
 With ``q_joint1 = 0`` the flanges are ``arm_spacing`` apart along y, so the two hold points are
-``2 * 0.252 - arm_spacing`` apart: at the default spacing 0.50 m the ball is squeezed 2 mm per side."""
+``2 * 0.251 - arm_spacing`` apart: at the default spacing 0.50 m the ball is squeezed 1 mm per side (≈ 3 N
+per side at the simulator's 3000 N/m), enough to hold it and little enough to let it go (manipulator-h.md)."""
 GRIPPER_ROD_RADIUS = 0.006
 GRIPPER_ROD_LENGTH = 0.16
-GRIPPER_ROD_ANGLES: tuple[float, ...] = (0.0, -0.87)
+GRIPPER_ROD_ANGLES: tuple[float, ...] = (-0.17, -1.22)
 """Angle of each rod around the hold point in the flange y-z plane, rad: 0 = level with the ball's centre on
-the flange side (toward +y for the left arm), negative = below it (-0.87 rad ≈ 50°)."""
-GRIPPER_MASS = 0.15
+the flange side (toward +y for the left arm), negative = below it (-1.22 rad ≈ 70°: the lower rods carry the
+ball's weight and take little of the sideways squeeze)."""
+GRIPPER_END_ROD_ANGLE = -0.35
+"""The two end rods (across the flange axis, along y) stop the ball sliding along the side rods: they touch
+it in front of and behind its centre at this angle below the centre in the flange x-z plane, rad (≈ -20°), so
+they do not block the open side (+z)."""
+GRIPPER_END_ROD_LENGTH = 0.10
+GRIPPER_MASS = 0.18
 """Rods and bracket, kg."""
 
 
@@ -205,3 +212,15 @@ def gripper_rod_axes(side: str) -> np.ndarray:
     d = GRIPPER_BALL_RADIUS + GRIPPER_ROD_RADIUS
     a = np.asarray(GRIPPER_ROD_ANGLES)
     return np.stack([np.full_like(a, c[0]), c[1] + inward * d * np.cos(a), c[2] + d * np.sin(a)], axis=1)
+
+
+def gripper_end_rods(side: str) -> np.ndarray:
+    """Centre points of the two end rods (axes along flange y) in the flange frame, array shape (2, 3)."""
+    c = gripper_hold_point(side)
+    inward = 1.0 if side == "left" else -1.0
+    d = GRIPPER_BALL_RADIUS + GRIPPER_ROD_RADIUS
+    a = GRIPPER_END_ROD_ANGLE
+    y = c[1] + inward * GRIPPER_END_ROD_LENGTH / 2  # from the ball's middle plane toward the own flange
+    return np.array(
+        [[c[0] + d * np.cos(a), y, c[2] + d * np.sin(a)], [c[0] - d * np.cos(a), y, c[2] + d * np.sin(a)]]
+    )

@@ -126,6 +126,10 @@ def _gripper_body(side: str) -> str:
     com = axes.mean(axis=0)
     spread = (length, float(np.ptp(axes[:, 1])) + 2 * r, float(np.ptp(axes[:, 2])) + 2 * r)
     body = _inertial(rm.GRIPPER_MASS, com, _box_inertia(rm.GRIPPER_MASS, spread))
+    along_y = (math.pi / 2, 0.0, 0.0)
+    for p in rm.gripper_end_rods(side):
+        body += _geometry(_cylinder(r, rm.GRIPPER_END_ROD_LENGTH), p, along_y, "rod_steel", "visual")
+        body += _geometry(_cylinder(r, rm.GRIPPER_END_ROD_LENGTH), p, along_y, None, "collision")
     for p in axes:
         body += _geometry(_cylinder(r, length), p, along_x, "rod_steel", "visual")
         body += _geometry(_cylinder(r, length), p, along_x, None, "collision")

@@ -41,7 +41,12 @@ class PyBulletOptions(BaseModel):
     floor_friction: float = Field(0.8, ge=0.0)
     rolling_friction: float = Field(0.001, ge=0.0, description="ball rolling friction (so it comes to rest)")
     friction_anchor: bool = Field(True, description="Bullet's friction anchors: no creep of a held ball")
-    solver_iterations: int = Field(50, ge=1, le=1000)
+    solver_iterations: int = Field(
+        20,
+        ge=1,
+        le=1000,
+        description="Bullet solver iterations (the held ball costs ~ this; 20: outcome as at 50)",
+    )
     servo_kp: float = Field(
         100.0, gt=0.0, description="servo position-loop gain, 1/s (velocity = ff + kp·error, |v| ≤ limit)"
     )

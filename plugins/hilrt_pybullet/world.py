@@ -11,6 +11,7 @@ import math
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,13 +54,32 @@ def ring_capsules(
     return pos, quats, 2 * rc * math.sin(math.pi / n)
 
 
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence C-level prints to fd 1 (PyBullet's URDF merge log would corrupt JSON on stdout)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # captured stdout (pytest): nothing to protect
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 @dataclass
 class ArmIndices:
     """PyBullet joint/link indices of one arm."""
 
     joints: list[int]
-    flange: int
-    gripper: int
+    end_link: int
+    """The link carrying the flange and the gripper (merged into it at load)."""
 
 
 class World:
@@ -143,12 +163,15 @@ class World:
         try:
             with os.fdopen(fd, "w") as f:
                 f.write(text)
-            return p.loadURDF(
-                path,
-                useFixedBase=True,
-                flags=p.URDF_USE_INERTIA_FROM_FILE,
-                physicsClientId=self.cid,
-            )
+            with quiet_stdout():
+                return p.loadURDF(
+                    path,
+                    useFixedBase=True,
+                    # Merging the fixed links (mounts, flanges, grippers) into their parents makes a step ~35 %
+                    # cheaper; the flange is then end_link's frame + FLANGE_OFFSET (see flange_pose).
+                    flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MERGE_FIXED_LINKS,
+                    physicsClientId=self.cid,
+                )
         finally:
             os.unlink(path)
 
@@ -162,8 +185,7 @@ class World:
         return {
             s: ArmIndices(
                 joints=[by_joint[n] for n in rm.joint_names(s)],
-                flange=by_link[f"{s}_flange"],
-                gripper=by_link[f"{s}_gripper"],
+                end_link=by_link[f"{s}_end_link"],
             )
             for s in SIDES
         }
@@ -232,7 +254,7 @@ class World:
         for s in SIDES:
             p.changeDynamics(
                 self.robot,
-                self.arm_indices[s].gripper,
+                self.arm_indices[s].end_link,
                 lateralFriction=o.rod_friction,
                 frictionAnchor=int(o.friction_anchor),
                 physicsClientId=c,
@@ -254,10 +276,13 @@ class World:
     def flange_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) and rotation matrix (3, 3) of a flange in the robot frame."""
         st = p.getLinkState(
-            self.robot, self.arm_indices[side].flange, computeForwardKinematics=True, physicsClientId=self.cid
+            self.robot,
+            self.arm_indices[side].end_link,
+            computeForwardKinematics=True,
+            physicsClientId=self.cid,
         )
         rot = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
-        return np.array(st[4]), rot
+        return np.array(st[4]) + rot @ np.array(rm.FLANGE_OFFSET), rot
 
     def hold_point(self, side: str) -> np.ndarray:
         """Where that gripper holds the ball's centre, robot frame, shape (3,)."""
