@@ -17,15 +17,19 @@ def _eta(seconds: float | None) -> str:
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
+def _rate(rec: dict[str, Any]) -> str:
+    rate = rec.get("rollouts_per_s")
+    return "?" if rate is None else f"{rate:.1f}"
+
+
 def summary_line(rec: dict[str, Any], total: int, eta: float | None) -> str:
     """One line per generation (plain mode, and the rich display's text)."""
     best = rec.get("best_so_far") or {}
-    rate = rec.get("rollouts_per_s")
     return (
         f"gen {rec['generation'] + 1}/{total}  rollouts {rec['rollouts_total']}  "
         f"best {rec['cost_best']:.4g} (run {best.get('cost', float('nan')):.4g})  mean {rec['cost_mean']:.4g}  "
         f"successes {rec['successes']} (run {rec['successes_total']})  "
-        f"{rate if rate is not None else '?'} rollouts/s  ETA {_eta(eta)}"
+        f"{_rate(rec)} rollouts/s  ETA {_eta(eta)}"
     )
 
 
@@ -90,7 +94,7 @@ class Progress:
             best = rec.get("best_so_far") or {}
             info = (
                 f"best {best.get('cost', float('nan')):.4g}  mean {rec['cost_mean']:.4g}  "
-                f"successes {rec['successes_total']}  {rec.get('rollouts_per_s') or '?'}/s"
+                f"successes {rec['successes_total']}  {_rate(rec)} rollouts/s"
             )
             self._progress.update(self._gen_task, completed=done, info=info)
         elif not self.quiet:
