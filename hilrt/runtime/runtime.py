@@ -440,10 +440,11 @@ class Runtime:
             released = False
             if ctrl.due(wake, q_meas):
                 k = ctrl.arrive()
-                wait_since = wake
-                rel = barrier.arrive(side, k, wake, ctrl.segment_end())
+                t_arr = clock.now()  # after the read: a slow read makes a late arrival
+                wait_since = t_arr
+                rel = barrier.arrive(side, k, t_arr, ctrl.segment_end())
                 if rel is None:
-                    rel = await barrier.wait(k, clock, wake + 0.5 * period)
+                    rel = await barrier.wait(k, clock, t_arr + 0.5 * period)
                 if rel is not None:
                     ctrl.release(rel)
                     released = True

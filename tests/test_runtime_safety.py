@@ -1,0 +1,215 @@
+"""Safety on the virtual clock: clamping, watchdog ladder, e-stop, shutdown, tolerance violations."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from hilrt.config.schema import RuntimeConfig
+from hilrt.runtime import IdealArm, Runtime, VirtualClock
+from hilrt.runtime.plans import swing_plan, waypoint_velocities
+from hilrt.runtime.safety import clamp_command
+from hilrt.types import SIDES, Fault, JointLimits, WaypointPlan
+
+PERIOD = 1 / 250
+
+
+def setup(plan: WaypointPlan, **cfg: object) -> tuple[VirtualClock, dict[str, IdealArm], Runtime]:
+    clock = VirtualClock()
+    arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
+    return clock, arms, Runtime(arms, clock, RuntimeConfig(**cfg))
+
+
+async def at(clock: VirtualClock, t: float, fn) -> None:
+    await clock.sleep_until(t)
+    fn()
+
+
+def test_clamp_command_limits_step_and_position() -> None:
+    lim = JointLimits(np.array([-1.0, -1.0]), np.array([1.0, 1.0]), np.array([2.0, 2.0]), np.ones(2))
+    q, qd, clamped = clamp_command(
+        np.array([0.5, 3.0]), np.array([5.0, 0.0]), np.array([0.45, 0.95]), 0.1, lim
+    )
+    assert clamped
+    np.testing.assert_allclose(q, [0.5, 1.0])  # within the step; clipped to upper
+    np.testing.assert_allclose(qd, [2.0, 0.0])
+    q, _, clamped = clamp_command(np.array([0.0, 0.1]), None, np.array([0.0, 0.0]), 0.1, lim)
+    assert not clamped and q.tolist() == [0.0, 0.1]
+
+
+async def test_out_of_limit_commands_are_clamped_before_every_write() -> None:
+    # A plan that leaves the joint range (joint2 to 2.0 rad > π/2) and jumps faster than the rated speed.
+    n = 30
+    t = np.arange(n) * 0.019
+    q = np.zeros((n, 6))
+    q[10:, 1] = 2.0  # a step of 2 rad in one segment
+    plan = WaypointPlan(
+        t=t,
+        q={s: q for s in SIDES},
+        qd={s: waypoint_velocities(t, q) for s in SIDES},
+        joint_names={s: tuple(f"{s}_joint{i}" for i in range(1, 7)) for s in SIDES},
+    )
+    _clock, arms, rt = setup(plan, path_tolerance=10.0, goal_time_tolerance=0.2)
+    writes: list[np.ndarray] = []
+    arm = arms["left"]
+    real_write = arm.write
+
+    async def spy(cmd):
+        writes.append(cmd.position.copy())
+        await real_write(cmd)
+
+    arm.write = spy  # type: ignore[method-assign]
+    r = await rt.execute(plan)
+    w = np.array(writes)
+    lim = arm.limits
+    assert np.all(w <= lim.upper + 1e-12) and np.all(w >= lim.lower - 1e-12)
+    steps = np.abs(np.diff(w, axis=0))
+    assert steps.max() <= lim.velocity.max() * PERIOD + 1e-9
+    assert w[:, 1].max() == pytest.approx(np.pi / 2)
+    assert r.timing["arms"]["left"]["clamped"] > 0
+    # The goal (2.0 rad) is outside the limits, so the arm can never reach it: a goal fault, then hold.
+    assert r.stop_reason == "goal_tolerance" and arm.holding
+
+
+async def test_watchdog_stale_reads_hold_then_disable() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan, watchdog_stale_reads=5, watchdog_disable_after=0.1)
+
+    def dead_bus() -> None:
+        arms["right"].freeze_reads = True
+
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.3, dead_bus))
+    assert r.stop_reason == "watchdog" and not r.ok
+    kinds = [f.kind for f in r.faults]
+    assert kinds == ["watchdog", "watchdog_disable"]
+    assert r.faults[0].side == "right" and r.faults[0].t == pytest.approx(0.3 + 4 * PERIOD)
+    assert r.faults[1].t == pytest.approx(r.faults[0].t + 0.1, abs=2 * PERIOD)
+    assert not arms["right"].enabled and arms["left"].enabled and arms["left"].holding
+    assert r.final_action == {"left": "hold", "right": "torque_off"}
+
+
+async def test_watchdog_recovered_fault_stays_at_hold() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan, watchdog_stale_reads=5, watchdog_disable_after=0.1)
+
+    def dead_bus() -> None:
+        arms["right"].freeze_reads = True
+
+    def bus_back() -> None:
+        arms["right"].freeze_reads = False
+
+    r, *_ = await asyncio.gather(rt.execute(plan), at(clock, 0.3, dead_bus), at(clock, 0.34, bus_back))
+    assert [f.kind for f in r.faults] == ["watchdog"]
+    assert arms["right"].enabled and arms["right"].holding
+
+
+async def test_watchdog_missed_deadline_budget() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(
+        plan, watchdog_missed_deadlines=10, watchdog_disable_after=0.05, barrier_timeout=5.0
+    )
+
+    def slow_bus() -> None:  # every read now takes three periods: the loop cannot keep its rate
+        arms["left"].read_latency = 3 * PERIOD
+
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.2, slow_bus))
+    assert r.stop_reason == "watchdog" and r.faults[0].side == "left"
+    assert "deadlines missed" in r.faults[0].message
+    assert r.timing["arms"]["left"]["overruns"] >= 10
+    assert not arms["left"].enabled  # still missing deadlines during the hold: torque off
+    assert arms["right"].enabled and arms["right"].holding
+
+
+async def test_estop_from_another_task_holds_both_and_latches() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan)
+    r, _ = await asyncio.gather(
+        rt.execute(plan), at(clock, 0.3, lambda: rt.estop("operator pressed the button"))
+    )
+    assert r.stop_reason == "estop" and not r.ok
+    assert r.faults[0].message == "operator pressed the button"
+    assert all(a.holding and a.enabled for a in arms.values())
+    last_cmd_t = max(r.commanded[s].t[-1] for s in SIDES)
+    assert last_cmd_t <= 0.3  # no command after the e-stop
+    # Latched: the next execution refuses to move.
+    n_writes = arms["left"].n_writes
+    again = await rt.execute(plan)
+    assert again.stop_reason == "estop" and arms["left"].n_writes == n_writes
+    rt.reset_estop()
+    for s in SIDES:
+        arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
+    assert (await rt.execute(plan)).ok
+
+
+async def test_estop_event_set_directly_with_torque_off() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan, on_estop="torque_off")
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.25, rt.estop_event.set))
+    assert r.stop_reason == "estop"
+    assert not any(a.enabled for a in arms.values())
+
+
+async def test_shutdown_mid_trajectory_stops_at_a_tick_boundary() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan, on_shutdown="torque_off")
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.5, lambda: rt.request_shutdown("test")))
+    assert r.stop_reason == "shutdown" and r.completed_waypoints < plan.n_waypoints - 1
+    assert r.final_action == {"left": "torque_off", "right": "torque_off"}
+    for s in SIDES:
+        # Every command the runtime started was written whole: writes == recorded commands.
+        assert arms[s].n_writes == r.commanded[s].t.shape[0]
+        assert not arms[s].enabled
+
+
+async def test_sigterm_mid_trajectory_leaves_arms_holding() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan)
+    rt.install_signal_handlers()
+    try:
+        r, _ = await asyncio.gather(
+            rt.execute(plan), at(clock, 0.4, lambda: os.kill(os.getpid(), signal.SIGTERM))
+        )
+    finally:
+        rt.remove_signal_handlers()
+    assert r.stop_reason == "shutdown" and "SIGTERM" in r.faults[0].message
+    assert all(a.holding and a.enabled for a in arms.values())
+
+
+async def test_cancelled_execution_holds_the_arms_then_raises() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan)
+    task = asyncio.ensure_future(rt.execute(plan))
+    await clock.sleep_until(0.4)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    assert all(a.holding for a in arms.values())
+    assert arms["left"].n_writes == arms["right"].n_writes
+
+
+async def test_path_tolerance_violation_holds_both() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan, path_tolerance=0.1)
+    r, _ = await asyncio.gather(
+        rt.execute(plan), at(clock, 0.3, lambda: setattr(arms["left"], "stall", True))
+    )
+    assert r.stop_reason == "path_tolerance" and r.faults[0].side == "left"
+    assert all(a.holding for a in arms.values())
+
+
+async def test_hardware_fault_and_start_mismatch() -> None:
+    plan = swing_plan(duration=1.0)
+    clock, arms, rt = setup(plan)
+    fault = Fault("overload", "joint3 overload error", side="right")
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.2, lambda: arms["right"].inject_fault(fault)))
+    assert r.stop_reason == "hardware_fault" and fault in r.faults
+
+    arms["left"]._q = arms["left"]._q + 1.0  # nowhere near the start pose
+    writes = {s: a.n_writes for s, a in arms.items()}
+    r = await rt.execute(plan)
+    assert r.stop_reason == "start_mismatch" and r.faults[0].side == "left"
+    assert writes == {s: a.n_writes for s, a in arms.items()}  # nothing moved
