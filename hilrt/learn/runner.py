@@ -152,6 +152,11 @@ class Runner:
             ) from None
         state = self._resume_state
         if state is not None:
+            if state.get("optimizer_name") != cfg.optimizer.name:
+                raise ConfigError(
+                    f"{self.run_dir.checkpoint_path}: the checkpoint is of optimizer "
+                    f"{state.get('optimizer_name')!r}, the run's config.yaml names {cfg.optimizer.name!r}"
+                )
             self.optimizer.load_state_dict(state["optimizer"])
             self.counters = Counters(**state["counters"])
             log.info(
