@@ -9,6 +9,8 @@ benchmarks make it misbehave the way real servos do.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hilrt.motion import robot_model
@@ -40,6 +42,9 @@ def first_order_step(
     """
     e = target - q
     mag = np.abs(e)
+    if (mag <= v_max * tau).all():  # fast path: every joint in its exponential approach (no ramp)
+        e = e * math.exp(-dt / tau)
+        return target - e, e * (1.0 / tau)
     sign = np.sign(e)
     # While |e| / tau > v_max the joint ramps at v_max; it leaves the ramp when |e| = v_max * tau.
     e_knee = v_max * tau

@@ -225,6 +225,7 @@ class Runtime:
                 )
             states = await asyncio.gather(*(self.arms[s].read() for s in sides))
             q_start = {s: np.array(st.position, dtype=float) for s, st in zip(sides, states, strict=True)}
+            q_first = {s: self.arms[s].limits.clip(q) for s, q in q_start.items()}  # clamp_command's q_prev
             for s in sides:
                 tol = self._tolerances(len(self.arms[s].joint_names))
                 err = np.abs(q_start[s] - np.asarray(plan.q[s][0]))
@@ -246,7 +247,7 @@ class Runtime:
                 },
                 stats={s: LoopStats(self.period) for s in sides},
                 barrier=WaypointBarrier(sides, on_time_slack=1.5 * self.period),
-                q_start=q_start,
+                q_start=q_first,
                 rec={s: ([], [], [], []) for s in sides},
                 sleeping={s: False for s in sides},
                 t_last=t0,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.runtime.hermite import eval_segment, hermite_coefficients
+from hilrt.runtime.hermite import hermite_coefficients, segment_tables
 from hilrt.types import WaypointPlan
 
 
@@ -67,8 +67,9 @@ class JointTrajectoryController:
         self.tol = tolerances
         self.q_wp = np.asarray(plan.q[side], dtype=float)
         self.coeffs = hermite_coefficients(plan.t, self.q_wp, plan.qd[side])
-        self.h = np.diff(np.asarray(plan.t, dtype=float))
-        self.n_segments = int(self.h.shape[0])
+        self._tables = segment_tables(self.coeffs)
+        self.h = np.diff(np.asarray(plan.t, dtype=float)).tolist()
+        self.n_segments = len(self.h)
         self._zero = np.zeros(self.q_wp.shape[1])
         self.k = 0
         self.seg_start = 0.0
@@ -87,7 +88,7 @@ class JointTrajectoryController:
 
     def segment_end(self) -> float:
         """Nominal clock time at which the current segment ends."""
-        return self.seg_start + float(self.h[self.k])
+        return self.seg_start + self.h[self.k]
 
     def due(self, t: float, q_measured: np.ndarray) -> bool:
         """True when the arm has finished the current segment at time ``t`` (and is not yet waiting)."""
@@ -119,8 +120,9 @@ class JointTrajectoryController:
             return self.q_wp[-1], self._zero
         if self.waiting:
             return self.q_wp[self.k + 1], self._zero
-        tau = min(max(t - self.seg_start, 0.0), float(self.h[self.k]))
-        return eval_segment(self.coeffs[self.k], tau)
+        tau = min(max(t - self.seg_start, 0.0), self.h[self.k])
+        c0, c1, c2, c3, c2x2, c3x3 = self._tables[self.k]
+        return c0 + tau * (c1 + tau * (c2 + tau * c3)), c1 + tau * (c2x2 + tau * c3x3)
 
     def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
         """Index of the first joint outside the path tolerance, or None."""
