@@ -18,19 +18,25 @@ def hilrt_evaluators() -> list[PluginSpec]:
     from hilrt.learn.ray_pool import RayOptions, make_ray
 
     return [
-        PluginSpec("evaluator", "inline", make_inline, EvaluatorOptions, "rollouts one after another in this process"),
-        PluginSpec("evaluator", "process", make_process, EvaluatorOptions, "a pool of simulator worker processes"),
+        PluginSpec(
+            "evaluator", "inline", make_inline, EvaluatorOptions, "rollouts one after another in this process"
+        ),
+        PluginSpec(
+            "evaluator", "process", make_process, EvaluatorOptions, "a pool of simulator worker processes"
+        ),
         PluginSpec("evaluator", "ray", make_ray, RayOptions, "rollouts on a Ray cluster (extra: hilrt[ray])"),
     ]
 
 
 @hookimpl
 def hilrt_rewards() -> list[PluginSpec]:
+    from hilrt.learn.rewards import RewardOptions, make_reward
+
     return [
-        PluginSpec(kind="reward", name=n, factory=None, description=d, available=False, status=_NOT_BUILT)
+        PluginSpec(kind="reward", name=n, factory=make_reward(n), config_model=RewardOptions, description=d)
         for n, d in [
-            ("distance", "landing distance from the arms (maximised)"),
-            ("hoop", "closest approach of the trail to the hoop centre (minimised)"),
+            ("distance", "landing distance from the arms (maximised: cost = -distance)"),
+            ("hoop", "closest approach of the trail to the hoop centre (minimised); success = down through the ring"),
         ]
     ]
 

@@ -178,11 +178,11 @@ def mirror(q: np.ndarray) -> np.ndarray:
 # is open upward and along the flange axis, the directions the ball leaves in when the swing decelerates.
 GRIPPER_BALL_RADIUS = 0.13
 """The ball the cradle is built around, m (the seed's 0.13 m ball)."""
-GRIPPER_HOLD_POINT: tuple[float, float, float] = (0.10, -0.251, 0.0)
+GRIPPER_HOLD_POINT: tuple[float, float, float] = (0.10, -0.252, 0.0)
 """Where a ball of :data:`GRIPPER_BALL_RADIUS` touches every rod without squeeze, left flange frame, m.
 
 With ``q_joint1 = 0`` the flanges are ``arm_spacing`` apart along y, so the two hold points are
-``2 * 0.251 - arm_spacing`` apart: at the default spacing 0.50 m the ball is squeezed 1 mm per side (≈ 3 N
+``2 * 0.252 - arm_spacing`` apart: at the default spacing 0.50 m the ball is squeezed 2 mm per side (≈ 6 N
 per side at the simulator's 3000 N/m), enough to hold it and little enough to let it go (manipulator-h.md)."""
 GRIPPER_ROD_RADIUS = 0.006
 GRIPPER_ROD_LENGTH = 0.16

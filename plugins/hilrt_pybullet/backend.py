@@ -122,6 +122,32 @@ class PyBulletBackend:
         settle = round(self.options.settle_time * self.hz / self.substeps)
         for _ in range(settle):
             self._tick(self.substeps, record=False)
+        self._start_throw()
+
+    async def launch(
+        self,
+        xyz: np.ndarray,
+        velocity: np.ndarray | None = None,
+        q: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Instead of :meth:`prepare`: the ball free at ``xyz`` with ``velocity`` (robot frame), the arms
+        holding ``q`` (default: the zero pose); then :meth:`finish` follows its flight. For drop tests of the
+        hoop and ground truth for the camera."""
+        w = self.world
+        p.restoreState(stateId=w.initial_state, physicsClientId=w.cid)
+        q = q or {s: np.zeros(6) for s in SIDES}
+        w.reset_arms(q)
+        self.target[:] = np.concatenate([q["left"], q["right"]])
+        self.ff[:] = 0.0
+        self.torque[:] = True
+        w.place_ball(np.asarray(xyz, dtype=float))
+        if velocity is not None:
+            p.resetBaseVelocity(w.ball, list(map(float, velocity)), [0, 0, 0], physicsClientId=w.cid)
+        self.spawn_point = np.asarray(xyz, dtype=float)
+        self._read_joints()
+        self._start_throw()
+
+    def _start_throw(self) -> None:
         self.steps = 0
         self._reset_trail()
         self._frames = []
