@@ -1,0 +1,192 @@
+"""The PyBullet backend: holding, throwing, the hoop, determinism and the physics rate."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from hilrt.config import ExperimentConfig
+from hilrt.learn.rewards import hoop_reward
+from hilrt.plugins import PluginManager
+from hilrt.runtime import Runtime
+from hilrt.runtime.backend import Backend
+from hilrt.runtime.hardware import HardwareInterface
+from hilrt.types import BallTrail, JointCommand, WaypointPlan
+from hilrt_pybullet.backend import PyBulletBackend
+from hilrt_pybullet.options import PyBulletOptions
+from hilrt_pybullet.scenarios import TEST_THROW, linear_throw, path_plan
+
+pytestmark = pytest.mark.physics
+
+
+def _backend(**options) -> PyBulletBackend:
+    return PyBulletBackend(PyBulletOptions(**options), ExperimentConfig(name="sim-test"))
+
+
+async def _rollout(b: PyBulletBackend, plan: WaypointPlan) -> BallTrail:
+    await b.prepare(plan)
+    result = await Runtime(b.arms, b.clock, b.experiment.runtime).execute(plan)
+    assert result.ok, result
+    return await b.finish()
+
+
+def _throw(b: PyBulletBackend, plan: WaypointPlan | None = None) -> BallTrail:
+    return asyncio.run(_rollout(b, plan or linear_throw(*TEST_THROW)))
+
+
+def test_the_plugin_manager_creates_the_backend_and_it_fits_the_seams():
+    cfg = ExperimentConfig(name="sim-test")
+    b = PluginManager.default().create("backend", "pybullet", {"physics_hz": 1000}, experiment=cfg, seed=3)
+    try:
+        assert isinstance(b, Backend) and not b.realtime
+        assert b.substeps == 4
+        for side, arm in b.arms.items():
+            assert isinstance(arm, HardwareInterface)
+            assert arm.joint_names == tuple(f"{side}_joint{i}" for i in range(1, 7))
+    finally:
+        b.close()
+
+
+def test_a_rate_that_does_not_divide_is_refused():
+    from hilrt.config import ConfigError
+
+    with pytest.raises(ConfigError, match="whole number"):
+        _backend(physics_hz=600)
+
+
+def test_the_servo_follows_commands_at_its_velocity_limit():
+    b = _backend()
+    try:
+
+        async def go():
+            arm = b.arms["left"]
+            b.world.place_ball(np.array([0.0, 3.0, 0.2]))  # out of the way
+            start = (await arm.read()).position
+            target = start.copy()
+            target[1] += 1.0
+            await arm.write(JointCommand(position=target, velocity=np.zeros(6)))
+            speeds = []
+            for k in range(1, 126):  # 0.5 s at 250 Hz
+                await b.clock.sleep_until(k * 0.004)
+                st = await arm.read()
+                speeds.append(abs(st.velocity[1]))
+            return st, target, max(speeds)
+
+        st, target, top = asyncio.run(go())
+        assert top == pytest.approx(np.pi, rel=0.02)  # the profile limit, not a jump
+        assert st.position[1] == pytest.approx(target[1], abs=2e-3)
+    finally:
+        b.close()
+
+
+def test_a_held_ball_stays_in_the_grippers_through_a_slow_motion():
+    qa, _ = TEST_THROW
+    qb = qa.copy()
+    qb[1] -= 0.3  # shoulder lift back 0.3 rad and the elbow 0.3 rad, at 0.6 rad/s
+    qb[2] -= 0.3
+    s = np.linspace(0.0, 1.0, 50)[:, None]
+    left = qa + s * (qb - qa)
+    plan = path_plan({"left": left, "right": left * np.array([-1, 1, 1, -1, 1, -1])}, dt=0.1)
+    b = _backend(max_hold_time=0.3)
+    try:
+        trail = _throw(b, plan)
+        assert trail.release_time is None and trail.landing_point is None
+        held = 0.5 * (b.world.hold_point("left") + b.world.hold_point("right"))
+        assert np.linalg.norm(trail.xyz[-1] - held) < 0.01
+        assert b.in_contact
+    finally:
+        b.close()
+
+
+def test_the_throw_releases_the_ball_by_inertia_and_lands_it_in_front():
+    b = _backend()
+    try:
+        plan = linear_throw(*TEST_THROW)
+        trail = _throw(b, plan)
+        assert trail.release_time is not None
+        assert plan.t[-1] - 0.05 < trail.release_time < plan.t[-1] + 0.1  # at the deceleration
+        assert np.linalg.norm(trail.release_velocity) > 1.0
+        assert trail.release_velocity[0] > 0.5 and trail.release_velocity[2] > 0.5  # forward and up
+        x, y, z = trail.landing_point
+        assert 0.8 < x < 3.0 and abs(y) < 0.1 and z == 0.0
+        assert trail.t[-1] < plan.t[-1] + 2.0
+        assert np.all(np.diff(trail.t) > 0) and trail.xyz.shape == trail.velocity.shape == (len(trail.t), 3)
+    finally:
+        b.close()
+
+
+def test_the_demonstration_throw_releases_and_lands_in_front():
+    """The shipped demonstration's path at the arms' top speed (the seed's waypoint rule, §4.1) throws.
+
+    (The DMP policy's x0 follows the demonstration's own, slower timing where it is slower than top speed;
+    that swing decelerates too gently for the cradle to let go: docs/simulation.md.)
+    """
+    from pathlib import Path
+
+    from hilrt_pybullet.scenarios import demo_plan
+
+    plan = demo_plan(Path(__file__).resolve().parents[1] / "data" / "demo_throw.csv")
+    b = _backend()
+    try:
+        trail = _throw(b, plan)
+        assert trail.release_time is not None and trail.landing_point is not None
+        assert trail.release_time > 0.5 * plan.t[-1]  # thrown, not dropped on the back-swing
+        assert np.linalg.norm(trail.release_velocity) > 1.5
+        assert trail.landing_point[0] > 0.5
+    finally:
+        b.close()
+
+
+def test_same_plan_and_seed_give_the_same_trail():
+    a, b = _backend(spawn_noise=0.002), _backend(spawn_noise=0.002)
+    try:
+        a.reseed(11)
+        b.reseed(11)
+        ta, tb = _throw(a), _throw(b)
+        np.testing.assert_array_equal(ta.xyz, tb.xyz)
+        np.testing.assert_array_equal(ta.velocity, tb.velocity)
+        assert ta.release_time == tb.release_time
+        b.reseed(11)
+        again = _throw(b)  # the same backend, reused: the world is restored exactly
+        np.testing.assert_array_equal(ta.xyz, again.xyz)
+        b.reseed(12)
+        assert not np.array_equal(_throw(b).xyz, ta.xyz)  # the seed matters when there is noise
+    finally:
+        a.close()
+        b.close()
+
+
+def test_500_hz_and_1_khz_give_the_same_throw():
+    fast, fine = _backend(physics_hz=500), _backend(physics_hz=1000)
+    try:
+        t5, t1 = _throw(fast), _throw(fine)
+        assert abs(t5.release_time - t1.release_time) <= 0.012
+        assert np.linalg.norm(t5.release_velocity - t1.release_velocity) < 0.25
+        assert np.linalg.norm(t5.landing_point - t1.landing_point) < 0.15
+    finally:
+        fast.close()
+        fine.close()
+
+
+def test_a_ball_dropped_through_the_ring_succeeds_and_one_hitting_the_rim_does_not():
+    b = _backend()
+    task = b.experiment.task
+    cx, cy, cz = task.hoop.center
+    try:
+        asyncio.run(b.launch(np.array([cx, cy, cz + 0.6])))
+        through = asyncio.run(b.finish())
+        assert through.landing_point is not None
+        assert hoop_reward(through, task).success
+        assert np.linalg.norm(through.landing_point[:2] - [cx, cy]) < 0.02  # never touched the rim
+
+        rim = task.hoop.radius + task.hoop.rim_thickness  # centre of the rim tube
+        asyncio.run(b.launch(np.array([cx + rim + 0.05, cy, cz + 0.6])))
+        bounced = asyncio.run(b.finish())
+        value = hoop_reward(bounced, task)
+        assert not value.success
+        # It did hit the rim: pushed outward, away from where it was dropped.
+        assert bounced.landing_point[0] > cx + rim + 0.08
+    finally:
+        b.close()
