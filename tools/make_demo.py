@@ -43,7 +43,7 @@ ONSET = {"joint2": 0.15, "joint3": 0.20, "joint4": 0.25}
 BACKSWING = 0.45  # s
 PAUSE = 0.05  # s at the top of the back-swing
 FORWARD = 0.65  # s
-PAN = -0.004  # left joint1, rad (slightly inward)
+PAN = 0.0  # left joint1, rad (facing the hoop: the hold points meet at the default spacing)
 RIGHT_LAG = 0.0015  # s
 HOOP = np.array([1.5, 0.0, 1.7])
 

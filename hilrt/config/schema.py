@@ -56,6 +56,12 @@ class RobotConfig(Section):
         max_length=6,
         description="joint1..6 of the left arm for joints neither DMP nor pan drives, rad (mirrored on the right)",
     )
+    hold_tolerance: float = Field(
+        0.012,
+        gt=0.0,
+        description="max distance between the two grippers' hold points while the ball is held, m "
+        "(validation; the static squeeze at the default spacing is part of it)",
+    )
 
 
 class HoopConfig(Section):
@@ -131,6 +137,9 @@ class RuntimeConfig(Section):
     on_estop: Literal["hold", "torque_off"] = Field("hold", description="what an e-stop does to the arms")
     timing: Literal["auto", "asyncio", "timerfd", "spin"] = Field(
         "auto", description="wall-clock wake-up strategy (see docs/runtime.md)"
+    )
+    spin_margin: float = Field(
+        0.0002, ge=0.0, le=0.002, description="s before a deadline the spin/auto strategies stop sleeping"
     )
 
     @field_validator("goal_tolerance", "path_tolerance", "waypoint_tolerance")
