@@ -1,0 +1,84 @@
+"""The seed's waypoint planner (≤ 0.06 rad, every 0.019 s) and the cubic interpolation."""
+
+import numpy as np
+import pytest
+
+from hilrt.motion.waypoints import hermite, plan_waypoints, sample_cubic, sample_plan
+from hilrt.types import Trajectory
+
+
+def _trajs(speed: float = 1.0, n: int = 401, rate: float = 250.0) -> dict[str, Trajectory]:
+    t = np.arange(n) / rate
+    s = t / t[-1]
+    base = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None] * np.array([0.1, 1.0, -1.2, 0.3, 0.0, 0.0])
+    q = base * speed
+    return {
+        "left": Trajectory(t, q, tuple(f"left_joint{i}" for i in range(1, 7))),
+        "right": Trajectory(t, q * 0.5, tuple(f"right_joint{i}" for i in range(1, 7))),
+    }
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0, 4.0])
+def test_spacing_and_timing(speed):
+    tr = _trajs(speed)
+    plan = plan_waypoints(tr, step=0.06, dt=0.019)
+    np.testing.assert_allclose(np.diff(plan.t), 0.019, atol=1e-12)
+    assert plan.t[0] == 0.0
+    for s in ("left", "right"):
+        assert plan.q[s].shape == (plan.n_waypoints, 6)
+        assert np.abs(np.diff(plan.q[s], axis=0)).max() <= 0.06 + 1e-9
+        np.testing.assert_allclose(plan.q[s][0], tr[s].q[0])
+        np.testing.assert_allclose(plan.q[s][-1], tr[s].q[-1])
+        np.testing.assert_array_equal(plan.qd[s][0], 0.0)
+        np.testing.assert_array_equal(plan.qd[s][-1], 0.0)
+    assert plan.q["left"].shape == plan.q["right"].shape  # same waypoint count for the barrier
+
+
+def test_slow_paths_keep_their_timing_fast_ones_are_slowed():
+    slow = plan_waypoints(_trajs(0.5))
+    assert slow.t[-1] == pytest.approx(1.6, abs=0.019)
+    fast = plan_waypoints(_trajs(4.0))  # peak 4.8 rad/s on joint3 > 3.16 rad/s
+    assert fast.t[-1] > 1.7
+    # the fastest joint moves at the cap in the middle of the move
+    mid = np.abs(np.diff(fast.q["left"], axis=0)).max(axis=1)
+    assert mid.max() == pytest.approx(0.06, rel=1e-6)
+
+
+def test_cubic_is_c1_and_passes_through_waypoints():
+    plan = plan_waypoints(_trajs(2.0))
+    q, qd = sample_cubic(plan, "left", plan.t)
+    np.testing.assert_allclose(q, plan.q["left"], atol=1e-12)
+    np.testing.assert_allclose(qd[1:-1], plan.qd["left"][1:-1], atol=1e-12)
+    eps = 1e-7
+    k = plan.t[1:-1]
+    ql, _ = sample_cubic(plan, "left", k - eps)
+    qr, _ = sample_cubic(plan, "left", k + eps)
+    np.testing.assert_allclose((qr - ql) / (2 * eps), plan.qd["left"][1:-1], atol=1e-4)
+    # outside the plan the arm holds the end poses
+    q0, v0 = sample_cubic(plan, "left", -1.0)
+    q1, v1 = sample_cubic(plan, "left", plan.t[-1] + 1.0)
+    np.testing.assert_allclose(q0, plan.q["left"][0])
+    np.testing.assert_allclose(q1, plan.q["left"][-1])
+    assert not v0.any() and not v1.any()
+
+
+def test_sampled_plan_stays_near_the_speed_cap():
+    plan = plan_waypoints(_trajs(4.0))
+    t, q, qd = sample_plan(plan, 250.0)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(plan.t[-1])
+    assert np.abs(qd["left"]).max() < 0.06 / 0.019 * 1.05
+    np.testing.assert_allclose(np.gradient(q["left"], t, axis=0)[5:-5], qd["left"][5:-5], atol=0.1)
+
+
+def test_hermite_basis():
+    q, qd = hermite(np.array(0.0), np.array(1.0), np.array(0.0), np.array(0.0), np.array(1.0), np.array(0.5))
+    assert q == pytest.approx(0.5) and qd == pytest.approx(1.5)
+
+
+def test_bad_input():
+    tr = _trajs()
+    bad = {"left": tr["left"], "right": Trajectory(tr["right"].t[:-1], tr["right"].q[:-1], ())}
+    with pytest.raises(ValueError, match="same times"):
+        plan_waypoints(bad)
+    with pytest.raises(ValueError, match="positive"):
+        plan_waypoints(tr, step=0.0)
