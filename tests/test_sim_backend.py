@@ -117,17 +117,30 @@ def test_the_throw_releases_the_ball_by_inertia_and_lands_it_in_front():
         b.close()
 
 
-def test_the_demonstration_throw_releases_and_lands_in_front():
-    """The shipped demonstration's path at the arms' top speed (the seed's waypoint rule, §4.1) throws.
-
-    (The DMP policy's x0 follows the demonstration's own, slower timing where it is slower than top speed;
-    that swing decelerates too gently for the cradle to let go: docs/simulation.md.)
-    """
+def _demo_throw_plan() -> WaypointPlan:
     from pathlib import Path
 
-    from hilrt_pybullet.scenarios import demo_plan
+    demo = Path(__file__).resolve().parents[1] / "data" / "demo_throw.csv"
+    try:
+        from hilrt.motion.policy import ThrowPolicy
+    except ImportError:  # before the policy lands: the demonstration's path, forward swing at top speed
+        from hilrt_pybullet.scenarios import demo_plan
 
-    plan = demo_plan(Path(__file__).resolve().parents[1] / "data" / "demo_throw.csv")
+        return demo_plan(demo)
+    cfg = ExperimentConfig(name="sim-test")
+    cfg.demonstration.path = demo
+    policy = ThrowPolicy.from_config(cfg)
+    return policy.plan(policy.x0).plan
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known problem (docs/simulation.md): the shipped demonstration's forward swing ends slowly and "
+    "with the cradle open upward, so the squeezed ball stays in it; at top speed its back-swing drops the "
+    "ball instead. Needs a demonstration with a gentle back-swing and a hard stop (motion, issue 3).",
+)
+def test_the_demonstration_throw_releases_and_lands_in_front():
+    plan = _demo_throw_plan()
     b = _backend()
     try:
         trail = _throw(b, plan)

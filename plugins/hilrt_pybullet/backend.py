@@ -84,6 +84,9 @@ class PyBulletBackend:
         self._frames: list[np.ndarray] = []
         self._next_frame_t = 0.0
         self._wall0 = 0.0
+        self.motor_log: list[tuple[list[float], int]] | None = None
+        """Set to a list to record every tick's servo velocities and step count (``hilrt bench sim`` replays
+        them in bare PyBullet)."""
         self._read_joints()
         from hilrt_pybullet.camera import set_active_backend
 
@@ -200,12 +203,14 @@ class PyBulletBackend:
     def _tick(self, n: int, record: bool) -> None:
         """One servo update, then ``n`` physics steps."""
         w = self.world
-        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
+        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max).tolist()
+        if self.motor_log is not None:
+            self.motor_log.append((v, n))
         p.setJointMotorControlArray(
             w.robot,
             w.all_joints,
             p.VELOCITY_CONTROL,
-            targetVelocities=v.tolist(),
+            targetVelocities=v,
             forces=(w.effort * self.torque).tolist(),
             physicsClientId=w.cid,
         )

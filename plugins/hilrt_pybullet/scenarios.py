@@ -74,24 +74,38 @@ def linear_throw(q_start: np.ndarray, q_end: np.ndarray) -> WaypointPlan:
     return path_plan({"left": left, "right": left * rm.MIRROR})
 
 
-def demo_plan(path: str | Path, t_from: float = 0.0) -> WaypointPlan:
-    """The shipped demonstration (``data/demo_throw.csv``) as a plan: its joint path from ``t_from`` s on,
-    re-timed to the waypoint grid (no DMP fit)."""
+def demo_plan(path: str | Path, gentle_backswing: bool = True) -> WaypointPlan:
+    """The shipped demonstration (``data/demo_throw.csv``) as a plan, without a DMP fit.
+
+    The forward swing (from the top of the back-swing on, the largest ``joint2`` of the left arm) runs at the
+    arms' top speed on the seed's waypoint grid, so it stops hard and the cradle lets the ball go. With
+    ``gentle_backswing`` the back-swing keeps the demonstration's own (slower) timing: at top speed its first
+    acceleration pulls the cradle away from the ball, which then falls out (docs/simulation.md).
+    """
     from hilrt.motion.demonstration import load_demonstration
 
     demo = load_demonstration(path)
-    out = {}
-    for s in SIDES:
-        tr = demo.trajectory(s)
-        keep = tr.t >= t_from
-        q = _smooth(tr.q[keep], 15)
-        # Drop the standing-still start and end (they add waypoints with no motion).
-        moving = np.flatnonzero(np.abs(q - q[0]).max(axis=1) > 1e-3)
-        out[s] = q
-        if moving.size:
-            out[s] = q[max(moving[0] - 1, 0) :]
-    n = min(len(v) for v in out.values())
-    return path_plan({s: v[:n] for s, v in out.items()})
+    t = demo.trajectory("left").t
+    q = {s: _smooth(demo.trajectory(s).q, 15) for s in SIDES}
+    top = int(np.argmax(q["left"][:, 1]))
+    forward = path_plan({s: v[top:] for s, v in q.items()})
+    if not gentle_backswing:
+        return path_plan(q)
+    # Back-swing on the demonstration's clock, sampled every DT (never faster than the grid allows there).
+    tb = np.arange(t[0], t[top], DT)
+    back = {
+        s: np.stack([np.interp(tb, t[: top + 1], v[: top + 1, j]) for j in range(6)], 1) for s, v in q.items()
+    }
+    if np.max([np.abs(np.diff(b, axis=0)).max() for b in back.values()]) > STEP:
+        raise ValueError("the demonstration's back-swing is faster than the waypoint grid allows")
+    qs = {s: np.concatenate([back[s], forward.q[s]]) for s in SIDES}
+    tt = np.arange(len(qs["left"])) * DT
+    return WaypointPlan(
+        t=tt,
+        q=qs,
+        qd={s: _velocities(tt, qs[s]) for s in SIDES},
+        joint_names={s: rm.joint_names(s) for s in SIDES},
+    )
 
 
 # A throw that releases forward-up from the rod cradle: elbow and shoulder lift decreasing together from an

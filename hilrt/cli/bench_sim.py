@@ -1,0 +1,304 @@
+"""``hilrt bench sim``: one full simulated throw through hilrt, beside bare PyBullet stepping the same scene.
+
+In one process, interleaved ``--repeats`` times:
+
+- ``hilrt``: a full rollout on the ``pybullet`` backend (created through the plugin manager): ``prepare``
+  (arms to the start pose, ball spawned and settled in the grippers), ``Runtime.execute`` of the plan on the
+  virtual clock (two 250 Hz control tasks, waypoint barrier, the servos updated every tick), ``finish``
+  (arms holding, the ball's flight until it lands). Wall time, simulated time, physics steps.
+- ``bare``: plain ``pybullet`` with the same scene built here from the same numbers (URDF from
+  :mod:`hilrt.motion.urdf` loaded with the same flags, floor, hoop ring, ball with the same contact
+  parameters), the arms reset to the same start pose and the ball put where the backend spawned it; then
+  exactly the backend's servo velocity commands replayed, one ``setJointMotorControlArray`` per tick and the
+  same number of ``stepSimulation`` calls. Same contacts, same simulated time, no runtime around it: the
+  limit. The ball's final position shows both simulated the same throw.
+
+The plan is the shipped demonstration's path at the arms' top speed (its time axis scaled so the fastest
+joint moves at π rad/s, then :func:`hilrt.motion.waypoints.plan_waypoints`), a throw that releases and lands.
+Goals (issue 5): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz. A benchmark, not a
+test: the machine is shared, so compare the two columns of one run, not runs with each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hilrt.cli import CLIError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--physics-hz", type=float, default=500.0, help="physics rate, Hz (500; 1000 available)")
+    p.add_argument("--repeats", type=int, default=5, help="interleaved rollouts of each kind (5)")
+    p.add_argument(
+        "--demo", type=Path, default=None, help="demonstration file (default: data/demo_throw.csv)"
+    )
+    p.add_argument("--json", action="store_true", help="print only the JSON result")
+
+
+@contextlib.contextmanager
+def _quiet_fd1() -> Iterator[None]:
+    """PyBullet prints from C to fd 1 (import banner, URDF merge log); keep stdout for the JSON."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _demo_path() -> Path:
+    here = Path(__file__).resolve()
+    for root in (Path.cwd(), *here.parents):
+        cand = root / "data" / "demo_throw.csv"
+        if cand.exists():
+            return cand
+    raise CLIError("cannot find data/demo_throw.csv; pass --demo FILE", exit_code=2)
+
+
+def top_speed_plan(demo_file: Path) -> Any:
+    """The demonstration's joint path driven at the arms' top speed (the seed's §4.1: "so the arms move as fast
+    as they can"): the path is re-timed so its fastest joint moves at π rad/s all along, then
+    :func:`hilrt.motion.waypoints.plan_waypoints` makes the waypoints."""
+    from hilrt.motion import robot_model as rm
+    from hilrt.motion.demonstration import load_demonstration
+    from hilrt.motion.waypoints import plan_waypoints
+    from hilrt.types import Trajectory
+
+    demo = load_demonstration(demo_file)
+    trajs = demo.trajectories()
+    k = 15  # moving average: hand wobble must not count as path length
+    kernel = np.ones(k) / k
+    smooth = {
+        s: np.stack([np.convolve(tr.q[:, j], kernel, mode="valid") for j in range(tr.q.shape[1])], 1)
+        for s, tr in trajs.items()
+    }
+    seg = np.max([np.abs(np.diff(q, axis=0)).max(axis=1) for q in smooth.values()], axis=0)
+    moving = seg > 1e-4  # drop the still start and end
+    arc = np.concatenate([[0.0], np.cumsum(np.where(moving, seg, 0.0))])
+    keep = np.concatenate([[True], moving])
+    t = arc[keep] / float(rm.VELOCITY.max())
+    t, first = np.unique(t, return_index=True)
+    fast = {s: Trajectory(t=t, q=q[keep][first], joint_names=trajs[s].joint_names) for s, q in smooth.items()}
+    return plan_waypoints(fast)
+
+
+def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, list[int]]:
+    """The backend's scene in plain pybullet: (client, robot, ball, joint indices left then right)."""
+    from hilrt.motion import robot_model as rm
+    from hilrt.motion.urdf import urdf_from_config
+
+    cid = pb.connect(pb.DIRECT)
+    pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+    pb.setPhysicsEngineParameter(
+        fixedTimeStep=1.0 / options.physics_hz,
+        numSolverIterations=options.solver_iterations,
+        deterministicOverlappingPairs=1,
+        physicsClientId=cid,
+    )
+    floor = pb.createMultiBody(
+        0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid), physicsClientId=cid
+    )
+    fd, path = tempfile.mkstemp(suffix=".urdf")
+    with os.fdopen(fd, "w") as f:
+        f.write(urdf_from_config(experiment.robot))
+    try:
+        with _quiet_fd1():
+            robot = pb.loadURDF(
+                path,
+                useFixedBase=True,
+                flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_MERGE_FIXED_LINKS,
+                physicsClientId=cid,
+            )
+    finally:
+        os.unlink(path)
+    hoop = experiment.task.hoop
+    n, rc = 24, hoop.radius + hoop.rim_thickness
+    a = 2 * np.pi * (np.arange(n) + 0.5) / n
+    pos = [[hoop.center[0] + rc * math.cos(x), hoop.center[1] + rc * math.sin(x), hoop.center[2]] for x in a]
+    quat = [pb.getQuaternionFromEuler((0.0, math.pi / 2, float(x) + math.pi / 2)) for x in a]
+    ring = pb.createCollisionShapeArray(
+        [pb.GEOM_CAPSULE] * n,
+        radii=[hoop.rim_thickness] * n,
+        lengths=[2 * rc * math.sin(math.pi / n)] * n,
+        collisionFramePositions=pos,
+        collisionFrameOrientations=quat,
+        physicsClientId=cid,
+    )
+    pb.createMultiBody(0, ring, physicsClientId=cid)
+    ball_cfg = experiment.task.ball
+    ball = pb.createMultiBody(
+        ball_cfg.mass,
+        pb.createCollisionShape(pb.GEOM_SPHERE, radius=ball_cfg.radius, physicsClientId=cid),
+        basePosition=[0, 0, -5],
+        physicsClientId=cid,
+    )
+    o = options
+    pb.changeDynamics(
+        ball, -1, contactStiffness=o.contact_stiffness, contactDamping=o.contact_damping,
+        lateralFriction=o.ball_friction, rollingFriction=o.rolling_friction, spinningFriction=o.rolling_friction,
+        frictionAnchor=int(o.friction_anchor), linearDamping=0.0, angularDamping=0.0, physicsClientId=cid,
+    )  # fmt: skip
+    names = {
+        pb.getJointInfo(robot, i, physicsClientId=cid)[1].decode(): i
+        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
+    }
+    links = {
+        pb.getJointInfo(robot, i, physicsClientId=cid)[12].decode(): i
+        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
+    }
+    for side in ("left", "right"):
+        pb.changeDynamics(
+            robot, links[f"{side}_end_link"], lateralFriction=o.rod_friction,
+            frictionAnchor=int(o.friction_anchor), physicsClientId=cid,
+        )  # fmt: skip
+    pb.changeDynamics(floor, -1, lateralFriction=o.floor_friction, physicsClientId=cid)
+    joints = [names[n] for side in ("left", "right") for n in rm.joint_names(side)]
+    return cid, robot, ball, joints
+
+
+def _bare_replay(
+    pb: Any, world: tuple[int, int, int, list[int]], plan: Any, spawn: np.ndarray, log: list, effort: list
+) -> tuple[float, int, list[float]]:
+    cid, robot, ball, joints = world
+    q0 = np.concatenate([plan.start("left"), plan.start("right")])
+    for j, v in zip(joints, q0, strict=True):
+        pb.resetJointState(robot, j, float(v), 0.0, physicsClientId=cid)
+    pb.resetBasePositionAndOrientation(ball, spawn.tolist(), [0, 0, 0, 1], physicsClientId=cid)
+    pb.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+    steps = 0
+    t0 = time.perf_counter()
+    for v, n in log:
+        pb.setJointMotorControlArray(
+            robot, joints, pb.VELOCITY_CONTROL, targetVelocities=v, forces=effort, physicsClientId=cid
+        )
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=cid)
+        steps += n
+    wall = time.perf_counter() - t0
+    final = list(pb.getBasePositionAndOrientation(ball, physicsClientId=cid)[0])
+    return wall, steps, final
+
+
+async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any, Any]:
+    from hilrt.runtime import Runtime
+
+    await backend.prepare(plan)
+    result = await Runtime(backend.arms, backend.clock, runtime_cfg).execute(plan)
+    trail = await backend.finish()
+    return result, trail
+
+
+def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON-able result."""
+    from hilrt.config import ExperimentConfig
+    from hilrt.plugins import PluginManager
+
+    with _quiet_fd1():
+        import pybullet as pb
+
+    cfg = ExperimentConfig(name="bench-sim")
+    plan = top_speed_plan(demo or _demo_path())
+    pm = PluginManager.default()
+    with _quiet_fd1():
+        backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
+    bare = _bare_world(pb, cfg, backend.options)
+    effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
+    ours: list[dict[str, Any]] = []
+    base: list[dict[str, Any]] = []
+    try:
+        for _ in range(repeats):
+            backend.motor_log = []
+            steps0 = backend.stepped_total
+            t0 = time.perf_counter()
+            result, trail = asyncio.run(_hilrt_rollout(backend, plan, cfg.runtime))
+            wall = time.perf_counter() - t0
+            steps = backend.stepped_total - steps0
+            sim = steps / physics_hz
+            ours.append({"wall_s": wall, "sim_s": sim, "steps": steps, "trail": trail, "ok": bool(result.ok)})
+            log, backend.motor_log = backend.motor_log, None
+            bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
+            base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
+    finally:
+        backend.close()
+        pb.disconnect(bare[0])
+
+    def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+        w = np.array([r["wall_s"] for r in rows])
+        sim = rows[0]["sim_s"]
+        return {
+            "wall_s_median": round(float(np.median(w)), 5),
+            "wall_s_min": round(float(w.min()), 5),
+            "sim_s": round(sim, 4),
+            "steps": rows[0]["steps"],
+            "realtime_factor_median": round(sim / float(np.median(w)), 1),
+            "realtime_factor_best": round(sim / float(w.min()), 1),
+            "us_per_step_median": round(float(np.median(w)) / rows[0]["steps"] * 1e6, 1),
+        }
+
+    s_ours, s_bare = summary(ours), summary(base)
+    trail = ours[-1]["trail"]
+    overhead = [o["wall_s"] / b["wall_s"] - 1.0 for o, b in zip(ours, base, strict=True)]
+    return {
+        "benchmark": "sim",
+        "physics_hz": physics_hz,
+        "control_hz": cfg.runtime.rate_hz,
+        "repeats": repeats,
+        "plan": {"waypoints": plan.n_waypoints, "duration_s": round(float(plan.t[-1]), 3), "source": "demo at top speed"},
+        "throw": {
+            "executed_ok": all(o["ok"] for o in ours),
+            "release_time_s": trail.release_time,
+            "release_speed_m_s": None if trail.release_velocity is None else round(float(np.linalg.norm(trail.release_velocity)), 3),
+            "landing_point_m": None if trail.landing_point is None else [round(float(v), 4) for v in trail.landing_point],
+            "ball_final_hilrt_m": [round(float(v), 4) for v in trail.xyz[-1]],
+            "ball_final_bare_m": [round(float(v), 4) for v in base[-1]["final"]],
+        },
+        "hilrt": s_ours,
+        "bare_pybullet": s_bare,
+        "overhead_pct_median": round(100 * float(np.median(overhead)), 1),
+        "overhead_pct_best": round(100 * float(min(overhead)), 1),
+        "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},
+    }  # fmt: skip
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        raise CLIError("--repeats must be at least 1", exit_code=2)
+    if args.physics_hz <= 0:
+        raise CLIError("--physics-hz must be positive", exit_code=2)
+    from hilrt.config import ConfigError
+
+    try:
+        out = run(args.physics_hz, args.repeats, args.demo)
+    except ConfigError as exc:
+        raise CLIError(str(exc), exit_code=2) from None
+    if not args.json:
+        h, b = out["hilrt"], out["bare_pybullet"]
+        print(
+            f"sim @ {out['physics_hz']:g} Hz: one throw = {h['sim_s']:.2f} s simulated; hilrt {h['wall_s_median'] * 1e3:.1f} ms wall "
+            f"({h['realtime_factor_median']}x real time), bare PyBullet {b['wall_s_median'] * 1e3:.1f} ms "
+            f"({b['realtime_factor_median']}x); overhead {out['overhead_pct_median']} %",
+            file=sys.stderr,
+        )
+    print(json.dumps(out, indent=None if args.json else 2))
+    return 0
