@@ -45,11 +45,13 @@ def to_jsonable(obj: Any) -> Any:
 def decoded_parameters(policy: Any, x: np.ndarray) -> dict[str, Any]:
     """The physical parameters of ``x`` (angles in rad, delays in s, DMP weights) as a flat-ish dict.
 
-    Uses ``policy.decode(x)``; a mapping or a dataclass becomes a dict of its fields. When decoding fails
-    the dict holds the error, so a record is still written.
+    Uses ``policy.params(x)`` (named physical values, :class:`hilrt.motion.policy.ThrowPolicy`) when the
+    policy has it, else ``policy.decode(x)``; a mapping or a dataclass becomes a dict of its fields. When
+    decoding fails the dict holds the error, so a record is still written.
     """
     try:
-        decoded = policy.decode(np.asarray(x, dtype=float))
+        fn = getattr(policy, "params", None) or policy.decode
+        decoded = fn(np.asarray(x, dtype=float))
     except Exception as exc:  # a record must still be written
         return {"decode_error": str(exc)}
     value = to_jsonable(decoded)

@@ -140,8 +140,6 @@ class Runner:
             "groups": {k: list(v) for k, v in dict(self.policy.groups).items()},
             "seed": cfg.seed,
         }
-        if getattr(self.policy, "scales", None) is not None:
-            context["scales"] = np.asarray(self.policy.scales, dtype=float)
         try:
             self.optimizer = self.pm.create("optimizer", cfg.optimizer.name, cfg.optimizer.options, **context)
         except ValueError as exc:
