@@ -39,7 +39,7 @@ class BusObserver:
         decimation: int = 1,
         sides: Iterable[str] = SIDES,
         tokens: bool = True,
-        express: bool = True,
+        express: bool = False,
     ) -> None:
         if decimation < 1:
             raise ValueError("decimation must be >= 1")
