@@ -33,12 +33,14 @@ def swing_plan(
     dt: float = 0.019,
     joints: tuple[int, ...] = (1, 2, 3),
     sides: tuple[str, ...] = SIDES,
+    cycles: int = 1,
 ) -> WaypointPlan:
     """A smooth out-and-back swing of some joints (raised cosine), mirrored on the right arm.
 
     Args:
         duration: s. amplitude: rad at the turning point. dt: time between waypoints, s.
         joints: 0-based indices of the joints that move. sides: arms in the plan.
+        cycles: how many out-and-back swings in ``duration``.
 
     Returns:
         a plan starting and ending at the zero pose.
@@ -50,7 +52,7 @@ def swing_plan(
     """
     n = max(2, round(duration / dt) + 1)
     t = np.arange(n) * dt
-    s = 0.5 - 0.5 * np.cos(2.0 * np.pi * t / t[-1])
+    s = 0.5 - 0.5 * np.cos(2.0 * np.pi * max(1, cycles) * t / t[-1])
     q_left = np.zeros((n, robot_model.N_JOINTS))
     for j in joints:
         q_left[:, j] = amplitude * s

@@ -109,6 +109,8 @@ class Runtime:
         self._signals: list[int] = []
         self._running = False
         self.last_result: ExecutionResult | None = None
+        self.last_stats: dict[str, LoopStats] = {}
+        """Per-tick records of the last execution (side -> :class:`~hilrt.runtime.stats.LoopStats`)."""
 
     # -- control from other tasks ---------------------------------------------------------------------------
     def estop(self, reason: str = "e-stop") -> None:
@@ -573,6 +575,7 @@ class Runtime:
         }
 
     def _result(self, ex: _Exec, actions: dict[str, str], wall: float) -> ExecutionResult:
+        self.last_stats = ex.stats
         trajectories, commanded = {}, {}
         for s, (rt, rq, ct, cq) in ex.rec.items():
             names = tuple(self.arms[s].joint_names)
