@@ -329,7 +329,8 @@ class ThrowPolicy:
         out = []
         for i in range(q["left"].shape[0]):
             n = n_valid[i]
-            out.append({s: Trajectory(t=t[:n], q=q[s][i, :n], joint_names=rm.joint_names(s)) for s in SIDES})
+            tn = t[:n]  # one array for both arms (the planner checks they share their times)
+            out.append({s: Trajectory(t=tn, q=q[s][i, :n], joint_names=rm.joint_names(s)) for s in SIDES})
         return out
 
     def decode_arrays(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:

@@ -45,7 +45,8 @@ def plan_waypoints(trajectories: dict[str, Trajectory], step: float = STEP, dt: 
         raise ValueError("no trajectories to plan")
     t = np.asarray(trajectories[sides[0]].t, dtype=float)
     for s in sides[1:]:
-        if trajectories[s].t.shape != t.shape or not np.allclose(trajectories[s].t, t):
+        ts = trajectories[s].t
+        if ts is not t and (ts.shape != t.shape or not np.allclose(ts, t)):
             raise ValueError("both arms' trajectories must be sampled at the same times")
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError("trajectory times must be strictly increasing (at least 2 samples)")
@@ -59,12 +60,16 @@ def plan_waypoints(trajectories: dict[str, Trajectory], step: float = STEP, dt: 
     n_wp = int(np.ceil(p[-1] / dt - 1e-9)) + 1
     tk = np.arange(n_wp) * dt
     pk = np.minimum(tk, p[-1])
-    qk = np.stack([np.interp(pk, p, q_all[:, j]) for j in range(q_all.shape[1])], axis=1)
+    # One piece index and fraction per waypoint serves every column: q, the path time s and dq/ds are all
+    # linear in P within a piece (the velocity is interpolated the same way).
+    i = np.clip(np.searchsorted(p, pk, side="right") - 1, 0, t.size - 2)
+    w = p[i + 1] - p[i]
+    fr = np.where(w > 0, (pk - p[i]) / np.where(w > 0, w, 1.0), 0.0)[:, None]
+    qk = q_all[i] + fr * (q_all[i + 1] - q_all[i])
     # Waypoint velocities: the retimed path's own velocity (dq/ds · ds/dP), so the cubic segments follow the
     # path and its speed cap instead of overshooting where the speed changes; zero at both ends.
     dq_ds = np.gradient(q_all, t, axis=0)
-    sk = np.interp(pk, p, t)
-    vk = np.stack([np.interp(sk, t, dq_ds[:, j]) for j in range(q_all.shape[1])], axis=1)
+    vk = dq_ds[i] + fr * (dq_ds[i + 1] - dq_ds[i])
     ds_dp = 1.0 / np.maximum(1.0, np.abs(vk).max(axis=1) / v_cap)
     qdk = vk * ds_dp[:, None]
     qdk[0] = 0.0
