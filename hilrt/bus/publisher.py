@@ -13,10 +13,12 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
+import numpy as np
+
 from hilrt.bus import codec, keys
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.session import BusSession
-from hilrt.types import SIDES, BallObservation, Fault, JointState, RolloutResult
+from hilrt.types import SIDES, BallObservation, BallTrail, Fault, JointState, RolloutResult
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +93,15 @@ class BusObserver:
 
     def on_ball(self, obs: BallObservation, source: str = "sim", rollout_id: int | None = None) -> None:
         self._put(keys.ball(self.robot), codec.ball(self.robot, obs, source=source, rollout_id=rollout_id))
+
+    def on_trail(self, trail: BallTrail | None, rollout_id: int | None = None, max_samples: int = 50) -> None:
+        """The simulator's ball during one rollout, as up to ``max_samples`` evenly spaced ball messages."""
+        if trail is None or len(trail.t) == 0:
+            return
+        idx = np.unique(np.linspace(0, len(trail.t) - 1, min(max_samples, len(trail.t))).astype(int))
+        for i in idx:
+            obs = BallObservation(t=float(trail.t[i]), xyz=np.asarray(trail.xyz[i], dtype=float))
+            self.on_ball(obs, source="sim", rollout_id=rollout_id)
 
     def close(self) -> None:
         for p in self._pubs.values():
@@ -207,6 +218,8 @@ class RunPublisher:
         if isinstance(state, Mapping):
             fields = {**state, **fields}
             state = fields.pop("status", None) or fields.pop("state", None)
+        if state == "finished" and fields.get("reason") in ("stop", "estop"):
+            state = "stopped" if fields["reason"] == "stop" else "estopped"
         if state is not None and state not in codec.RUN_STATES:
             raise ValueError(f"unknown run state {state!r}; one of {', '.join(codec.RUN_STATES)}")
         with self._lock:
@@ -260,6 +273,7 @@ class RunPublisher:
             self._status["successes"] = int(msg["total_successes"])
             self._status["history"].append(msg["generation_best_cost"])
         self._pubs["generation"].put(msg)
+        self._pubs["status"].put(self._status_msg())
         return msg
 
     def set_best(self, x: Any, cost: float, **extra: Any) -> None:

@@ -5,7 +5,9 @@
 >>> link.attach(runtime)  # on the runtime's loop  # doctest: +SKIP
 
 An accepted ``estop`` command (see :mod:`hilrt.bus.commands`; only authenticated sessions get one through the
-hub) calls ``runtime.estop_threadsafe(loop, reason)``: every arm holds at its next tick and the e-stop latches.
+hub) calls ``runtime.estop_threadsafe(loop, reason)``: every arm holds at its next tick. The e-stop latches in the
+link too, so a runtime attached later (evaluators build one per rollout) is e-stopped before it moves, until
+:meth:`RuntimeLink.reset_estop`.
 """
 
 from __future__ import annotations
@@ -57,9 +59,10 @@ class RuntimeLink:
     def _on_command(self, cmd: Command) -> None:  # Zenoh thread
         if cmd.verb != "estop":
             return  # pause/resume/stop act at rollout or generation boundaries: the runner's business
+        self.estopped = f"bus e-stop: {cmd.reason or 'no reason given'}"
         for runtime, loop in list(self._runtimes):
             try:
-                runtime.estop_threadsafe(loop, f"bus e-stop: {cmd.reason or 'no reason given'}")
+                runtime.estop_threadsafe(loop, self.estopped)
             except RuntimeError:  # that loop is gone
                 self.detach(runtime)
 
@@ -67,5 +70,6 @@ class RuntimeLink:
         if self.listener is not None:
             self.listener.close()
             self.listener = None
-        self.observer.close()
+        if self.observer is not None:
+            self.observer.close()
         self._runtimes.clear()
