@@ -186,7 +186,7 @@ class Episode:
                 x=x,
                 cost=float(self.policy.penalty(planned.violation)),
                 valid=False,
-                violation=str(planned.violation),
+                violation=str(getattr(planned.violation, "message", None) or planned.violation),
                 worker=self.worker,
                 wall_time=time.perf_counter() - t0,
             )

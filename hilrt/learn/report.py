@@ -144,6 +144,8 @@ def fig_fitness(run: RunData, out: Path) -> Path:
             ax.scatter(
                 *zip(*hits, strict=True), marker="*", s=120, color="tab:orange", zorder=5, label="success"
             )
+    if g.size and min(r["cost_best"] for r in run.generations) > 0:
+        ax.set_yscale("log")  # rejected plans cost 10+, hits a few cm: both must stay readable
     ax.set_xlabel("iteration (generation)")
     ax.set_ylabel("cost (lower is better)")
     ax.set_title("Fitness per iteration")
