@@ -13,8 +13,8 @@ In one process, interleaved ``--repeats`` times:
   same number of ``stepSimulation`` calls. Same contacts, same simulated time, no runtime around it: the
   limit. The ball's final position shows both simulated the same throw.
 
-The plan is the shipped demonstration's path at the arms' top speed (its time axis scaled so the fastest
-joint moves at π rad/s, then :func:`hilrt.motion.waypoints.plan_waypoints`), a throw that releases and lands.
+The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (hold 0.3 s
+settling, 0.3 s swing, ≈ 0.75 s flight); ``--plan demo`` takes the shipped demonstration's path at top speed.
 Goals (issue 5): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz. A benchmark, not a
 test: the machine is shared, so compare the two columns of one run, not runs with each other.
 """
@@ -43,8 +43,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--physics-hz", type=float, default=500.0, help="physics rate, Hz (500; 1000 available)")
     p.add_argument("--repeats", type=int, default=5, help="interleaved rollouts of each kind (5)")
     p.add_argument(
-        "--demo", type=Path, default=None, help="demonstration file (default: data/demo_throw.csv)"
+        "--plan",
+        choices=("throw", "demo"),
+        default="throw",
+        help="throw: the releasing benchmark throw (default); demo: the shipped demonstration's path at top speed",
     )
+    p.add_argument("--demo", type=Path, default=None, help="demonstration file for --plan demo")
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -101,6 +105,31 @@ def top_speed_plan(demo_file: Path) -> Any:
     t, first = np.unique(t, return_index=True)
     fast = {s: Trajectory(t=t, q=q[keep][first], joint_names=trajs[s].joint_names) for s, q in smooth.items()}
     return plan_waypoints(fast)
+
+
+THROW = ((0.0, 1.57, 0.9, 0.0, -0.6, 0.0), (0.0, 1.2, 0.0, 0.0, -0.6, 0.0))
+"""The default benchmark throw (left arm; the right mirrored): a straight joint-space swing at top speed from an
+underhand start, the same as ``hilrt_pybullet.scenarios.TEST_THROW``; it releases at ≈ 1.9 m/s and lands
+≈ 1.5 m ahead."""
+
+
+def throw_plan() -> Any:
+    """:data:`THROW` on the seed's waypoint grid (top speed)."""
+    from hilrt.motion import robot_model as rm
+    from hilrt.motion.waypoints import plan_waypoints
+    from hilrt.types import Trajectory
+
+    qa, qb = np.array(THROW[0]), np.array(THROW[1])
+    s = np.linspace(0.0, 1.0, 101)
+    dur = float(np.abs(qb - qa).max()) / float(rm.VELOCITY.max())
+    left = qa + s[:, None] * (qb - qa)
+    trajs = {
+        side: Trajectory(
+            t=s * dur, q=left if side == "left" else left * rm.MIRROR, joint_names=rm.joint_names(side)
+        )
+        for side in ("left", "right")
+    }
+    return plan_waypoints(trajs)
 
 
 def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, list[int]]:
@@ -209,7 +238,9 @@ async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any
     return result, trail
 
 
-def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -> dict[str, Any]:
+def run(
+    physics_hz: float = 500.0, repeats: int = 5, plan_kind: str = "throw", demo: Path | None = None
+) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-able result."""
     from hilrt.config import ExperimentConfig
     from hilrt.plugins import PluginManager
@@ -218,7 +249,7 @@ def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -
         import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
-    plan = top_speed_plan(demo or _demo_path())
+    plan = throw_plan() if plan_kind == "throw" else top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
     with _quiet_fd1():
         backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
@@ -226,12 +257,15 @@ def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -
     effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
     ours: list[dict[str, Any]] = []
     base: list[dict[str, Any]] = []
+    # One loop for all rollouts: asyncio.run() on Python 3.11 formats the main task's repr (and so a whole
+    # trail's arrays) when it restores the SIGINT handler, ~20 ms per rollout that is not the simulator's.
+    loop = asyncio.new_event_loop()
     try:
         for _ in range(repeats):
             backend.motor_log = []
             steps0 = backend.stepped_total
             t0 = time.perf_counter()
-            result, trail = asyncio.run(_hilrt_rollout(backend, plan, cfg.runtime))
+            result, trail = loop.run_until_complete(_hilrt_rollout(backend, plan, cfg.runtime))
             wall = time.perf_counter() - t0
             steps = backend.stepped_total - steps0
             sim = steps / physics_hz
@@ -240,6 +274,7 @@ def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -
             bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
             base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
     finally:
+        loop.close()
         backend.close()
         pb.disconnect(bare[0])
 
@@ -264,7 +299,7 @@ def run(physics_hz: float = 500.0, repeats: int = 5, demo: Path | None = None) -
         "physics_hz": physics_hz,
         "control_hz": cfg.runtime.rate_hz,
         "repeats": repeats,
-        "plan": {"waypoints": plan.n_waypoints, "duration_s": round(float(plan.t[-1]), 3), "source": "demo at top speed"},
+        "plan": {"waypoints": plan.n_waypoints, "duration_s": round(float(plan.t[-1]), 3), "source": plan_kind},
         "throw": {
             "executed_ok": all(o["ok"] for o in ours),
             "release_time_s": trail.release_time,
@@ -289,7 +324,7 @@ def main(args: argparse.Namespace) -> int:
     from hilrt.config import ConfigError
 
     try:
-        out = run(args.physics_hz, args.repeats, args.demo)
+        out = run(args.physics_hz, args.repeats, args.plan, args.demo)
     except ConfigError as exc:
         raise CLIError(str(exc), exit_code=2) from None
     if not args.json:

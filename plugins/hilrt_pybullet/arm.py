@@ -36,7 +36,8 @@ def servo_velocity(
     Returns:
         array, shape (n_joints,), rad/s.
     """
-    return np.clip(ff + kp * (target - q), -v_max, v_max)
+    v = ff + kp * (target - q)
+    return np.minimum(np.maximum(v, -v_max, out=v), v_max, out=v)  # np.clip costs 3x more on 12 values
 
 
 def manipulator_h_limits() -> JointLimits:

@@ -70,6 +70,8 @@ class PyBulletBackend:
         self.target = np.zeros(12)
         self.ff = np.zeros(12)
         self.torque = np.ones(12, dtype=bool)
+        self._forces_key = b""
+        self._forces_list: list[float] = []
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
@@ -211,7 +213,7 @@ class PyBulletBackend:
             w.all_joints,
             p.VELOCITY_CONTROL,
             targetVelocities=v,
-            forces=(w.effort * self.torque).tolist(),
+            forces=self._forces(),
             physicsClientId=w.cid,
         )
         cid = w.cid
@@ -233,12 +235,20 @@ class PyBulletBackend:
             self._frames.append(render_view(w, self.options.view))
             self._next_frame_t += 1.0 / self.options.video_fps
 
+    def _forces(self) -> list[float]:
+        """Torque limits as a list, recomputed only when enable/disable changed the torque flags."""
+        key = self.torque.tobytes()
+        if key != self._forces_key:
+            self._forces_key = key
+            self._forces_list = (self.world.effort * self.torque).tolist()
+        return self._forces_list
+
     def _read_joints(self) -> None:
         w = self.world
-        states = p.getJointStates(w.robot, w.all_joints, physicsClientId=w.cid)
-        self.q[:] = [s[0] for s in states]
-        self.qd[:] = [s[1] for s in states]
-        self.tau[:] = [s[3] for s in states]
+        pos, vel, _, tau = zip(*p.getJointStates(w.robot, w.all_joints, physicsClientId=w.cid), strict=True)
+        self.q[:] = pos
+        self.qd[:] = vel
+        self.tau[:] = tau
 
     # -- the ball's trail ----------------------------------------------------------------------------------
     def _reset_trail(self) -> None:

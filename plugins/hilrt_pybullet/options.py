@@ -42,16 +42,17 @@ class PyBulletOptions(BaseModel):
     rolling_friction: float = Field(0.001, ge=0.0, description="ball rolling friction (so it comes to rest)")
     friction_anchor: bool = Field(True, description="Bullet's friction anchors: no creep of a held ball")
     solver_iterations: int = Field(
-        20,
+        10,
         ge=1,
         le=1000,
-        description="Bullet solver iterations (the held ball costs ~ this; 20: outcome as at 50)",
+        description="Bullet solver iterations per step; a step with the held ball costs ~ this (10: the throw's "
+        "outcome within a few cm of 20 and 50)",
     )
     servo_kp: float = Field(
         100.0, gt=0.0, description="servo position-loop gain, 1/s (velocity = ff + kp·error, |v| ≤ limit)"
     )
     settle_time: float = Field(
-        0.3, ge=0.0, description="s of physics with the arms holding the start pose before the throw"
+        0.1, ge=0.0, description="s of physics with the arms holding the start pose before the throw"
     )
     max_hold_time: float = Field(
         1.0, gt=0.0, description="s after the plan ends to wait for a release before giving up"
