@@ -74,11 +74,16 @@ def camera_pose(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarr
     return t
 
 
+LIGHT = dict(lightAmbientCoeff=0.6, lightDiffuseCoeff=0.35, lightSpecularCoeff=0.05)
+"""A bright, mostly ambient light (a lab under ceiling lights): the ball's far side is not black."""
+
+
 def render_rgbd(
     cid: int, k: Intrinsics, eye: Any, target: Any, up: Any, near: float, far: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Colour (H, W, 3) uint8 BGR and depth (H, W) float32 m (0 where nothing is within [near, far])."""
     view = p.computeViewMatrix(list(eye), list(target), list(up), physicsClientId=cid)
+    light = (np.asarray(eye, float) - np.asarray(target, float)) + np.array([0.0, 0.0, 2.0])
     _, _, rgba, zbuf, _ = p.getCameraImage(
         k.width,
         k.height,
@@ -86,8 +91,10 @@ def render_rgbd(
         projectionMatrix=projection_matrix(k, near, far),
         renderer=p.ER_TINY_RENDERER,
         shadow=0,
+        lightDirection=light.tolist(),
         flags=p.ER_NO_SEGMENTATION_MASK,
         physicsClientId=cid,
+        **LIGHT,
     )
     rgba = np.reshape(np.asarray(rgba, dtype=np.uint8), (k.height, k.width, 4))
     z = np.reshape(np.asarray(zbuf, dtype=np.float64), (k.height, k.width))
@@ -107,6 +114,8 @@ class SimRGBDCamera:
             raise ValueError("camera far must exceed near")
         if backend is None and _ACTIVE is not None:
             backend = _ACTIVE()
+            if backend is not None and backend.world.cid < 0:  # closed since
+                backend = None
         self._own_world = None
         if backend is None:
             from hilrt_pybullet.options import PyBulletOptions
