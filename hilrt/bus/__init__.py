@@ -15,7 +15,7 @@ See docs/bus.md for the layout, an example payload per key, and how to set up au
 from hilrt.bus.bridge import AsyncSubscriber, LoopInbox
 from hilrt.bus.codec import SCHEMA_VERSION, PayloadError
 from hilrt.bus.commands import Command, CommandListener, send_command
-from hilrt.bus.publisher import BallPublisher, BusObserver, RunControl, RunPublisher
+from hilrt.bus.publisher import BallPublisher, BusObserver, EstopRelay, RunControl, RunPublisher
 from hilrt.bus.runtime_link import RuntimeLink
 from hilrt.bus.session import BusError, BusSession
 
@@ -28,6 +28,7 @@ __all__ = [
     "BusSession",
     "Command",
     "CommandListener",
+    "EstopRelay",
     "LoopInbox",
     "PayloadError",
     "RunControl",

@@ -23,6 +23,67 @@ from hilrt.types import SIDES, BallObservation, BallTrail, Fault, JointState, Ro
 log = logging.getLogger(__name__)
 
 
+class EstopRelay:
+    """Turns accepted ``estop`` commands into ``runtime.estop_threadsafe(loop, reason)`` on attached runtimes.
+
+    The e-stop latches here: a runtime attached after it (evaluators build one per rollout) is e-stopped at
+    once, before it moves, until :meth:`reset_estop`. Other verbs are the runner's business.
+    """
+
+    def __init__(self, bus: BusSession, robot: str, *, run_id: str | None = None) -> None:
+        self.bus = bus
+        self.robot = keys.check_robot(robot)
+        self.run_id = run_id
+        self.listener: CommandListener | None = None
+        self.estopped: str | None = None
+        """The latched e-stop reason, or None."""
+        self._runtimes: list[tuple[Any, asyncio.AbstractEventLoop]] = []
+        self._lock = threading.Lock()
+
+    def listen(self) -> None:
+        """Subscribe to commands now (``attach`` does it too)."""
+        if self.listener is None:
+            self.listener = CommandListener(self.bus, self.robot, self.on_command, run_id=self.run_id)
+
+    def attach(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
+        """E-stop ``runtime`` (on ``loop``, default the running loop) on an accepted ``estop``; at once if one is
+        latched."""
+        loop = loop or asyncio.get_running_loop()
+        with self._lock:
+            self._runtimes = [(r, lp) for r, lp in self._runtimes if not lp.is_closed()]
+            self._runtimes.append((runtime, loop))
+        self.listen()
+        if self.estopped is not None:
+            runtime.estop_threadsafe(loop, self.estopped)
+
+    def detach(self, runtime: Any) -> None:
+        with self._lock:
+            self._runtimes = [(r, lp) for r, lp in self._runtimes if r is not runtime]
+
+    def reset_estop(self) -> None:
+        """Clear the latched e-stop (an operator decision; each runtime's own latch is its business)."""
+        self.estopped = None
+
+    def on_command(self, cmd: Command) -> None:  # Zenoh thread
+        if cmd.verb != "estop":
+            return
+        self.estopped = f"bus e-stop: {cmd.reason or 'no reason given'}"
+        with self._lock:
+            targets = list(self._runtimes)
+        for runtime, loop in targets:
+            try:
+                runtime.estop_threadsafe(loop, self.estopped)
+            except RuntimeError:  # that loop is gone
+                self.detach(runtime)
+
+    def close(self) -> None:
+        if self.listener is not None:
+            self.listener.close()
+            self.listener = None
+        with self._lock:
+            self._runtimes.clear()
+
+
 class BusObserver:
     """A runtime observer (``hilrt.runtime.Runtime(..., observers=[obs])``) publishing to the bus.
 
@@ -31,6 +92,8 @@ class BusObserver:
     ``hilrt/<robot>/loop/stats``, faults on ``hilrt/<robot>/fault`` and ball observations on
     ``hilrt/<robot>/vision/ball``; holds a liveliness token per arm loop (``arm_left``, ``arm_right``) while
     open. ``on_*`` methods never raise into the control task: a failed put is counted in ``errors``.
+    :meth:`attach_runtime` lets authenticated ``estop`` commands stop the observed runtime; :meth:`on_trail`
+    publishes the simulator's ball after a rollout.
     """
 
     def __init__(
@@ -42,6 +105,7 @@ class BusObserver:
         sides: Iterable[str] = SIDES,
         tokens: bool = True,
         express: bool = False,
+        relay: EstopRelay | None = None,
     ) -> None:
         if decimation < 1:
             raise ValueError("decimation must be >= 1")
@@ -56,6 +120,17 @@ class BusObserver:
         self._tokens = [bus.token(robot, f"arm_{s}") for s in self._pubs] if tokens else []
         self.published = 0
         self.errors = 0
+        self.relay = relay
+
+    def attach_runtime(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
+        """Let accepted ``estop`` commands stop ``runtime`` (call on its loop, before ``execute``)."""
+        if self.relay is None:
+            self.relay = EstopRelay(self.bus, self.robot)
+        self.relay.attach(runtime, loop)
+
+    def detach_runtime(self, runtime: Any) -> None:
+        if self.relay is not None:
+            self.relay.detach(runtime)
 
     @classmethod
     def for_config(cls, bus: BusSession, cfg: Any, *, realtime: bool, **kw: Any) -> BusObserver:
@@ -110,6 +185,8 @@ class BusObserver:
             self.bus.forget(t)
         self._pubs.clear()
         self._tokens.clear()
+        if self.relay is not None:
+            self.relay.close()
 
 
 class BallPublisher:
@@ -218,8 +295,9 @@ class RunPublisher:
         if isinstance(state, Mapping):
             fields = {**state, **fields}
             state = fields.pop("status", None) or fields.pop("state", None)
-        if state == "finished" and fields.get("reason") in ("stop", "estop"):
-            state = "stopped" if fields["reason"] == "stop" else "estopped"
+        reason = str(fields.get("reason") or "")
+        if state == "finished" and reason.removeprefix("bus ") in ("stop", "estop"):
+            state = "estopped" if reason.endswith("estop") else "stopped"
         if state is not None and state not in codec.RUN_STATES:
             raise ValueError(f"unknown run state {state!r}; one of {', '.join(codec.RUN_STATES)}")
         with self._lock:

@@ -197,8 +197,18 @@ class Episode:
         runtime = self.runtime_factory(
             self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
         )
+        for obs in self.observers:  # e.g. the bus observer: lets an authenticated e-stop stop this runtime
+            if callable(attach := getattr(obs, "attach_runtime", None)):
+                attach(runtime)
         executed = await runtime.execute(planned.plan)
+        for obs in self.observers:
+            if callable(detach := getattr(obs, "detach_runtime", None)):
+                detach(runtime)
         trail = await self.backend.finish()
+        for obs in self.observers:  # the simulator's ball on the bus
+            if callable(on_trail := getattr(obs, "on_trail", None)):
+                with contextlib.suppress(Exception):
+                    on_trail(trail, task.rollout_id)
         value = self.reward(trail, self.experiment.task)
         faults = _faults(getattr(executed, "faults", ()))
         trajectories: dict[str, Trajectory] | None = None
