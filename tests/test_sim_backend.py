@@ -203,3 +203,18 @@ def test_a_ball_dropped_through_the_ring_succeeds_and_one_hitting_the_rim_does_n
         assert bounced.landing_point[0] > cx + rim + 0.08
     finally:
         b.close()
+
+
+def test_gui_without_a_display_says_so_and_runs_headless(monkeypatch, capsys):
+    import hilrt_pybullet.world as world
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(world.sys, "platform", "linux")
+    b = _backend(gui=True)
+    try:
+        assert not b.world.gui
+        assert "no display" in capsys.readouterr().err
+        assert _throw(b).landing_point is not None
+    finally:
+        b.close()

@@ -73,7 +73,8 @@ class SimArm:
 
     async def write(self, command: JointCommand) -> None:
         b, sl = self._b, self._sl
-        target = np.clip(np.asarray(command.position, dtype=float), self.limits.lower, self.limits.upper)
+        # The runtime has clamped already; clamp again (cheaply) so a direct caller cannot break a joint.
+        target = np.minimum(np.maximum(command.position, self.limits.lower), self.limits.upper)
         t = b.clock.now()
         if command.velocity is not None:
             b.ff[sl] = command.velocity
