@@ -36,7 +36,10 @@ def hilrt_rewards() -> list[PluginSpec]:
         PluginSpec(kind="reward", name=n, factory=make_reward(n), config_model=RewardOptions, description=d)
         for n, d in [
             ("distance", "landing distance from the arms (maximised: cost = -distance)"),
-            ("hoop", "closest approach of the trail to the hoop centre (minimised); success = down through the ring"),
+            (
+                "hoop",
+                "closest approach of the trail to the hoop centre (minimised); success = down through the ring",
+            ),
         ]
     ]
 
