@@ -179,3 +179,19 @@ def test_throwing_joint_set_is_configurable(demo):
     tr = p.decode(p.x0)
     np.testing.assert_allclose(tr["left"].q[:, 3], 0.0)  # wrist-1 now fixed
     assert p.plan(p.x0).valid
+
+
+def test_per_arm_scales_are_smaller_where_one_arm_breaks_the_hold(mirrored, per_arm):
+    from hilrt.motion.policy import PER_ARM_FACTOR
+
+    m, a = mirrored.scales, per_arm.scales
+    assert a[per_arm.slices["left.start.joint2"]][0] == pytest.approx(
+        m[mirrored.slices["start.joint2"]][0] * PER_ARM_FACTOR["start"]
+    )
+    assert a[per_arm.slices["right.delay.joint3"]][0] == pytest.approx(0.02 * PER_ARM_FACTOR["delay"])
+    assert mirrored.scales[mirrored.slices["pan"]][0] == 0.003
+    # σ = 1 around x0 is a sensible step for both codecs: a good share of samples stays valid
+    rng = np.random.default_rng(5)
+    for p in (mirrored, per_arm):
+        ok = sum(p.plan(p.x0 + rng.normal(0.0, 1.0, p.dim)).valid for _ in range(12))
+        assert ok >= 3, (p.codec, ok)

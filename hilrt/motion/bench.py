@@ -128,6 +128,18 @@ def speed(policy: ThrowPolicy, segs, repeat: int) -> dict[str, float | str]:
     out["hilrt decode_batch only, batch of 15 (us per vector)"] = (
         _timeit(lambda: policy.decode_batch(X), repeat, 2) * 1e6 / 15
     )
+    tr1 = policy.decode(x)
+    out["hilrt plan_waypoints alone, 1 vector (us)"] = (
+        _timeit(
+            lambda: plan_waypoints(tr1, policy.policy_cfg.waypoint_step, policy.policy_cfg.waypoint_dt),
+            repeat,
+            20,
+        )
+        * 1e6
+    )
+    d = DMP(N_BASIS).fit(*segs["joint2"])
+    t2 = segs["joint2"][0]
+    out["hilrt DMP.rollout, 1 joint (us)"] = _timeit(lambda: d.rollout(t2), repeat, 50) * 1e6
     plan = policy.plan(x).plan
     out["hilrt validate (limits+hold+collisions), 1 plan (us)"] = (
         _timeit(lambda: validate(plan, policy.robot_cfg, policy.ball_radius), repeat, 5) * 1e6

@@ -21,8 +21,9 @@ Normalisation: x = p / scale per slice (docs/motion.md has the table and the rea
 | start, end | 0.05 rad | the joint's limits |
 | weights | the weight change that moves the joint's path by ≤ 0.02 rad | ±(3·max|w_demo| + 20 scales) |
 
-The per-arm codec uses a quarter of these scales (each arm explores independently, and a 0.05 rad change of
-one arm alone already opens the grippers by ~3 cm). ``policy.scales`` overrides any of them by slice name
+The per-arm codec uses a quarter of the delay and pan scales and 4 % of the angle and weight scales
+(:data:`PER_ARM_FACTOR`): each arm explores independently, and a 0.05 rad change of one arm alone already opens
+the grippers by ~3 cm. ``policy.scales`` overrides any of them by slice name
 (``weights.joint2``, ``left.pan``), bare name (``pan``), ``kind.joint`` or kind (``weights``).
 """
 
@@ -44,7 +45,9 @@ from hilrt.types import SIDES, Trajectory, WaypointPlan
 SCALES = {"delay": 0.02, "pan": 0.003, "start": 0.05, "end": 0.05}
 WEIGHT_STEP = 0.02
 """rad: one normalised unit of a weight moves its joint's path by at most this much."""
-PER_ARM_FACTOR = 0.25
+PER_ARM_FACTOR = {"delay": 0.25, "pan": 0.25, "start": 0.04, "end": 0.04, "weights": 0.04}
+"""Per-arm scales relative to the mirrored ones: each arm explores on its own, and what one arm alone changes
+opens the grippers' hold points (0.05 rad of the shoulder lift ≈ 3 cm), so angles and weights explore less."""
 DELAY_BOUNDS = (-0.25, 0.5)
 ONSET_FRACTION = 0.05
 ONSET_MIN = 0.005
@@ -214,7 +217,6 @@ class ThrowPolicy:
         dim = self.layout.dim
         p0, scale = np.zeros(dim), np.ones(dim)
         lo, hi = np.zeros(dim), np.zeros(dim)
-        factor = PER_ARM_FACTOR if self.codec == "per_arm" else 1.0
         overrides = self.policy_cfg.scales
         for s in self.layout.specs:
             arm = s.arm
@@ -241,6 +243,7 @@ class ThrowPolicy:
                 reach = float(np.median(np.abs(op.C).max(axis=0)))
                 default = WEIGHT_STEP / max(amp * reach, 1e-9)
                 p0[sl] = f.weights
+            factor = PER_ARM_FACTOR[s.kind] if self.codec == "per_arm" else 1.0
             sc = resolve_scale(s, default * factor, overrides)
             scale[sl] = sc
             if s.kind == "weights":
