@@ -65,6 +65,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="simulated seconds for the virtual phase (60)",
     )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the whole benchmark (baselines too) under SCHED_FIFO priority N (needs privileges)",
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -330,7 +337,12 @@ def _print(res: dict[str, Any]) -> None:
 def main(args: argparse.Namespace) -> int:
     if args.duration <= 0 or args.rate <= 0 or args.virtual_seconds <= 0:
         raise CLIError("--duration, --rate and --virtual-seconds must be > 0", exit_code=2)
+    if args.rt_priority is not None:
+        from hilrt.runtime.realtime import set_realtime_priority
+
+        set_realtime_priority(args.rt_priority)
     res = asyncio.run(_run(args))
+    res["rt_priority"] = args.rt_priority
     if args.json:
         print(json.dumps(res, indent=2))
     else:

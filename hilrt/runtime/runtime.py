@@ -391,7 +391,8 @@ class Runtime:
         observers = self.observers
         estop = self.estop_event
         stats_owner = side == next(iter(self.arms))
-        next_stats, stats_mark = t0 + 1.0, 0
+        next_stats = t0 + 1.0
+        marks = {s: 0 for s in ex.stats}
         deadline = t0
         q_prev, t_prev = ex.q_start[side], t0 - period
         last_read_t = -math.inf
@@ -550,12 +551,13 @@ class Runtime:
             if stats_owner and wake >= next_stats:
                 next_stats += 1.0
                 self.observers.emit(
-                    "on_stats", self._timing(ex, start=stats_mark) | {"t": wake - t0, "final": False}
+                    "on_stats", self._timing(ex, start=marks) | {"t": wake - t0, "final": False}
                 )
-                stats_mark = len(wake_l)
+                marks = {s: len(st.wake) for s, st in ex.stats.items()}
 
     # -- results ------------------------------------------------------------------------------------------------
-    def _timing(self, ex: _Exec, start: int = 0) -> dict[str, Any]:
+    def _timing(self, ex: _Exec, start: dict[str, int] | None = None) -> dict[str, Any]:
+        """Timing statistics; per arm from tick ``start[side]`` on (a window), else of the whole execution."""
         skews = ex.barrier.skews()
         waits = ex.barrier.waits()
         return {
@@ -563,7 +565,7 @@ class Runtime:
             "strategy": getattr(self.clock, "strategy", None),
             "rate_hz": self.config.rate_hz,
             "period": self.period,
-            "arms": {s: st.summary(start if s == next(iter(self.arms)) else 0) for s, st in ex.stats.items()},
+            "arms": {s: st.summary((start or {}).get(s, 0)) for s, st in ex.stats.items()},
             "barrier": {
                 "waypoints": len(waits),
                 "skew": summarize(skews),
