@@ -126,3 +126,19 @@ def test_capsule_model():
 def test_bad_input():
     with pytest.raises(TypeError):
         validate({"left": None})
+
+
+def test_broad_phase_never_hides_a_collision():
+    from hilrt.motion import kinematics as kin
+
+    q = np.random.default_rng(0).uniform(-1.5, 1.5, (300, 6))
+    ca = col.capsules_world(kin.link_frames(q, side="left"))
+    cb = col.capsules_world(kin.link_frames(rm.mirror(q), side="right"))
+    fast = col.capsule_clearance(ca, cb, col.INTER_PAIRS)
+    ia, ib = col.INTER_PAIRS[:, 0], col.INTER_PAIRS[:, 1]
+    exact = col.segment_distance(ca[:, ia, 0], ca[:, ia, 1], cb[:, ib, 0], cb[:, ib, 1])
+    exact = exact - (col.CAPSULE_RADII[ia] + col.CAPSULE_RADII[ib])
+    assert (exact < 0).sum() > 50  # the sample has collisions to find
+    np.testing.assert_array_equal(fast <= 0, exact <= 0)
+    assert np.all(fast <= exact + 1e-12)
+    np.testing.assert_allclose(fast[exact <= 0], exact[exact <= 0])

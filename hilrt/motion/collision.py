@@ -61,12 +61,14 @@ def capsules_world(frames: np.ndarray) -> np.ndarray:
 
 def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Shortest distance between segments [p1, q1] and [p2, q2]; inputs (..., 3), result (...)."""
+    # Work component-major, (3, ...): the dot products become sums of three contiguous blocks.
+    p1, q1, p2, q2 = (np.moveaxis(np.asarray(v, dtype=float), -1, 0) for v in (p1, q1, p2, q2))
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.sum(d1 * d1, -1)
-    e = np.sum(d2 * d2, -1)
-    f = np.sum(d2 * r, -1)
-    c = np.sum(d1 * r, -1)
-    b = np.sum(d1 * d2, -1)
+
+    def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+    a, e, f, c, b = dot(d1, d1), dot(d2, d2), dot(d2, r), dot(d1, r), dot(d1, d2)
     eps = 1e-12
     den = a * e - b * b
     s = np.where(den > eps, np.clip((b * f - c * e) / np.where(den > eps, den, 1.0), 0.0, 1.0), 0.0)
@@ -75,24 +77,37 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     t_c = np.clip(t, 0.0, 1.0)
     s = np.where(t != t_c, np.clip((b * t_c - c) / np.where(a > eps, a, 1.0), 0.0, 1.0), s)
     s = np.where(a > eps, s, 0.0)
-    c1 = p1 + s[..., None] * d1
-    c2 = p2 + t_c[..., None] * d2
-    return np.linalg.norm(c1 - c2, axis=-1)
+    diff = (p1 + s * d1) - (p2 + t_c * d2)
+    return np.sqrt(dot(diff, diff))
 
 
 def capsule_clearance(caps_a: np.ndarray, caps_b: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Surface distance (negative = penetration) of capsule pairs.
+
+    Pairs whose bounding spheres are apart get that (lower-bound) sphere clearance instead of the exact
+    distance: it is positive either way, and skipping them saves most of the work.
 
     Args:
         caps_a, caps_b: arrays, shape (n, 7, 2, 3).
         pairs: int array, shape (m, 2): link index in a, link index in b.
 
     Returns:
-        array, shape (n, m), m.
+        array, shape (n, m), m (exact wherever it is ≤ 0).
     """
     ia, ib = pairs[:, 0], pairs[:, 1]
-    d = segment_distance(caps_a[:, ia, 0], caps_a[:, ia, 1], caps_b[:, ib, 0], caps_b[:, ib, 1])
-    return d - (CAPSULE_RADII[ia] + CAPSULE_RADII[ib])
+    pa0, pa1 = caps_a[:, ia, 0], caps_a[:, ia, 1]
+    pb0, pb1 = caps_b[:, ib, 0], caps_b[:, ib, 1]
+    radii = CAPSULE_RADII[ia] + CAPSULE_RADII[ib]
+    half = 0.5 * (np.linalg.norm(CAPSULE_ENDS[ia, 1] - CAPSULE_ENDS[ia, 0], axis=-1))
+    half = half + 0.5 * np.linalg.norm(CAPSULE_ENDS[ib, 1] - CAPSULE_ENDS[ib, 0], axis=-1)
+    mid = 0.5 * (pa0 + pa1) - 0.5 * (pb0 + pb1)
+    bound = np.sqrt(np.einsum("...i,...i->...", mid, mid)) - half - radii  # ≤ the true clearance
+    near = bound <= 0.0
+    out = bound.copy()
+    if np.any(near):
+        d = segment_distance(pa0[near], pa1[near], pb0[near], pb1[near])
+        out[near] = d - np.broadcast_to(radii, bound.shape)[near]
+    return out
 
 
 @lru_cache(maxsize=1)

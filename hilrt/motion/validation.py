@@ -119,18 +119,19 @@ def _limits(
     return found
 
 
+def _hold_points_from(f_left: np.ndarray, f_right: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    hl = f_left[..., :3, :3] @ rm.gripper_hold_point("left") + f_left[..., :3, 3]
+    hr = f_right[..., :3, :3] @ rm.gripper_hold_point("right") + f_right[..., :3, 3]
+    return hl, hr, -f_left[..., :3, 1]  # the left cradle holds the ball toward its flange's −y
+
+
 def hold_points(
     q_left: np.ndarray, q_right: np.ndarray, robot_cfg: RobotConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Both grippers' hold points and the left gripper's inward direction, robot frame, each shape (..., 3)."""
-    out = []
-    inward = None
-    for side, q in (("left", q_left), ("right", q_right)):
-        f = kin.fk(q, side=side, robot_cfg=robot_cfg)
-        out.append((f[..., :3, :3] @ rm.gripper_hold_point(side)) + f[..., :3, 3])
-        if side == "left":
-            inward = -f[..., :3, 1]  # the left cradle holds the ball toward its flange's −y
-    return out[0], out[1], inward
+    return _hold_points_from(
+        kin.fk(q_left, side="left", robot_cfg=robot_cfg), kin.fk(q_right, side="right", robot_cfg=robot_cfg)
+    )
 
 
 def hold_error(
@@ -143,26 +144,35 @@ def hold_error(
         (it drops); < 0: they squeeze it. ``error`` is the length of the full separation vector.
     """
     hl, hr, n = hold_points(q_left, q_right, robot_cfg)
+    return _separation(hl, hr, n, ball_radius)
+
+
+def _release(t: np.ndarray, hl: np.ndarray, hr: np.ndarray) -> int:
+    if t.size < 3:
+        return t.size - 1
+    v = np.gradient(0.5 * (hl + hr), t, axis=0)
+    return int(np.argmax(np.einsum("ij,ij->i", v, v)))
+
+
+def release_index(t: np.ndarray, q: dict[str, np.ndarray], robot_cfg: RobotConfig) -> int:
+    """Sample at which the ball leaves: the peak speed of the midpoint of the hold points."""
+    hl, hr, _ = hold_points(q["left"], q["right"], robot_cfg)
+    return _release(t, hl, hr)
+
+
+def _separation(
+    hl: np.ndarray, hr: np.ndarray, n: np.ndarray, ball_radius: float
+) -> tuple[np.ndarray, np.ndarray]:
     # The rods sit GRIPPER_BALL_RADIUS from the hold point; a smaller ball leaves each side that much room.
     sep = hl - hr - n * 2.0 * (rm.GRIPPER_BALL_RADIUS - ball_radius)
     gap = -np.sum(sep * n, axis=-1)
     return np.linalg.norm(sep, axis=-1), gap
 
 
-def release_index(t: np.ndarray, q: dict[str, np.ndarray], robot_cfg: RobotConfig) -> int:
-    """Sample at which the ball leaves: the peak speed of the midpoint of the hold points."""
-    if t.size < 3:
-        return t.size - 1
-    hl, hr, _ = hold_points(q["left"], q["right"], robot_cfg)
-    v = np.gradient(0.5 * (hl + hr), t, axis=0)
-    return int(np.argmax(np.linalg.norm(v, axis=1)))
-
-
-def _hold(
-    t: np.ndarray, q: dict[str, np.ndarray], robot_cfg: RobotConfig, ball_radius: float, tol: float
-) -> list[_Found]:
-    k = release_index(t, q, robot_cfg)
-    err, gap = hold_error(q["left"][: k + 1], q["right"][: k + 1], robot_cfg, ball_radius)
+def _hold(t: np.ndarray, frames: dict[str, np.ndarray], ball_radius: float, tol: float) -> list[_Found]:
+    hl, hr, n = _hold_points_from(frames["left"][:, 7], frames["right"][:, 7])
+    k = _release(t, hl, hr)
+    err, gap = _separation(hl[: k + 1], hr[: k + 1], n[: k + 1], ball_radius)
     bad = err > tol
     if not np.any(bad):
         return []
@@ -182,11 +192,11 @@ def _hold(
     ]
 
 
-def _collisions(t: np.ndarray, q: dict[str, np.ndarray], robot_cfg: RobotConfig, stride: int) -> list[_Found]:
+def _collisions(t: np.ndarray, frames: dict[str, np.ndarray], stride: int) -> list[_Found]:
     idx = np.arange(0, t.size, max(1, stride))
     if idx[-1] != t.size - 1:
         idx = np.append(idx, t.size - 1)
-    caps = {s: col.capsules_world(kin.link_frames(q[s][idx], side=s, robot_cfg=robot_cfg)) for s in SIDES}
+    caps = {s: col.capsules_world(frames[s][idx]) for s in SIDES}
     checks = [("left", "right", col.INTER_PAIRS)]
     sp = col.self_pairs()
     checks += [("left", "left", sp), ("right", "right", sp)]
@@ -239,10 +249,12 @@ def validate(
     tol = cfg.hold_tolerance if hold_tolerance is None else hold_tolerance
     t, q, qd = _samples(motion, rate)
     found = _limits(t, q, qd, velocity_tolerance)
-    if check_hold:
-        found += _hold(t, q, cfg, ball_radius, tol)
-    if check_collisions:
-        found += _collisions(t, q, cfg, collision_stride)
+    if check_hold or check_collisions:
+        frames = {s: kin.link_frames(q[s], side=s, robot_cfg=cfg) for s in SIDES}  # (n, 8, 4, 4)
+        if check_hold:
+            found += _hold(t, frames, ball_radius, tol)
+        if check_collisions:
+            found += _collisions(t, frames, collision_stride)
     if not found:
         return None
     worst: dict[str, float] = {}
