@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import multiprocessing as mp
+import os
 import signal
 import time
 from collections import deque
@@ -33,6 +34,8 @@ from hilrt.learn.evaluator import (
 )
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _worker_main(conn: Connection, spec: EpisodeSpec, name: str) -> None:
@@ -99,7 +102,18 @@ class ProcessEvaluator:
         proc = self._ctx.Process(
             target=_worker_main, args=(child, self.spec, name), name=f"hilrt-{name}", daemon=True
         )
-        proc.start()
+        # One BLAS thread per worker: the pool already uses the cores, more threads only contend.
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        for k in _THREAD_VARS:
+            os.environ.setdefault(k, "1")
+        try:
+            proc.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         child.close()
         return _Worker(name, proc, parent)
 
