@@ -69,7 +69,7 @@ async def test_sequential_rollouts_are_repeatable() -> None:
 
 async def test_late_arm_times_out_and_both_hold() -> None:
     plan = swing_plan(duration=1.0)
-    clock, arms, rt = setup(plan, barrier_timeout=0.1)
+    clock, arms, rt = setup(plan, barrier_timeout=0.1, watchdog_missed_deadlines=100)
 
     def stall_right() -> None:  # the right arm's bus hangs for a whole second
         arms["right"].read_latency = 1.0

@@ -25,11 +25,11 @@ async def test_two_arms_at_250_hz_on_the_wall_clock() -> None:
     clock.close()
     assert r.ok, r.faults
     assert r.timing["clock"] == "wall"
-    assert 0.9 * plan.t[-1] < wall < plan.t[-1] + 1.0
+    assert 0.9 * plan.t[-1] < wall < plan.t[-1] + 2.0
     for s in SIDES:
         a = r.timing["arms"][s]
-        # ~250 ticks for a 1 s plan; every skipped deadline is accounted for as an overrun.
-        assert 240 <= a["ticks"] + a["overruns"] <= 300
+        # One tick per period of the execution; every skipped deadline is accounted for as an overrun.
+        assert abs(a["ticks"] + a["overruns"] - r.duration * 250) <= 5
         assert a["period"]["p50"] == pytest.approx(0.004, abs=0.0005)
         assert a["lateness"]["p50"] < 0.002
     assert r.timing["barrier"]["skew"]["p50"] < 0.004

@@ -213,3 +213,35 @@ async def test_hardware_fault_and_start_mismatch() -> None:
     r = await rt.execute(plan)
     assert r.stop_reason == "start_mismatch" and r.faults[0].side == "left"
     assert writes == {s: a.n_writes for s, a in arms.items()}  # nothing moved
+
+
+class HungArm(IdealArm):
+    """An arm whose bus stops answering: reads and holds never return once ``hang`` is set."""
+
+    hang = False
+
+    async def read(self):
+        if self.hang:
+            await asyncio.Event().wait()
+        return await super().read()
+
+    async def hold(self):
+        if self.hang:
+            await asyncio.Event().wait()
+        await super().hold()
+
+
+async def test_hung_io_on_both_arms_is_caught_by_the_supervisor() -> None:
+    plan = swing_plan(duration=1.0)
+    clock = VirtualClock()
+    arms = {s: HungArm(s, clock, q0=plan.start(s)) for s in SIDES}
+    rt = Runtime(arms, clock, RuntimeConfig(watchdog_missed_deadlines=25))
+
+    def hang() -> None:
+        for a in arms.values():
+            a.hang = True
+
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.3, hang))
+    assert r.stop_reason == "watchdog" and "hung I/O" in r.faults[0].message
+    assert 0.3 + 0.1 <= r.faults[0].t <= 0.3 + 0.1 + 0.03
+    assert {f.kind for f in r.faults} >= {"watchdog", "stuck"}  # the hold could not be confirmed either

@@ -66,6 +66,7 @@ class _Exec:
     q_start: dict[str, np.ndarray]
     rec: dict[str, tuple[list[float], list[np.ndarray], list[float], list[np.ndarray]]]
     sleeping: dict[str, bool]
+    progress: dict[str, int] = field(default_factory=dict)
     done: dict[str, bool] = field(default_factory=dict)
     late_arm: str | None = None
     completed: int = 0
@@ -252,6 +253,7 @@ class Runtime:
                 q_start=q_first,
                 rec={s: ([], [], [], []) for s in sides},
                 sleeping={s: False for s in sides},
+                progress={s: 0 for s in sides},
                 t_last=t0,
             )
             for c in ex.ctrl.values():
@@ -275,11 +277,13 @@ class Runtime:
             loop.create_task(s.run(self.clock, ex.t0), name=f"hilrt-sensor-{s.name}") for s in self._sensors
         ]
         tasks = {s: loop.create_task(self._control(s, ex), name=f"hilrt-control-{s}") for s in self.arms}
+        supervisor = loop.create_task(self._supervise(ex), name="hilrt-supervisor")
+        sensors.append(supervisor)  # cancelled with the sensors
         try:
-            pending = set(tasks.values())
-            while pending:
+            pending: set[asyncio.Task[None]] = {*tasks.values(), supervisor}
+            while any(not t.done() for t in tasks.values()):
                 _done, pending = await asyncio.wait(pending, return_when=asyncio.FIRST_COMPLETED)
-                if self._stop is not None and pending:
+                if self._stop is not None and any(not t.done() for t in tasks.values()):
                     await self._drain(tasks, ex)
                     break
         except asyncio.CancelledError:
@@ -320,6 +324,38 @@ class Runtime:
         action = self._stop.action if self._stop is not None else "hold"
         return {s: action for s in self.arms}
 
+    async def _supervise(self, ex: _Exec) -> None:
+        """Catch hung I/O: an arm whose task completed no read or write for the missed-deadline budget.
+
+        The per-tick watchdog cannot see a read that never returns (its task is stuck in it); this task can,
+        and on the virtual clock it keeps time moving while every arm is stuck. It checks five times per
+        budget on the control grid, so it adds no instants of its own to a virtual clock.
+        """
+        clock, period = self.clock, self.period
+        budget = self.config.watchdog_missed_deadlines * period
+        step = max(1, self.config.watchdog_missed_deadlines // 5) * period
+        last = dict(ex.progress)
+        since = dict.fromkeys(self.arms, ex.t0)
+        t = ex.t0
+        while self._stop is None:
+            t += step
+            await clock.sleep_until(t)
+            now = clock.now()
+            for s in self.arms:
+                if ex.done.get(s) or ex.sleeping[s]:
+                    since[s] = now
+                elif ex.progress[s] != last[s]:
+                    last[s], since[s] = ex.progress[s], now
+                elif now - since[s] > budget:
+                    self._request_stop(
+                        "watchdog",
+                        f"no read or write completed for {now - since[s]:.3f} s (hung I/O)",
+                        s,
+                        "hold",
+                        "stale",
+                    )
+                    return
+
     async def _finish_arms(self, actions: dict[str, str]) -> None:
         async def one(side: str, action: str) -> None:
             arm = self.arms[side]
@@ -331,7 +367,23 @@ class Runtime:
             except Exception as exc:  # still try the other arm; report it
                 self._add_fault(Fault("error", f"{action} failed: {exc!r}", self.clock.now(), side))
 
-        await asyncio.gather(*(one(s, a) for s, a in actions.items()))
+        loop = asyncio.get_running_loop()
+        jobs = {s: loop.create_task(one(s, a)) for s, a in actions.items()}
+        until = self.clock.now() + max(0.5, 10 * self.period)
+        while any(not j.done() for j in jobs.values()) and self.clock.now() < until:
+            await _wait_on_clock(self.clock, [j for j in jobs.values() if not j.done()], until)
+        for s, j in jobs.items():
+            if not j.done():
+                j.cancel()
+                self._add_fault(
+                    Fault(
+                        "stuck",
+                        f"{actions[s]} did not complete; the arm's state is unknown",
+                        self.clock.now(),
+                        s,
+                    )
+                )
+        await asyncio.gather(*jobs.values(), return_exceptions=True)
 
     async def _escalate_watchdog(self, ex: _Exec, actions: dict[str, str]) -> None:
         """Watchdog ladder: after the hold, an arm whose fault persists for ``watchdog_disable_after`` is disabled."""
@@ -349,27 +401,29 @@ class Runtime:
             deadline += period
             await clock.sleep_until(deadline)
             ticks += 1
-            if clock.now() - deadline >= period:
+            ok, st = await _bounded(clock, arm.read(), deadline + period)
+            if not ok or clock.now() - deadline >= period:
                 missed += 1
-            st = await arm.read()
-            if st.t > last_t:
+            if ok and st is not None and st.t > last_t:
                 fresh += 1
                 last_t = st.t
         persists = fresh == 0 if trip == "stale" else missed * 2 >= max(ticks, 1)
-        if persists:
-            try:
-                await arm.disable()
-                actions[side] = "torque_off"
-                self._add_fault(
-                    Fault(
-                        "watchdog_disable",
-                        f"{trip} persisted {self.config.watchdog_disable_after} s after hold; torque off",
-                        clock.now(),
-                        side,
-                    )
+        if not persists:
+            return
+        ok, exc = await _bounded(clock, _catching(arm.disable()), clock.now() + max(0.5, 10 * period))
+        if ok and exc is None:
+            actions[side] = "torque_off"
+            self._add_fault(
+                Fault(
+                    "watchdog_disable",
+                    f"{trip} persisted {self.config.watchdog_disable_after} s after hold; torque off",
+                    clock.now(),
+                    side,
                 )
-            except Exception as exc:
-                self._add_fault(Fault("error", f"disable failed: {exc!r}", clock.now(), side))
+            )
+        else:
+            why = "did not complete" if not ok else f"failed: {exc!r}"
+            self._add_fault(Fault("stuck", f"torque off after the watchdog {why}", clock.now(), side))
 
     # -- the control task ---------------------------------------------------------------------------------------
     async def _control(self, side: str, ex: _Exec) -> None:
@@ -416,6 +470,7 @@ class Runtime:
 
             state = await arm.read()
             p1 = perf()
+            ex.progress[side] += 1
             read_l.append(p1 - p0)
             q_meas = state.position
             if state.t <= last_read_t:
@@ -516,6 +571,7 @@ class Runtime:
             p2 = perf()
             await arm.write(JointCommand(qc, qdc))
             p3 = perf()
+            ex.progress[side] += 1
             write_l.append(p3 - p2)
             q_prev, t_prev = qc, t_cmd
             cmd_t.append(t_cmd - t0)
@@ -608,3 +664,25 @@ async def _wait_on_clock(clock: Clock, aws: list[asyncio.Task[None]], until: flo
         await asyncio.wait([*aws, sleeper], return_when=asyncio.FIRST_COMPLETED)
     finally:
         sleeper.cancel()
+
+
+async def _bounded(clock: Clock, aw: Awaitable[Any], until: float) -> tuple[bool, Any]:
+    """Await ``aw`` until clock time ``until`` at the latest: ``(True, result)`` or ``(False, None)`` (cancelled)."""
+    task = asyncio.ensure_future(aw)
+    while not task.done() and clock.now() < until:
+        await _wait_on_clock(clock, [task], until)
+    if not task.done():
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await task
+        return False, None
+    return True, task.result()
+
+
+async def _catching(aw: Awaitable[Any]) -> BaseException | None:
+    """``None`` if ``aw`` completes, else the exception it raised."""
+    try:
+        await aw
+    except Exception as exc:
+        return exc
+    return None
