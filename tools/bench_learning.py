@@ -187,13 +187,17 @@ def plot(runs: list[dict[str, Any]], summary: dict[str, Any], path: Path, title:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    # Extend every curve to the largest budget any run used, so a plateau (seeds that never succeed) shows.
+    ends = (max(r["generations"] for r in runs), max(r["rollouts"] for r in runs))
     for name, s in summary.items():
         rs = [r for r in runs if r["optimizer"] == name]
         n = len(rs)
-        for ax, key in zip(axes, ("first_success_generation", "first_success_rollouts"), strict=True):
+        for ax, key, end in zip(
+            axes, ("first_success_generation", "first_success_rollouts"), ends, strict=True
+        ):
             vals = sorted(r[key] for r in rs if r[key] is not None)
-            xs = [0, *vals]
-            ys = [i / n for i in range(len(xs))]
+            xs = [0, *vals, max(end, *vals) if vals else end]
+            ys = [i / n for i in range(len(xs) - 1)] + [len(vals) / n]
             ax.step(xs, ys, where="post", label=f"{name} ({s['success_rate']:.0%})")
     axes[0].set_xlabel("generation of the first success")
     axes[1].set_xlabel("rollouts to the first success")
@@ -227,6 +231,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--full", action="store_true", help="run every generation, not only to the first success")
     ap.add_argument("--json", type=Path, default=None, help="write every run and the summary here")
     ap.add_argument("--figure", type=Path, default=None, help="default docs/figures/learning_<task>.png")
+    ap.add_argument(
+        "--label", default="", help="suffix for the optimiser names in the records (e.g. @per_arm)"
+    )
+    ap.add_argument(
+        "--merge",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="summarise and plot the runs of earlier --json files",
+    )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
@@ -236,6 +250,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"unknown optimiser(s) {unknown}; known: {list(OPTIMIZERS)}", file=sys.stderr)
         return 2
     runs: list[dict[str, Any]] = []
+    if args.merge:
+        for path in args.merge:
+            data = json.loads(path.read_text())
+            args.task = data["task"]
+            runs += data["runs"]
+        args.seeds = max(sum(r["optimizer"] == n for r in runs) for n in {r["optimizer"] for r in runs})
+        names = []
     for name in names:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             try:
@@ -252,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"cannot run the {args.task} task: {exc}", file=sys.stderr)
                     return 3
                 raise
+            rec["optimizer"] += args.label
+            rec["config"] = str(args.config) if args.task == "hoop" else None
             runs.append(rec)
             g = rec["first_success_generation"]
             print(
