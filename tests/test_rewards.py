@@ -116,3 +116,37 @@ def test_rewards_are_plugins_named_like_the_task():
     strict = pm.create("reward", "hoop", {"success_margin": 0.0}, experiment=cfg)
     assert not strict(_fall(1.5 + 0.13), cfg.task).success
     assert pm.create("reward", "hoop", None, experiment=cfg)(_fall(1.5 + 0.13), cfg.task).success
+
+
+def _held_then_thrown(release: float | None) -> BallTrail:
+    """Held near the hoop's height at x = 0.7 until ``release``, then a throw that passes 0.5 m from the hoop."""
+    t = np.arange(0.0, 1.0, 0.02)
+    xyz = np.tile([0.7, 0.0, 1.75], (len(t), 1))
+    landing = None
+    if release is not None:
+        after = t >= release
+        s = t[after] - release
+        xyz[after] = np.stack([0.7 + 1.0 * s, np.zeros_like(s), 1.75 - 1.5 * s], axis=1)
+        landing = np.array([1.5, 0.0, 0.0])
+    return BallTrail(t=t, xyz=xyz, velocity=np.zeros_like(xyz), release_time=release, landing_point=landing)
+
+
+def test_a_ball_that_never_leaves_the_grippers_is_worse_than_a_throw():
+    held = hoop_reward(_held_then_thrown(None), TASK)
+    assert held.parts["held"] == 1.0
+    assert held.cost == pytest.approx(np.hypot(0.8, 0.05) + 1.0)  # closest approach + the penalty
+    thrown = hoop_reward(_held_then_thrown(0.4), TASK)
+    assert thrown.parts["held"] == 0.0 and thrown.cost < held.cost
+    # Only the flight counts: the held samples 0.8 m from the hoop do not lower a throw's cost.
+    flight = _held_then_thrown(0.4).xyz[_held_then_thrown(0.4).t >= 0.4]
+    assert thrown.cost == pytest.approx(np.linalg.norm(flight - CENTER, axis=1).min())
+    assert distance_reward(_held_then_thrown(None), TaskConfig(kind="distance")).cost == 0.0
+
+
+def test_the_seeds_literal_rule_is_an_option():
+    pm = PluginManager.default()
+    cfg = ExperimentConfig(name="r")
+    literal = pm.create("reward", "hoop", {"held_samples": "count"}, experiment=cfg)
+    assert literal(_held_then_thrown(None), cfg.task).cost == pytest.approx(np.hypot(0.8, 0.05))
+    camera = BallTrail(t=np.zeros(1), xyz=np.array([[0.7, 0.0, 1.75]]))  # no velocities: release unknown
+    assert hoop_reward(camera, TASK).cost == pytest.approx(np.hypot(0.8, 0.05))

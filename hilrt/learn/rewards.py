@@ -4,12 +4,18 @@ Both return a :class:`RewardValue` whose ``cost`` the optimiser minimises:
 
 - ``distance``: where the ball first touches the floor, as the horizontal distance from the robot's origin
   (the floor point below the midpoint between the shoulders), negative when it lands behind the robot
-  (x < 0). Maximised, so ``cost = -distance``. A ball that never lands (still held, or left the scene)
-  counts from the last point of its trail projected on the floor.
-- ``hoop``: the smallest distance of any trail sample to the hoop's centre (seed: "the distance from the
+  (x < 0). Maximised, so ``cost = -distance``. A ball that was released but never landed (stuck on the
+  rim, out of time) counts from the last point of its trail projected on the floor; a ball that never left
+  the grippers has distance 0.
+- ``hoop``: the smallest distance of the ball's trail to the hoop's centre (seed: "the distance from the
   centre of the hoop to the position of the ball … for every sample in the ball trail, and minimum of the
-  distance"). Minimised, so ``cost = min distance``. Samples while the ball is still held count too, as in
-  the seed.
+  distance"). Minimised, so ``cost = min distance``. Where the trail says when the ball was released
+  (simulator truth), only the samples from the release on count, and a ball that never left the grippers
+  costs its closest approach plus ``no_release_penalty`` (1 m). Why: our grippers can keep the ball (the
+  seed's always let go), and a held ball lifted near the hoop's height is closer to it than most early
+  throws, so counting held samples makes "do not throw" the optimiser's first optimum (seen in a 2-generation
+  run: best cost 0.82 was a held ball). ``held_samples="count"`` restores the seed's literal rule. A trail
+  without that information (a camera's: ``velocity`` None) counts every sample.
 
 ``success`` (both tasks) is :func:`passes_through_ring`: the ball's centre crosses the ring's plane going
 down, at a point whose horizontal distance from the ring's centre is below ``radius - ball_radius +
@@ -34,6 +40,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -121,13 +128,34 @@ def landing_distance(trail: BallTrail) -> float:
     return d if p[0] >= 0 else -d
 
 
-def _common_parts(trail: BallTrail, task: TaskConfig) -> dict[str, float]:
+NO_RELEASE_PENALTY = 1.0
+"""Added to the hoop cost of a ball that never left the grippers, m."""
+
+
+def never_released(trail: BallTrail) -> bool:
+    """True when the trail knows release (simulator truth: it has velocities) and the ball never left the
+    grippers: no release and no landing."""
+    return trail.velocity is not None and trail.release_time is None and trail.landing_point is None
+
+
+def flight_samples(trail: BallTrail) -> np.ndarray:
+    """The trail's positions from the release on (all of them when the release is unknown), shape (k, 3)."""
+    xyz = np.asarray(trail.xyz, dtype=float).reshape(-1, 3)
+    if trail.release_time is None:
+        return xyz
+    return xyz[np.asarray(trail.t) >= trail.release_time]
+
+
+def _common_parts(trail: BallTrail, task: TaskConfig, held_samples: str = "ignore") -> dict[str, float]:
     hoop = task.hoop
+    held = never_released(trail)
+    xyz = trail.xyz if held_samples == "count" else flight_samples(trail)
     parts = {
-        "min_hoop_distance": min_distance(trail.xyz, np.asarray(hoop.center)),
-        "throw_distance": landing_distance(trail),
+        "min_hoop_distance": min_distance(xyz, np.asarray(hoop.center)),
+        "throw_distance": 0.0 if held else landing_distance(trail),
         "landed": float(trail.landing_point is not None),
         "released": float(trail.release_time is not None),
+        "held": float(held),
     }
     if trail.release_velocity is not None:
         parts["release_speed"] = float(np.linalg.norm(trail.release_velocity))
@@ -143,16 +171,31 @@ def _success(trail: BallTrail, task: TaskConfig, margin: float) -> bool:
     return passes_through_ring(trail.xyz, np.asarray(h.center), h.radius, task.ball.radius, margin)
 
 
-def distance_reward(trail: BallTrail, task: TaskConfig, margin: float = SUCCESS_MARGIN) -> RewardValue:
+def distance_reward(
+    trail: BallTrail,
+    task: TaskConfig,
+    margin: float = SUCCESS_MARGIN,
+    held_samples: str = "ignore",
+    no_release_penalty: float = NO_RELEASE_PENALTY,
+) -> RewardValue:
     """The ``distance`` task: ``cost = -throw_distance`` (see the module docstring)."""
-    parts = _common_parts(trail, task)
+    parts = _common_parts(trail, task, held_samples)
     return RewardValue(cost=-parts["throw_distance"], parts=parts, success=_success(trail, task, margin))
 
 
-def hoop_reward(trail: BallTrail, task: TaskConfig, margin: float = SUCCESS_MARGIN) -> RewardValue:
-    """The ``hoop`` task: ``cost = min_hoop_distance`` (see the module docstring)."""
-    parts = _common_parts(trail, task)
+def hoop_reward(
+    trail: BallTrail,
+    task: TaskConfig,
+    margin: float = SUCCESS_MARGIN,
+    held_samples: str = "ignore",
+    no_release_penalty: float = NO_RELEASE_PENALTY,
+) -> RewardValue:
+    """The ``hoop`` task: ``cost = min_hoop_distance`` (+ the penalty for a ball never released; see the
+    module docstring)."""
+    parts = _common_parts(trail, task, held_samples)
     cost = parts["min_hoop_distance"]
+    if parts["held"] and held_samples != "count":
+        cost += no_release_penalty
     return RewardValue(
         cost=cost if np.isfinite(cost) else NO_TRAIL_COST, parts=parts, success=_success(trail, task, margin)
     )
@@ -165,7 +208,7 @@ REWARDS = {"distance": distance_reward, "hoop": hoop_reward}
 
 
 class RewardOptions(BaseModel):
-    """Options of the built-in rewards (none are needed; the task section holds the hoop and ball)."""
+    """Options of the built-in rewards (the task section holds the hoop and the ball)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -173,6 +216,12 @@ class RewardOptions(BaseModel):
         SUCCESS_MARGIN,
         ge=0.0,
         description="m past radius - ball_radius that still counts as through the ring",
+    )
+    held_samples: Literal["ignore", "count"] = Field(
+        "ignore", description="hoop: count trail samples before the release (the seed's literal rule) or not"
+    )
+    no_release_penalty: float = Field(
+        NO_RELEASE_PENALTY, ge=0.0, description="hoop: m added when the ball never left the grippers"
     )
 
 
@@ -183,7 +232,9 @@ def make_reward(kind: str) -> Callable[..., Callable[[BallTrail, TaskConfig], Re
     def factory(
         options: RewardOptions | None = None, **_: object
     ) -> Callable[[BallTrail, TaskConfig], RewardValue]:
-        margin = (options or RewardOptions()).success_margin
-        return functools.partial(fn, margin=margin)
+        o = options or RewardOptions()
+        return functools.partial(
+            fn, margin=o.success_margin, held_samples=o.held_samples, no_release_penalty=o.no_release_penalty
+        )
 
     return factory
