@@ -150,3 +150,11 @@ def test_the_seeds_literal_rule_is_an_option():
     assert literal(_held_then_thrown(None), cfg.task).cost == pytest.approx(np.hypot(0.8, 0.05))
     camera = BallTrail(t=np.zeros(1), xyz=np.array([[0.7, 0.0, 1.75]]))  # no velocities: release unknown
     assert hoop_reward(camera, TASK).cost == pytest.approx(np.hypot(0.8, 0.05))
+
+
+def test_the_task_section_sets_the_reward_rules():
+    literal = TaskConfig(kind="hoop", held_samples="count", no_release_penalty=2.0)
+    assert hoop_reward(_held_then_thrown(None), literal).cost == pytest.approx(np.hypot(0.8, 0.05))
+    strict = TaskConfig(kind="hoop", success_margin=0.0)
+    assert not hoop_reward(_fall(1.5 + 0.13), strict).success
+    assert hoop_reward(_fall(1.5 + 0.13), TASK).success

@@ -84,6 +84,17 @@ class TaskConfig(Section):
     hoop: HoopConfig = Field(default_factory=HoopConfig)
     ball: BallConfig = Field(default_factory=BallConfig)
     reward: str | None = Field(None, description="reward plugin; default: the one named like `kind`")
+    success_margin: float = Field(
+        0.03,
+        ge=0.0,
+        description="success: the ball's centre crosses the ring plane downward within radius - ball radius + this, m",
+    )
+    held_samples: Literal["ignore", "count"] = Field(
+        "ignore", description="hoop: trail samples before the release count (the seed's literal rule) or not"
+    )
+    no_release_penalty: float = Field(
+        1.0, ge=0.0, description="hoop: added to the cost of a ball that never left the grippers, m"
+    )
 
 
 class DemonstrationConfig(Section):

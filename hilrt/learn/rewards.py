@@ -171,14 +171,26 @@ def _success(trail: BallTrail, task: TaskConfig, margin: float) -> bool:
     return passes_through_ring(trail.xyz, np.asarray(h.center), h.radius, task.ball.radius, margin)
 
 
+def _settings(
+    task: TaskConfig, margin: float | None, held: str | None, penalty: float | None
+) -> tuple[float, str, float]:
+    """Explicit arguments win over the task section's fields (``task.success_margin`` …)."""
+    return (
+        getattr(task, "success_margin", SUCCESS_MARGIN) if margin is None else margin,
+        getattr(task, "held_samples", "ignore") if held is None else held,
+        getattr(task, "no_release_penalty", NO_RELEASE_PENALTY) if penalty is None else penalty,
+    )
+
+
 def distance_reward(
     trail: BallTrail,
     task: TaskConfig,
-    margin: float = SUCCESS_MARGIN,
-    held_samples: str = "ignore",
-    no_release_penalty: float = NO_RELEASE_PENALTY,
+    margin: float | None = None,
+    held_samples: str | None = None,
+    no_release_penalty: float | None = None,
 ) -> RewardValue:
     """The ``distance`` task: ``cost = -throw_distance`` (see the module docstring)."""
+    margin, held_samples, _ = _settings(task, margin, held_samples, no_release_penalty)
     parts = _common_parts(trail, task, held_samples)
     return RewardValue(cost=-parts["throw_distance"], parts=parts, success=_success(trail, task, margin))
 
@@ -186,12 +198,13 @@ def distance_reward(
 def hoop_reward(
     trail: BallTrail,
     task: TaskConfig,
-    margin: float = SUCCESS_MARGIN,
-    held_samples: str = "ignore",
-    no_release_penalty: float = NO_RELEASE_PENALTY,
+    margin: float | None = None,
+    held_samples: str | None = None,
+    no_release_penalty: float | None = None,
 ) -> RewardValue:
     """The ``hoop`` task: ``cost = min_hoop_distance`` (+ the penalty for a ball never released; see the
     module docstring)."""
+    margin, held_samples, no_release_penalty = _settings(task, margin, held_samples, no_release_penalty)
     parts = _common_parts(trail, task, held_samples)
     cost = parts["min_hoop_distance"]
     if parts["held"] and held_samples != "count":
@@ -208,21 +221,14 @@ REWARDS = {"distance": distance_reward, "hoop": hoop_reward}
 
 
 class RewardOptions(BaseModel):
-    """Options of the built-in rewards (the task section holds the hoop and the ball)."""
+    """Options of the built-in rewards. The settings live in the task section (``task.success_margin``,
+    ``task.held_samples``, ``task.no_release_penalty``); a value here overrides it (None: the task's)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    success_margin: float = Field(
-        SUCCESS_MARGIN,
-        ge=0.0,
-        description="m past radius - ball_radius that still counts as through the ring",
-    )
-    held_samples: Literal["ignore", "count"] = Field(
-        "ignore", description="hoop: count trail samples before the release (the seed's literal rule) or not"
-    )
-    no_release_penalty: float = Field(
-        NO_RELEASE_PENALTY, ge=0.0, description="hoop: m added when the ball never left the grippers"
-    )
+    success_margin: float | None = Field(None, ge=0.0)
+    held_samples: Literal["ignore", "count"] | None = None
+    no_release_penalty: float | None = Field(None, ge=0.0)
 
 
 def make_reward(kind: str) -> Callable[..., Callable[[BallTrail, TaskConfig], RewardValue]]:
