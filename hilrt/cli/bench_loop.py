@@ -66,6 +66,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated seconds for the virtual phase (60)",
     )
     p.add_argument(
+        "--compare-strategies",
+        action="store_true",
+        help="also run the runtime with each wall-clock strategy (asyncio, timerfd, spin) for --baseline-duration",
+    )
+    p.add_argument(
         "--rt-priority",
         type=int,
         default=None,
@@ -92,6 +97,20 @@ def _lateness(late: list[float] | np.ndarray, period: float) -> dict[str, Any]:
         "over_1ms": int((a > 0.001).sum()),
         "missed": int((a >= period).sum()),
     }
+
+
+def _wake_order(stats: dict[str, Any], period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lateness of the first- and second-woken arm at each deadline both arms kept."""
+    by_deadline = []
+    for s in SIDES:
+        st = stats[s]
+        wake, late = np.asarray(st.wake), np.asarray(st.lateness)
+        by_deadline.append(
+            dict(zip(np.round((wake - late) / period).astype(int).tolist(), late.tolist(), strict=True))
+        )
+    common = sorted(set(by_deadline[0]) & set(by_deadline[1]))
+    pairs = np.array([[d[k] for d in by_deadline] for k in common]).reshape(-1, 2)
+    return pairs.min(axis=1), pairs.max(axis=1)
 
 
 def _cpu_stat() -> tuple[float, float]:
@@ -124,6 +143,7 @@ async def _runtime_phase(duration: float, rate: float, strategy: str) -> dict[st
     clock.close()
     period = 1.0 / rate
     late = np.concatenate([np.asarray(rt.last_stats[s].lateness) for s in SIDES])
+    first, second = _wake_order(rt.last_stats, period=1.0 / rate)
     arms_out = {}
     for s in SIDES:
         a = r.timing["arms"][s]
@@ -149,6 +169,9 @@ async def _runtime_phase(duration: float, rate: float, strategy: str) -> dict[st
         "wall_s": round(wall, 3),
         "arms": arms_out,
         "lateness": _lateness(late, period),
+        # Per deadline, the arm the loop woke first and the one it woke second (the order changes at barriers).
+        "first_woken": _lateness(first, period),
+        "second_woken": _lateness(second, period),
         "p99_lateness_us": max(arms_out[s]["lateness"]["p99_us"] for s in SIDES),
         "p50_lateness_us": max(arms_out[s]["lateness"]["p50_us"] for s in SIDES),
         "max_lateness_us": max(arms_out[s]["lateness"]["max_us"] for s in SIDES),
@@ -264,6 +287,23 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     naive = await _naive_asyncio(base_dur, args.rate)
     thread = await asyncio.to_thread(_threads, base_dur, args.rate)
     virtual = await _virtual_phase(args.virtual_seconds, args.rate)
+    strategies = {}
+    if args.compare_strategies:
+        for strat in ("asyncio", "timerfd", "spin"):
+            x = await _runtime_phase(base_dur, args.rate, strat)
+            strategies[x["strategy"]] = {
+                k: x[k]
+                for k in (
+                    "p50_lateness_us",
+                    "p99_lateness_us",
+                    "max_lateness_us",
+                    "overruns",
+                    "cpu_per_arm_pct",
+                )
+            } | {
+                "first_woken_p50_us": x["first_woken"]["p50_us"],
+                "skew_p50_us": x["barrier"]["skew_p50_us"],
+            }
     load1, (tot1, steal1) = os.getloadavg(), _cpu_stat()
     period_us = 1e6 / args.rate
     goals = {
@@ -287,6 +327,7 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
             "p99_lateness_thread_over_runtime": _ratio(thread["p99_us"], runtime["p99_lateness_us"]),
         },
         "virtual": virtual,
+        "strategies": strategies,
         "machine": {
             "cpus": os.cpu_count(),
             "loadavg_start": [round(x, 2) for x in load0],
@@ -310,6 +351,11 @@ def _print(res: dict[str, Any]) -> None:
         f"  runtime               {rt['p50_lateness_us']:7.1f}  {rt['p99_lateness_us']:7.1f}  {rt['max_lateness_us']:7.1f}"
         f"  {rt['lateness']['over_1ms']:5d}  {rt['overruns']:6d}  {rt['cpu_per_arm_pct']:6.2f} %"
     )
+    for name in ("first_woken", "second_woken"):
+        x = rt[name]
+        print(
+            f"    {name:18s}  {x['p50_us']:7.1f}  {x['p99_us']:7.1f}  {x['max_us']:7.1f}  {x['over_1ms']:5d}"
+        )
     for name, x in b.items():
         print(
             f"  {name:20s}  {x['p50_us']:7.1f}  {x['p99_us']:7.1f}  {x['max_us']:7.1f}  {x['over_1ms']:5d}"
@@ -329,6 +375,12 @@ def _print(res: dict[str, Any]) -> None:
         f"  virtual: {v['arm_ticks_per_s']} arm-ticks/s ({v['realtime_factor']}x real time, {v['rollouts']} rollouts);"
         f" bare clock {v['bare_clock_arm_ticks_per_s']} arm-ticks/s"
     )
+    for name, x in res["strategies"].items():
+        print(
+            f"  strategy {name:13s} p50 {x['p50_lateness_us']:7.1f} (first woken {x['first_woken_p50_us']:6.1f})"
+            f" p99 {x['p99_lateness_us']:8.1f} max {x['max_lateness_us']:9.1f} µs, overruns {x['overruns']},"
+            f" skew p50 {x['skew_p50_us']} µs, CPU/arm {x['cpu_per_arm_pct']} %"
+        )
     if rt["faults"]:
         print("  faults: " + "; ".join(rt["faults"][:5]))
     print("  goals: " + ", ".join(f"{k} {'PASS' if ok else 'MISS'}" for k, ok in res["goals"].items()))
