@@ -68,6 +68,12 @@ class WaypointBarrier:
         rel = self._release.get(k)
         if rel is not None:
             return rel
+        # The other arm usually woke in the same round and is next in the ready queue: one yield lets it
+        # finish its tick (and arrive) without the cost of a timed wait.
+        await asyncio.sleep(0)
+        rel = self._release.get(k)
+        if rel is not None:
+            return rel
         fut = self._futures.get(k)
         if fut is None:
             fut = asyncio.get_running_loop().create_future()

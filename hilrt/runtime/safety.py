@@ -33,7 +33,7 @@ def clamp_command(
         limits: the arm's limits.
 
     Returns:
-        (q, qd, clamped): the safe command and whether anything was changed.
+        (q, qd, clamped): the safe command and whether the position command was changed.
 
     Example:
         >>> import numpy as np
@@ -49,7 +49,6 @@ def clamp_command(
     qc = np.minimum(np.maximum(q, lo), hi)
     clamped = bool((qc != q).any())
     if qd is not None:
-        qdc = np.minimum(np.maximum(qd, -limits.velocity), limits.velocity)
-        clamped = clamped or bool((qdc != qd).any())
-        qd = qdc
+        # Feed-forward velocity: clipped, not counted (the position command is what the servo executes).
+        qd = np.minimum(np.maximum(qd, -limits.velocity), limits.velocity)
     return qc, qd, clamped
