@@ -133,3 +133,22 @@ def test_reusable_across_event_loops() -> None:
     asyncio.run(clock.sleep_until(1.0))
     asyncio.run(clock.sleep_until(2.0))
     assert clock.now() == 2.0
+
+
+async def test_fallback_without_a_ready_queue(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On loops that hide their ready queue, a few yields between sleeps still hold time back."""
+    monkeypatch.setattr(VirtualClock, "_ready_queue", lambda self: None)
+    clock = VirtualClock()
+    log: list[tuple[str, float]] = []
+
+    async def reader() -> None:
+        for _ in range(3):
+            await asyncio.sleep(0)
+        log.append(("reader", clock.now()))
+
+    async def ticker() -> None:
+        await clock.sleep_until(0.004)
+        log.append(("ticker", clock.now()))
+
+    await asyncio.gather(ticker(), reader())
+    assert log == [("reader", 0.0), ("ticker", 0.004)]

@@ -1,6 +1,10 @@
 """Clocks: the wall clock for hardware and a virtual clock for simulation.
 
-Interface only for now (the runtime issue builds the implementations): ``now()`` and ``sleep_until(t)``.
+The seam is ``now()`` and ``async sleep_until(t)`` (an absolute deadline). Implementations:
+:class:`hilrt.runtime.WallClock` (``time.monotonic``, timerfd + spin wake-ups) and
+:class:`hilrt.runtime.VirtualClock` (time advanced by the simulator when every task sleeps). Both also have
+``realtime`` (bool) and ``busy()`` (a context manager that holds virtual time while work finishes outside the
+event loop; a no-op on the wall clock); the runtime uses them where present.
 """
 
 from __future__ import annotations

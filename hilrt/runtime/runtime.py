@@ -110,6 +110,8 @@ class Runtime:
         self._signals: list[int] = []
         self._running = False
         self.last_result: ExecutionResult | None = None
+        self.last_barrier: WaypointBarrier | None = None
+        """The barrier of the last execution: per-waypoint ``skews()`` and ``waits()``."""
         self.last_stats: dict[str, LoopStats] = {}
         """Per-tick records of the last execution (side -> :class:`~hilrt.runtime.stats.LoopStats`)."""
 
@@ -634,6 +636,7 @@ class Runtime:
 
     def _result(self, ex: _Exec, actions: dict[str, str], wall: float) -> ExecutionResult:
         self.last_stats = ex.stats
+        self.last_barrier = ex.barrier
         trajectories, commanded = {}, {}
         for s, (rt, rq, ct, cq) in ex.rec.items():
             names = tuple(self.arms[s].joint_names)

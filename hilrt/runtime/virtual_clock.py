@@ -138,7 +138,7 @@ class VirtualClock:
         self._drop_cancelled()
         if self._busy or not self._heap:
             return
-        ready = getattr(self._loop, "_ready", None)
+        ready = self._ready_queue()
         if ready is not None:
             if ready:
                 self._queue_check()
@@ -150,6 +150,10 @@ class VirtualClock:
                 return
             self._idle = 0
         self._advance()
+
+    def _ready_queue(self) -> object | None:
+        """The loop's queue of ready callbacks (CPython's ``loop._ready``), or None on other loops."""
+        return getattr(self._loop, "_ready", None)
 
     def _advance(self) -> None:
         heap = self._heap
