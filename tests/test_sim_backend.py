@@ -218,3 +218,21 @@ def test_gui_without_a_display_says_so_and_runs_headless(monkeypatch, capsys):
         assert _throw(b).landing_point is not None
     finally:
         b.close()
+
+
+def test_the_rim_is_closed_all_around():
+    """PyBullet silently keeps only 16 shapes of a shape array: a ring must not have gaps."""
+    import pybullet as p
+
+    b = _backend()
+    try:
+        w, hoop = b.world, b.experiment.task.hoop
+        cx, cy, cz = hoop.center
+        rc = hoop.radius + hoop.rim_thickness
+        for a in np.linspace(0.0, 2 * np.pi, 240, endpoint=False):
+            x, y = cx + rc * np.cos(a), cy + rc * np.sin(a)
+            hit = p.rayTest([x, y, cz + 0.3], [x, y, cz - 0.3], physicsClientId=w.cid)[0]
+            assert hit[0] in w.hoop_parts, f"gap in the rim at {np.degrees(a):.1f}°"
+            assert hit[3][2] == pytest.approx(cz + hoop.rim_thickness, abs=2e-4)
+    finally:
+        b.close()

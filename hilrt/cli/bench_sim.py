@@ -166,15 +166,16 @@ def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, 
     a = 2 * np.pi * (np.arange(n) + 0.5) / n
     pos = [[hoop.center[0] + rc * math.cos(x), hoop.center[1] + rc * math.sin(x), hoop.center[2]] for x in a]
     quat = [pb.getQuaternionFromEuler((0.0, math.pi / 2, float(x) + math.pi / 2)) for x in a]
-    ring = pb.createCollisionShapeArray(
-        [pb.GEOM_CAPSULE] * n,
-        radii=[hoop.rim_thickness] * n,
-        lengths=[2 * rc * math.sin(math.pi / n)] * n,
-        collisionFramePositions=pos,
-        collisionFrameOrientations=quat,
-        physicsClientId=cid,
-    )
-    pb.createMultiBody(0, ring, physicsClientId=cid)
+    for k in range(0, n, 12):  # PyBullet keeps at most 16 shapes per shape array
+        ring = pb.createCollisionShapeArray(
+            [pb.GEOM_CAPSULE] * len(pos[k : k + 12]),
+            radii=[hoop.rim_thickness] * len(pos[k : k + 12]),
+            lengths=[2 * rc * math.sin(math.pi / n)] * len(pos[k : k + 12]),
+            collisionFramePositions=pos[k : k + 12],
+            collisionFrameOrientations=quat[k : k + 12],
+            physicsClientId=cid,
+        )
+        pb.createMultiBody(0, ring, physicsClientId=cid)
     ball_cfg = experiment.task.ball
     ball = pb.createMultiBody(
         ball_cfg.mass,

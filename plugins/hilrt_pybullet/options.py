@@ -14,7 +14,7 @@ class ViewConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    eye: Vec3 = (0.9, -3.2, 1.9)
+    eye: Vec3 = (0.3, -2.7, 2.7)
     target: Vec3 = (0.9, 0.0, 1.2)
     up: Vec3 = (0.0, 0.0, 1.0)
     fov_deg: float = Field(50.0, gt=1.0, lt=170.0, description="vertical field of view, degrees")

@@ -25,6 +25,8 @@ from hilrt_pybullet.options import PyBulletOptions
 
 HOOP_SEGMENTS = 24
 """Capsules in the ring: adjacent capsules overlap, so the rim is smooth to within 0.1 mm."""
+RING_CHUNK = 12
+"""Capsules per ring body (PyBullet keeps at most 16 shapes in one shape array)."""
 BALL_COLOR = (1.0, 0.85, 0.05, 1.0)  # the seed's bright yellow ball (what the HSV tracker looks for)
 
 
@@ -195,25 +197,36 @@ class World:
         hoop = self.experiment.task.hoop
         tube = hoop.rim_thickness
         pos, quats, length = ring_capsules(hoop.center, hoop.radius, tube)
-        n = len(pos)
-        shapes = dict(
-            shapeTypes=[p.GEOM_CAPSULE] * n,
-            radii=[tube] * n,
-            lengths=[length] * n,
-            collisionFramePositions=pos.tolist(),
-            collisionFrameOrientations=quats.tolist(),
-        )
-        col = p.createCollisionShapeArray(physicsClientId=c, **shapes)
-        vis = p.createVisualShapeArray(
-            shapeTypes=shapes["shapeTypes"],
-            radii=shapes["radii"],
-            lengths=shapes["lengths"],
-            visualFramePositions=shapes["collisionFramePositions"],
-            visualFrameOrientations=shapes["collisionFrameOrientations"],
-            physicsClientId=c,
-        )  # no rgbaColors here: PyBullet 3.2.7 crashes on that list beyond a few shapes
-        ring = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
-        p.changeVisualShape(ring, -1, rgbaColor=[0.95, 0.35, 0.05, 1], physicsClientId=c)
+        # PyBullet keeps at most 16 shapes of a shape array (silently: a 24-capsule ring had gaps), so the ring
+        # is made of bodies of RING_CHUNK capsules each.
+        self.hoop_parts: list[int] = []
+        for k in range(0, len(pos), RING_CHUNK):
+            sl = slice(k, k + RING_CHUNK)
+            m = len(pos[sl])
+            shapes = dict(
+                shapeTypes=[p.GEOM_CAPSULE] * m,
+                radii=[tube] * m,
+                lengths=[length] * m,
+            )
+            col = p.createCollisionShapeArray(
+                collisionFramePositions=pos[sl].tolist(),
+                collisionFrameOrientations=quats[sl].tolist(),
+                physicsClientId=c,
+                **shapes,
+            )
+            vis = p.createVisualShapeArray(
+                visualFramePositions=pos[sl].tolist(),
+                visualFrameOrientations=quats[sl].tolist(),
+                physicsClientId=c,
+                **shapes,
+            )  # no rgbaColors here: PyBullet 3.2.7 crashes on that list beyond a few shapes
+            part = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
+            for i in range(m):  # colour every shape of the compound
+                p.changeVisualShape(
+                    part, -1, shapeIndex=i, rgbaColor=[0.95, 0.35, 0.05, 1], physicsClientId=c
+                )
+            self.hoop_parts.append(part)
+        ring = self.hoop_parts[0]
         if hoop.backboard:
             cx, cy, cz = hoop.center
             half = [0.01, 0.9, 0.525]
