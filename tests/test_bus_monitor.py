@@ -130,3 +130,17 @@ def test_monitor_bad_arguments(capsys):
     assert cli(["monitor", "--json"]) == 2
     assert cli(["monitor", "--once", "--timeout", "0"]) == 2
     assert cli(["monitor", "--connect", "nonsense", "--once"]) == 2
+
+
+@pytest.mark.zenoh
+def test_monitor_once_renders_the_dashboard(capsys):
+    cfg = test_bus_config()
+    run = FakeRun(cfg, robot="bot", run_id="r-9")
+    try:
+        run.step()
+        rc = cli(["monitor", "--connect", cfg.listen[0], "--once", "--window", "0.2", "--timeout", "5"])
+        out = capsys.readouterr().out
+    finally:
+        run.close()
+    assert rc == 0
+    assert "run r-9 (fake)" in out and "best cost" in out and "runner@r-9" in out

@@ -151,3 +151,18 @@ def test_close_from_other_thread_while_callbacks_run(hub, cfg):
     cl.close()
     stop.set()
     assert time.monotonic() - t0 < 3.0
+
+
+def test_namespaces_isolate_rigs():
+    a = test_bus_config(namespace="rig-a")
+    b = BusConfig(listen=a.listen, namespace="rig-b", connect_timeout=2.0)
+    got_a, got_b = [], []
+    with BusSession.open(a, role="runner") as hub:
+        hub.subscribe("hilrt/**", lambda k, m: got_a.append(k))
+        with BusSession.open(b, role="worker") as other, BusSession.open(a, role="worker") as same:
+            other.subscribe("hilrt/**", lambda k, m: got_b.append(k))
+            msg = codec.command("stop")
+            assert wait_until(lambda: (same.put("hilrt/bot/fault", msg), bool(got_a))[1])
+            time.sleep(0.2)
+    assert got_a[0] == "hilrt/bot/fault"  # keys arrive without the namespace prefix
+    assert got_b == []
