@@ -68,6 +68,14 @@ def flatten(params: Any, prefix: str = "") -> dict[str, float]:
     return out
 
 
+def _joint_label(key: str) -> str:
+    """``delay.joint3`` → ``elbow (delay.joint3)``: the seed's joint names beside the codec's."""
+    for joint, pattern in JOINT_PATTERNS.items():
+        if re.search(pattern, key, re.I):
+            return f"{joint} ({key})"
+    return key
+
+
 def _match(keys: Iterable[str], pattern: str, *also: str) -> list[str]:
     return [k for k in keys if re.search(pattern, k, re.I) and all(re.search(a, k, re.I) for a in also)]
 
@@ -162,10 +170,10 @@ def fig_delays(run: RunData, out: Path) -> Path | None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for k in keys:
         g, m, s = run.per_generation(k)
-        (line,) = ax.plot(g + 1, m, label=k)
+        (line,) = ax.plot(g + 1, m, label=_joint_label(k))
         ax.fill_between(g + 1, m - s, m + s, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("iteration (generation)")
-    ax.set_ylabel("start delay after shoulder lift")
+    ax.set_ylabel("start delay after shoulder lift, s")
     ax.set_title("Joint start delays per iteration (mean ± std of the rollouts)")
     ax.grid(alpha=0.3)
     ax.legend()
