@@ -245,3 +245,22 @@ async def test_hung_io_on_both_arms_is_caught_by_the_supervisor() -> None:
     assert r.stop_reason == "watchdog" and "hung I/O" in r.faults[0].message
     assert 0.3 + 0.1 <= r.faults[0].t <= 0.3 + 0.1 + 0.03
     assert {f.kind for f in r.faults} >= {"watchdog", "stuck"}  # the hold could not be confirmed either
+
+
+async def test_hung_or_failing_first_read_gives_a_result_not_a_hang() -> None:
+    plan = swing_plan(duration=0.5)
+    clock = VirtualClock()
+    arms = {s: HungArm(s, clock, q0=plan.start(s)) for s in SIDES}
+    arms["right"].hang = True
+    r = await Runtime(arms, clock).execute(plan)
+    assert r.stop_reason == "watchdog" and "first read" in r.faults[0].message
+
+    class BrokenArm(IdealArm):
+        async def read(self):
+            raise OSError("serial port gone")
+
+    arms = {"left": IdealArm("left", clock, q0=plan.start("left")), "right": BrokenArm("right", clock)}
+    r = await Runtime(arms, clock).execute(plan)
+    assert (
+        r.stop_reason == "error" and "serial port gone" in r.faults[0].message and r.faults[0].side == "right"
+    )

@@ -228,8 +228,20 @@ class Runtime:
                 self._request_stop(
                     "estop", f"e-stop latched: {self.estop_reason or 'e-stop event set'}", None, "hold"
                 )
-            states = await asyncio.gather(*(self.arms[s].read() for s in sides))
-            q_start = {s: np.array(st.position, dtype=float) for s, st in zip(sides, states, strict=True)}
+            budget = max(0.5, self.config.watchdog_missed_deadlines * self.period)
+            reads = asyncio.gather(*(self.arms[s].read() for s in sides), return_exceptions=True)
+            ok, got = await _bounded(clock, reads, clock.now() + budget)
+            q_start = {s: np.array(plan.q[s][0], dtype=float) for s in sides}
+            if not ok:
+                self._request_stop(
+                    "watchdog", "the first read did not complete (hung I/O)", None, "hold", "stale"
+                )
+            else:
+                for s, st in zip(sides, got, strict=True):
+                    if isinstance(st, BaseException):
+                        self._request_stop("error", f"first read failed: {st!r}", s, "hold")
+                    else:
+                        q_start[s] = np.array(st.position, dtype=float)
             q_first = {s: self.arms[s].limits.clip(q) for s, q in q_start.items()}  # clamp_command's q_prev
             for s in sides:
                 tol = self._tolerances(len(self.arms[s].joint_names))
