@@ -157,8 +157,11 @@ def render(snap: dict[str, Any], endpoint: str) -> Any:
         parts.append(Panel(t, title=f"run {rid}" + (f" ({r['name']})" if r["name"] else "")))
     for name, rb in snap["robots"].items():
         t = Table(show_edge=False, box=None, padding=(0, 1))
-        for col in ("arm", "loop Hz", "jitter µs", "late p99 µs", "overruns", "bus Hz", "q (rad)"):
-            t.add_column(col, no_wrap=True)
+        for col in ("arm", "loop Hz", "jitter µs", "late µs", "overruns", "bus Hz", "q (rad)"):
+            if col == "q (rad)":
+                t.add_column(col, overflow="fold")
+            else:
+                t.add_column(col, no_wrap=True, min_width=len(col))
         for side in sorted(set(rb["arms"]) | set(rb["loop"])):
             a, lp = rb["arms"].get(side, {}), rb["loop"].get(side, {})
             q = a.get("position")
@@ -283,5 +286,7 @@ def _live(
                 ):
                     raise CLIError(f"no run active on {endpoint} after {timeout:g} s", 1)
                 time.sleep(0.25)
+    except KeyboardInterrupt:  # Ctrl-C is how one leaves a dashboard
+        return 0
     finally:
         stop.set()
