@@ -371,8 +371,11 @@ CAPTIONS = {
 def write_index(
     out: Path, title: str, info: dict[str, Any], figures: Sequence[Path], notes: Sequence[str] = ()
 ) -> Path:
+    def shown(v: Any) -> str:
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
     rows = "\n".join(
-        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in info.items()
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(shown(v))}</td></tr>" for k, v in info.items()
     )
     figs = "\n".join(
         f'<figure><img src="{html.escape(p.name)}" alt="{html.escape(p.stem)}"><figcaption>'
