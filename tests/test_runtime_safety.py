@@ -264,3 +264,13 @@ async def test_hung_or_failing_first_read_gives_a_result_not_a_hang() -> None:
     assert (
         r.stop_reason == "error" and "serial port gone" in r.faults[0].message and r.faults[0].side == "right"
     )
+
+
+async def test_cancel_holds_and_the_next_execution_runs() -> None:
+    plan = swing_plan(duration=0.6)
+    clock, arms, rt = setup(plan)
+    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.2, lambda: rt.cancel("operator")))
+    assert r.stop_reason == "cancelled" and all(a.holding and a.enabled for a in arms.values())
+    for s in SIDES:
+        arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
+    assert (await rt.execute(plan)).ok  # not latched, unlike an e-stop

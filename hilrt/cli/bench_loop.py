@@ -66,6 +66,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated seconds for the virtual phase (60)",
     )
     p.add_argument(
+        "--sensor-hz",
+        type=float,
+        default=30.0,
+        metavar="HZ",
+        help="also run the runtime with a blocking camera-like sensor task in a thread at this rate (30; 0: off)",
+    )
+    p.add_argument(
         "--compare-strategies",
         action="store_true",
         help="also run the runtime with each wall-clock strategy (asyncio, timerfd, spin) for --baseline-duration",
@@ -124,7 +131,16 @@ def _cpu_stat() -> tuple[float, float]:
 
 
 # -- phases ---------------------------------------------------------------------------------------------------
-async def _runtime_phase(duration: float, rate: float, strategy: str) -> dict[str, Any]:
+def _fake_capture(t: float) -> None:
+    """A camera grab: wait for the frame (GIL released), then convert it (numpy, mostly GIL-free)."""
+    time.sleep(0.008)
+    frame = np.full((480, 640, 3), int(t * 1000) % 255, dtype=np.uint8)
+    float(frame.astype(np.float32).mean())
+
+
+async def _runtime_phase(
+    duration: float, rate: float, strategy: str, sensor_hz: float = 0.0
+) -> dict[str, Any]:
     clock = WallClock(strategy)
     plan = swing_plan(duration=duration, amplitude=0.6, cycles=max(1, round(duration / 2.0)))
     arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
@@ -137,6 +153,8 @@ async def _runtime_phase(duration: float, rate: float, strategy: str) -> dict[st
         goal_time_tolerance=10.0,
     )
     rt = Runtime(arms, clock, cfg)
+    if sensor_hz > 0:
+        rt.add_sensor_task(_fake_capture, sensor_hz, name="camera", blocking=True)
     c0, w0 = time.process_time(), time.monotonic()
     r = await rt.execute(plan)
     cpu, wall = time.process_time() - c0, time.monotonic() - w0
@@ -186,6 +204,7 @@ async def _runtime_phase(duration: float, rate: float, strategy: str) -> dict[st
         },
         "cpu_per_arm_pct": round(100.0 * cpu / wall / len(SIDES), 2),
         "spin_pct_of_core": round(100.0 * clock.spin_time / wall, 2),
+        "sensors": r.timing["sensors"],
     }
 
 
@@ -240,39 +259,47 @@ async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
     plan = swing_plan(duration=2.0, amplitude=0.6)
     arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
     rt = Runtime(arms, clock, RuntimeConfig(rate_hz=rate))
-    ticks, rollouts = 0, 0
+    ticks, rollouts, rates = 0, 0, []
     v0, w0 = clock.now(), time.perf_counter()
     while clock.now() - v0 < seconds:
         for s in SIDES:  # back to the start pose, as a backend's prepare() does
             arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
+        r0 = time.perf_counter()
         r = await rt.execute(plan)
         if not r.ok:
             raise CLIError(f"virtual rollout failed: {r.stop_reason} {r.faults}", exit_code=1)
-        ticks += sum(r.timing["arms"][s]["ticks"] for s in SIDES)
+        n_ticks = sum(r.timing["arms"][s]["ticks"] for s in SIDES)
+        rates.append(n_ticks / (time.perf_counter() - r0))
+        ticks += n_ticks
         rollouts += 1
     wall = time.perf_counter() - w0
     virt = clock.now() - v0
 
-    # Baseline: the bare clock, two tasks doing nothing but sleeping on it.
-    bare = VirtualClock()
-    n = int(seconds * rate)
+    # Baseline: the bare clock, two tasks doing nothing but sleeping on it (best of 3: a host stall in a
+    # run this short would otherwise decide the figure).
     period = 1.0 / rate
+    n = max(int(seconds * rate), 5000)
+    bare_rates = []
+    for _ in range(3):
+        bare = VirtualClock()
 
-    async def loop() -> None:
-        for i in range(1, n + 1):
-            await bare.sleep_until(i * period)
+        async def loop(clock: VirtualClock = bare) -> None:
+            for i in range(1, n + 1):
+                await clock.sleep_until(i * period)
 
-    b0 = time.perf_counter()
-    await asyncio.gather(loop(), loop())
-    bare_wall = time.perf_counter() - b0
+        b0 = time.perf_counter()
+        await asyncio.gather(loop(), loop())
+        bare_rates.append(2 * n / (time.perf_counter() - b0))
+    bare_rate = max(bare_rates)
     return {
         "rollouts": rollouts,
         "virtual_s": round(virt, 3),
         "wall_s": round(wall, 3),
         "arm_ticks_per_s": round(ticks / wall),
+        "arm_ticks_per_s_median_rollout": round(float(np.median(rates))),
         "realtime_factor": round(virt / wall, 1),
-        "bare_clock_arm_ticks_per_s": round(2 * n / bare_wall),
-        "runtime_share_vs_bare_clock": round((2 * n / bare_wall) / (ticks / wall), 2),
+        "bare_clock_arm_ticks_per_s": round(bare_rate),
+        "bare_clock_over_runtime": round(bare_rate / float(np.median(rates)), 2),
     }
 
 
@@ -287,6 +314,17 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     naive = await _naive_asyncio(base_dur, args.rate)
     thread = await asyncio.to_thread(_threads, base_dur, args.rate)
     virtual = await _virtual_phase(args.virtual_seconds, args.rate)
+    with_sensor = None
+    if args.sensor_hz > 0:
+        x = await _runtime_phase(base_dur, args.rate, args.strategy, sensor_hz=args.sensor_hz)
+        with_sensor = {
+            k: x[k]
+            for k in ("p50_lateness_us", "p99_lateness_us", "max_lateness_us", "overruns", "cpu_per_arm_pct")
+        } | {
+            "sensor_hz": args.sensor_hz,
+            "frames": x["sensors"]["camera"]["ticks"],
+            "sensor_overruns": x["sensors"]["camera"]["overruns"],
+        }
     strategies = {}
     if args.compare_strategies:
         for strat in ("asyncio", "timerfd", "spin"):
@@ -327,6 +365,7 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
             "p99_lateness_thread_over_runtime": _ratio(thread["p99_us"], runtime["p99_lateness_us"]),
         },
         "virtual": virtual,
+        "with_sensor": with_sensor,
         "strategies": strategies,
         "machine": {
             "cpus": os.cpu_count(),
@@ -372,9 +411,17 @@ def _print(res: dict[str, Any]) -> None:
         f" max {bb['skew_max_us']} µs, late releases {bb['late_releases']}; spin {rt['spin_pct_of_core']} % of a core"
     )
     print(
-        f"  virtual: {v['arm_ticks_per_s']} arm-ticks/s ({v['realtime_factor']}x real time, {v['rollouts']} rollouts);"
+        f"  virtual: {v['arm_ticks_per_s']} arm-ticks/s (median rollout {v['arm_ticks_per_s_median_rollout']};"
+        f" {v['realtime_factor']}x real time, {v['rollouts']} rollouts);"
         f" bare clock {v['bare_clock_arm_ticks_per_s']} arm-ticks/s"
     )
+    ws = res["with_sensor"]
+    if ws:
+        print(
+            f"  with a {ws['sensor_hz']:g} Hz blocking camera task in a thread: p50 {ws['p50_lateness_us']} µs"
+            f" p99 {ws['p99_lateness_us']} µs max {ws['max_lateness_us']} µs, overruns {ws['overruns']},"
+            f" {ws['frames']} frames ({ws['sensor_overruns']} sensor overruns)"
+        )
     for name, x in res["strategies"].items():
         print(
             f"  strategy {name:13s} p50 {x['p50_lateness_us']:7.1f} (first woken {x['first_woken_p50_us']:6.1f})"

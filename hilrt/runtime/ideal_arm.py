@@ -141,7 +141,8 @@ class IdealArm:
         if self.freeze_reads and self._last is not None:
             return self._last
         t = self._integrate()
-        self._last = JointState(t=t, position=self._q.copy(), velocity=self._qd.copy())
+        # No copies: the state arrays are replaced, never modified in place, so readings cannot change later.
+        self._last = JointState(t=t, position=self._q, velocity=self._qd)
         return self._last
 
     async def write(self, command: JointCommand) -> None:

@@ -131,6 +131,10 @@ class Runtime:
         self.estop_event.clear()
         self.estop_reason = None
 
+    def cancel(self, reason: str = "cancelled") -> None:
+        """Cancel the running execution (like a trajectory cancel): every arm holds at its next tick."""
+        self._request_stop("cancelled", reason, None, "hold")
+
     def request_shutdown(self, reason: str = "shutdown") -> None:
         """Stop the running execution at the next tick; arms end as ``on_shutdown`` says."""
         self._request_stop("shutdown", reason, None, self.config.on_shutdown)

@@ -50,5 +50,6 @@ def clamp_command(
     clamped = bool((qc != q).any())
     if qd is not None:
         # Feed-forward velocity: clipped, not counted (the position command is what the servo executes).
-        qd = np.minimum(np.maximum(qd, -limits.velocity), limits.velocity)
+        v = limits.velocity
+        qd = np.minimum(np.maximum(qd, np.negative(v)), v)
     return qc, qd, clamped
