@@ -133,13 +133,9 @@ def _demo_throw_plan() -> WaypointPlan:
     return policy.plan(policy.x0).plan
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known problem (docs/simulation.md): the shipped demonstration's forward swing ends slowly and "
-    "with the cradle open upward, so the squeezed ball stays in it; at top speed its back-swing drops the "
-    "ball instead. Needs a demonstration with a gentle back-swing and a hard stop (motion, issue 3).",
-)
 def test_the_demonstration_throw_releases_and_lands_in_front():
+    """The policy's x0 (the DMP fit of data/demo_throw.csv): a gentle back-swing, a forward swing that stops
+    hard, the ball released forward-up (measured: 1.6 m/s at 0.70 s, landing 1.32 m ahead)."""
     plan = _demo_throw_plan()
     b = _backend()
     try:
@@ -169,6 +165,23 @@ def test_same_plan_and_seed_give_the_same_trail():
     finally:
         a.close()
         b.close()
+
+
+def test_a_rollout_does_not_depend_on_the_rollouts_before_it():
+    """A throw after a rollout that ended with the ball still held equals the same throw on a fresh backend
+    (Bullet's contact manifolds survive restoreState unless the ball is moved away first)."""
+    qa, _ = TEST_THROW
+    s = np.linspace(0.0, 1.0, 20)[:, None]
+    left = qa + s * np.array([0, -0.2, -0.2, 0, 0, 0])
+    slow = path_plan({"left": left, "right": left * np.array([-1, 1, 1, -1, 1, -1])}, dt=0.1)
+    used, fresh = _backend(max_hold_time=0.2), _backend()
+    try:
+        assert _throw(used, slow).release_time is None  # ended holding the ball
+        after = _throw(used)
+        np.testing.assert_array_equal(after.xyz, _throw(fresh).xyz)
+    finally:
+        used.close()
+        fresh.close()
 
 
 def test_500_hz_and_1_khz_give_the_same_throw():

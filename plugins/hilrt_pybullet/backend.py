@@ -103,7 +103,7 @@ class PyBulletBackend:
         """Reset the world, put the arms at the plan's start pose, spawn the ball between the grippers and let
         it settle in the squeeze for ``settle_time`` (not part of the trail); the clock restarts at 0."""
         w = self.world
-        p.restoreState(stateId=w.initial_state, physicsClientId=w.cid)
+        w.restore()
         start = {s: np.asarray(plan.start(s), dtype=float) for s in SIDES}
         for s in SIDES:
             names = tuple(plan.joint_names[s])
@@ -139,7 +139,7 @@ class PyBulletBackend:
         holding ``q`` (default: the zero pose); then :meth:`finish` follows its flight. For drop tests of the
         hoop and ground truth for the camera."""
         w = self.world
-        p.restoreState(stateId=w.initial_state, physicsClientId=w.cid)
+        w.restore()
         q = q or {s: np.zeros(6) for s in SIDES}
         w.reset_arms(q)
         self.target[:] = np.concatenate([q["left"], q["right"]])

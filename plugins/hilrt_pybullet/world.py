@@ -275,6 +275,18 @@ class World:
         p.changeDynamics(self.floor, -1, lateralFriction=o.floor_friction, physicsClientId=c)
 
     # -- state ---------------------------------------------------------------------------------------------
+    def restore(self) -> None:
+        """Back to the state saved after building, with no trace of the previous rollout.
+
+        ``restoreState`` restores positions and velocities but not Bullet's contact manifolds: a ball that
+        ended the previous rollout in contact (held, or on the rim) would start the next one with that
+        contact's cached points and warm-start impulses, so a rollout would depend on what ran before it on
+        this backend. Moving the ball out of everything's reach and running collision detection first drops
+        those manifolds."""
+        self.park_ball()
+        p.performCollisionDetection(physicsClientId=self.cid)
+        p.restoreState(stateId=self.initial_state, physicsClientId=self.cid)
+
     def park_ball(self) -> None:
         """Put the ball out of the way (below the floor, asleep in free fall is avoided by disabling it)."""
         p.resetBasePositionAndOrientation(self.ball, [0, 0, -5], [0, 0, 0, 1], physicsClientId=self.cid)
