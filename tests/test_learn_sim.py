@@ -23,15 +23,6 @@ def hoop_cfg(configs_dir: Path, **overrides: object):
     return prepare_config(load_config(configs_dir / "sim_hoop.yaml", sets))
 
 
-HISTORY = pytest.mark.xfail(
-    strict=False,
-    reason="hilrt_pybullet: the ball's contact manifolds of the previous rollout survive restoreState, so a "
-    "rollout depends on what its worker ran before; fix: move the ball away + performCollisionDetection "
-    "before placing it (reported to the simulation engineer)",
-)
-
-
-@HISTORY
 def test_inline_and_process_agree_on_pybullet(configs_dir: Path) -> None:
     cfg = hoop_cfg(configs_dir)
     pm = PluginManager.default()
@@ -52,7 +43,6 @@ def test_inline_and_process_agree_on_pybullet(configs_dir: Path) -> None:
     assert costs["inline"] == costs["process"]
 
 
-@HISTORY
 def test_resume_on_pybullet_matches_an_uninterrupted_run(configs_dir: Path, tmp_path: Path) -> None:
     pm = PluginManager.default()
 
@@ -75,7 +65,15 @@ def test_resume_on_pybullet_matches_an_uninterrupted_run(configs_dir: Path, tmp_
 def test_hilrt_run_and_report_on_pybullet(configs_dir: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     argv = ["run", str(configs_dir / "sim_hoop.yaml"), "--generations", "2", "--out", str(out), "-q"]
-    argv += ["--set", "optimizer.popsize=4", "--set", "evaluator.name=inline", "--set", "bus.enabled=false"]
+    argv += [
+        "--set",
+        "optimizer.popsize=4",
+        "--set",
+        "optimizer.sigma0=0.3",
+        "--set",
+        "evaluator.name=inline",
+    ]
+    argv += ["--set", "bus.enabled=false"]
     assert main(argv) == 0, capsys.readouterr().err
     rolls = RunDir.open(out).rollouts()
     assert len(rolls) == 8 and all("delay.joint3" in r["params"] for r in rolls)
