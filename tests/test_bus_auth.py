@@ -133,3 +133,51 @@ def test_cli_certs(tmp_path, capsys):
     }
     assert cli(["bus", "certs", "--out", str(tmp_path / "c")]) == 2
     assert cli(["bus"]) == 2
+
+
+def test_live_dashboard_keys_send_commands(certs):
+    """On a terminal (a pty here) the operator's live dashboard e-stops with one key and quits with q."""
+    import os
+    import pty
+    import select
+    import subprocess
+    import sys
+
+    from hilrt.bus.testing import FakeRun
+
+    cfg = test_bus_config(certs=certs)
+    run = FakeRun(cfg, robot="bot", run_id="r-keys")
+    master, slave = pty.openpty()
+    proc = None
+    try:
+        run.step()
+        code = "import sys; from hilrt.cli import main; sys.exit(main())"
+        argv = ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(certs), "--reason", "key"]
+        proc = subprocess.Popen([sys.executable, "-c", code, *argv], stdin=slave, stdout=slave, stderr=slave)
+        out = b""
+        deadline = time.monotonic() + 20
+        while b"keys: p pause" not in out and time.monotonic() < deadline:
+            if select.select([master], [], [], 0.2)[0]:
+                out += os.read(master, 65536)
+        assert b"keys: p pause" in out, out[-2000:]
+        assert b"run r-keys" in out
+        os.write(master, b"e")
+        deadline = time.monotonic() + 10
+        while run.run.control.stop_requested is None and time.monotonic() < deadline:
+            if select.select([master], [], [], 0.1)[0]:
+                os.read(master, 65536)
+        assert run.run.control.stop_requested == "estop"
+        assert run.run.control.history[-1].reason == "key"
+        os.write(master, b"q")
+        deadline = time.monotonic() + 10
+        while proc.poll() is None and time.monotonic() < deadline:
+            if select.select([master], [], [], 0.1)[0]:
+                os.read(master, 65536)
+        assert proc.returncode == 0
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+        os.close(slave)
+        run.close()

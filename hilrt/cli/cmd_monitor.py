@@ -3,7 +3,8 @@
 Read-only by default: it connects as a client (``--connect``, default the local hub ``tcp/127.0.0.1:7447``),
 subscribes to ``hilrt/**`` and the liveliness tokens, and queries each run's status, best parameters and
 config. With ``--certs DIR`` it connects over mutual TLS as the operator and ``--send VERB`` gives a command
-(pause, resume, stop, estop), which the hub accepts only from such sessions.
+(pause, resume, stop, estop), which the hub accepts only from such sessions; on a terminal the live dashboard
+then also takes single keys (p pause, r resume, s stop, e e-stop, q quit).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from hilrt.cli import CLIError
 
@@ -194,7 +195,8 @@ def render(snap: dict[str, Any], endpoint: str) -> Any:
     return Group(*parts)
 
 
-def _send(bus: Any, state: Any, args: argparse.Namespace) -> int:
+def _send_verb(bus: Any, state: Any, args: argparse.Namespace, verb: str) -> tuple[bool, str]:
+    """Send one command; (whether a subscriber matched, what to tell the user). CLIError without credentials."""
     from hilrt.bus import send_command
 
     if args.certs is None:
@@ -204,7 +206,7 @@ def _send(bus: Any, state: Any, args: argparse.Namespace) -> int:
         )
     run_id = args.run_id
     robot = args.robot
-    if robot is None or (run_id is None and args.send != "estop"):
+    if robot is None or (run_id is None and verb != "estop"):
         active = state.active_runs()
         if run_id is None and active:
             run_id = active[0]
@@ -212,11 +214,71 @@ def _send(bus: Any, state: Any, args: argparse.Namespace) -> int:
         robot = robot or (st or {}).get("robot")
     if robot is None:
         raise CLIError("no run found to command; give --robot NAME (and --run RUN_ID)", 1)
-    matched = send_command(bus, robot, args.send, run_id=run_id, reason=args.reason, sender="hilrt-monitor")
-    print(
-        f"sent {args.send} to hilrt/{robot}/cmd/{args.send}" + ("" if matched else " (no subscriber matched)")
+    matched = send_command(bus, robot, verb, run_id=run_id, reason=args.reason, sender="hilrt-monitor")
+    return matched, f"sent {verb} to hilrt/{robot}/cmd/{verb}" + (
+        "" if matched else " (no subscriber matched)"
     )
+
+
+def _send(bus: Any, state: Any, args: argparse.Namespace) -> int:
+    matched, msg = _send_verb(bus, state, args, args.send)
+    print(msg)
     return 0 if matched else 1
+
+
+class _Keys:
+    """Single-key commands on a terminal, only with credentials: p pause, r resume, s stop, e e-stop, q quit."""
+
+    VERBS: ClassVar[dict[str, str]] = {"p": "pause", "r": "resume", "s": "stop", "e": "estop"}
+
+    def __init__(self, bus: Any, watcher: Any, args: argparse.Namespace) -> None:
+        import termios
+        import tty
+
+        self.bus, self.watcher, self.args = bus, watcher, args
+        self.fd = sys.stdin.fileno()
+        self._old = termios.tcgetattr(self.fd)
+        tty.setcbreak(self.fd)
+        self.quit = threading.Event()
+        self.last = ""
+        threading.Thread(target=self._read, name="hilrt-monitor-keys", daemon=True).start()
+
+    @staticmethod
+    def available(args: argparse.Namespace) -> bool:
+        return args.certs is not None and sys.stdin.isatty()
+
+    def _read(self) -> None:
+        import os
+        import select
+
+        while not self.quit.is_set():
+            ready, _, _ = select.select([self.fd], [], [], 0.2)
+            if not ready:
+                continue
+            ch = os.read(self.fd, 1).decode(errors="ignore").lower()
+            if ch == "q":
+                self.quit.set()
+            elif ch in self.VERBS:
+                verb = self.VERBS[ch]
+                self.last = f"sending {verb} …"
+                threading.Thread(target=self._send, args=(verb,), daemon=True).start()
+
+    def _send(self, verb: str) -> None:
+        try:
+            _, self.last = _send_verb(self.bus, self.watcher.state, self.args, verb)
+        except CLIError as exc:
+            self.last = str(exc)
+
+    def footer(self) -> str:
+        return "keys: p pause · r resume · s stop · e E-STOP · q quit" + (
+            f"   [{self.last}]" if self.last else ""
+        )
+
+    def restore(self) -> None:
+        import termios
+
+        self.quit.set()
+        termios.tcsetattr(self.fd, termios.TCSADRAIN, self._old)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -259,7 +321,7 @@ def main(args: argparse.Namespace) -> int:
 def _live(
     watcher: Any, args: argparse.Namespace, endpoint: str, deadline: float | None, timeout: float | None
 ) -> int:
-    from rich.console import Console
+    from rich.console import Console, Group
     from rich.live import Live
 
     stop = threading.Event()
@@ -274,11 +336,13 @@ def _live(
     watcher.refresh(timeout=0.5)
     th = threading.Thread(target=refresher, name="hilrt-monitor-refresh", daemon=True)
     th.start()
+    keys = _Keys(watcher.bus, watcher, args) if _Keys.available(args) else None
     try:
         with Live(console=Console(), refresh_per_second=4, screen=False) as live:
-            while True:
+            while keys is None or not keys.quit.is_set():
                 snap = watcher.state.snapshot(run_id=args.run_id, robot=args.robot)
-                live.update(render(snap, endpoint))
+                footer = keys.footer() if keys else "read-only (commands need --certs)"
+                live.update(Group(render(snap, endpoint), footer))
                 if (
                     deadline is not None
                     and not _has_subject(watcher.state, args)
@@ -290,3 +354,6 @@ def _live(
         return 0
     finally:
         stop.set()
+        if keys is not None:
+            keys.restore()
+    return 0
