@@ -47,7 +47,9 @@ def test_resume_on_pybullet_matches_an_uninterrupted_run(configs_dir: Path, tmp_
     pm = PluginManager.default()
 
     def cfg(generations: int):
-        c = hoop_cfg(configs_dir, **{"optimizer.popsize": 4, "generations": generations})
+        c = hoop_cfg(
+            configs_dir, **{"optimizer.popsize": 4, "optimizer.sigma0": 0.3, "generations": generations}
+        )
         c.evaluator = PluginSection(name="inline")
         return c
 
@@ -60,6 +62,9 @@ def test_resume_on_pybullet_matches_an_uninterrupted_run(configs_dir: Path, tmp_
     ga = [g["cost_mean"] for g in RunDir.open(tmp_path / "full").generations()]
     gb = [g["cost_mean"] for g in RunDir.open(tmp_path / "part").generations()]
     assert ga == gb and resumed.counters.best == full.counters.best
+    assert (
+        sum(r["valid"] for r in RunDir.open(tmp_path / "part").rollouts()[8:]) > 0
+    )  # real throws after the resume
 
 
 def test_hilrt_run_and_report_on_pybullet(configs_dir: Path, tmp_path: Path, capsys) -> None:
