@@ -249,3 +249,18 @@ def test_the_rim_is_closed_all_around():
             assert hit[3][2] == pytest.approx(cz + hoop.rim_thickness, abs=2e-4)
     finally:
         b.close()
+
+
+def test_the_optional_backboard_bounces_the_ball_back():
+    cfg = ExperimentConfig(name="sim-test")
+    cfg.task.hoop.backboard = True
+    b = PyBulletBackend(PyBulletOptions(), cfg)
+    try:
+        cx, cy, cz = cfg.task.hoop.center
+        asyncio.run(b.launch(np.array([cx, cy, cz + 0.5]), velocity=np.array([3.0, 0.0, 0.0])))
+        trail = asyncio.run(b.finish())
+        assert trail.velocity[:, 0].max() > 2.5 and trail.velocity[:, 0].min() < -0.5  # hit it, came back
+        assert trail.xyz[:, 0].max() < b.world.backboard_x - 0.12  # never through the board
+        assert trail.landing_point[0] < b.world.backboard_x
+    finally:
+        b.close()

@@ -236,8 +236,11 @@ class World:
                 p.GEOM_BOX, halfExtents=half, rgbaColor=[1, 1, 1, 1], physicsClientId=c
             )
             self.backboard = p.createMultiBody(0, bcol, bvis, basePosition=centre, physicsClientId=c)
+            self.backboard_x = centre[0] - half[0]
+            """x of the board's front face, m."""
         else:
             self.backboard = None
+            self.backboard_x = float("inf")
         return ring
 
     def _make_ball(self) -> int:
