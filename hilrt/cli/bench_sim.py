@@ -12,6 +12,8 @@ In one process, interleaved ``--repeats`` times:
   exactly the backend's servo velocity commands replayed, one ``setJointMotorControlArray`` per tick and the
   same number of ``stepSimulation`` calls. Same contacts, same simulated time, no runtime around it: the
   limit. The ball's final position shows both simulated the same throw.
+- ``bare_pybullet_ball_untouched``: the same replay with the ball far away in free fall, i.e. what the arms
+  alone cost (the issue's ≈ 56× reference); the difference to ``bare`` is the price of the soft held ball.
 
 The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (hold 0.3 s
 settling, 0.3 s swing, ≈ 0.75 s flight); ``--plan demo`` takes the shipped demonstration's path at top speed.
@@ -258,6 +260,7 @@ def run(
     effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
     ours: list[dict[str, Any]] = []
     base: list[dict[str, Any]] = []
+    free: list[dict[str, Any]] = []
     # One loop for all rollouts: asyncio.run() on Python 3.11 formats the main task's repr (and so a whole
     # trail's arrays) when it restores the SIGINT handler, ~20 ms per rollout that is not the simulator's.
     loop = asyncio.new_event_loop()
@@ -274,6 +277,11 @@ def run(
             log, backend.motor_log = backend.motor_log, None
             bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
             base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
+            far = np.array(
+                [40.0, 40.0, 30.0]
+            )  # the same steps with the ball in free fall far away: no contacts
+            fwall, fsteps, _ = _bare_replay(pb, bare, plan, far, log, effort)
+            free.append({"wall_s": fwall, "sim_s": fsteps / physics_hz, "steps": fsteps})
     finally:
         loop.close()
         backend.close()
@@ -311,6 +319,7 @@ def run(
         },
         "hilrt": s_ours,
         "bare_pybullet": s_bare,
+        "bare_pybullet_ball_untouched": summary(free),
         "overhead_pct_median": round(100 * float(np.median(overhead)), 1),
         "overhead_pct_best": round(100 * float(min(overhead)), 1),
         "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},

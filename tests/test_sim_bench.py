@@ -1,0 +1,30 @@
+"""``hilrt bench sim`` runs and its bare-PyBullet baseline simulates the same throw (no timing asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hilrt.cli import main as cli_main
+
+pytestmark = pytest.mark.physics
+
+
+def test_bench_sim_reports_both_columns_for_the_same_throw(capsys):
+    assert cli_main(["bench", "sim", "--repeats", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["throw"]["executed_ok"] and out["throw"]["landing_point_m"] is not None
+    # Same scene, same servo commands: the ball ends where it ended in the hilrt rollout.
+    assert out["throw"]["ball_final_bare_m"] == pytest.approx(out["throw"]["ball_final_hilrt_m"], abs=1e-3)
+    assert (
+        out["hilrt"]["steps"] == out["bare_pybullet"]["steps"] == out["bare_pybullet_ball_untouched"]["steps"]
+    )
+    for column in ("hilrt", "bare_pybullet", "bare_pybullet_ball_untouched"):
+        assert out[column]["realtime_factor_median"] > 0
+    assert set(out["goals"]) == {"overhead_pct_max", "realtime_factor_min"}
+
+
+def test_bench_sim_rejects_bad_arguments(capsys):
+    assert cli_main(["bench", "sim", "--repeats", "0"]) == 2
+    assert "repeats" in capsys.readouterr().err
