@@ -94,6 +94,12 @@ class ProcessEvaluator:
         self._pool: list[_Worker] = []
         self._serial = 0
 
+    def start(self) -> None:
+        """Start the workers now, without waiting for them (they build their backends while the runner fits
+        the demonstration); :meth:`evaluate` waits until they are ready."""
+        while len(self._pool) < self.workers:
+            self._pool.append(self._spawn())
+
     # pool management
     def _spawn(self) -> _Worker:
         self._serial += 1

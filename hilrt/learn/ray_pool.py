@@ -93,6 +93,13 @@ class RayEvaluator:
                 self._owns_ray = True
         self._actor_cls = ray.remote(num_cpus=self.options.num_cpus_per_worker, max_restarts=0)(_RayWorker)
 
+    def start(self) -> None:
+        """Connect to Ray and create the actors now, without waiting for them to be ready."""
+        if self._actor_cls is None:
+            self._init()
+        while len(self._actors) < self.workers:
+            self._actors.append(self._new_actor())
+
     def _new_actor(self) -> Any:
         self._serial += 1
         return self._actor_cls.remote(self.spec, f"ray-{self._serial}")

@@ -132,6 +132,18 @@ class Runner:
     # the loop
     def _setup(self) -> None:
         cfg = self.cfg
+        self.evaluator = self.pm.create(
+            "evaluator",
+            cfg.evaluator.name,
+            cfg.evaluator.options,
+            experiment=cfg,
+            manager=self.pm,
+            workers=None,
+            parts=self.parts,
+        )
+        start = getattr(self.evaluator, "start", None)
+        if callable(start):
+            start()  # workers build their backends while this process fits the demonstration
         self.policy = self.parts.policy(cfg)
         context: dict[str, Any] = {
             "x0": np.asarray(self.policy.x0, dtype=float),
@@ -165,15 +177,6 @@ class Runner:
             )
         # Drop records of a generation that started but never reached its checkpoint.
         self.run_dir.truncate(self.counters.generation)
-        self.evaluator = self.pm.create(
-            "evaluator",
-            cfg.evaluator.name,
-            cfg.evaluator.options,
-            experiment=cfg,
-            manager=self.pm,
-            workers=None,
-            parts=self.parts,
-        )
 
     def stop_reason(self) -> str | None:
         """Why the run should stop now, or None to go on."""
