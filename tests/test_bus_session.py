@@ -166,3 +166,18 @@ def test_namespaces_isolate_rigs():
             time.sleep(0.2)
     assert got_a[0] == "hilrt/bot/fault"  # keys arrive without the namespace prefix
     assert got_b == []
+
+
+def test_forked_child_leaves_the_parents_session_alone(hub, cfg):
+    """A child forked after the session opened exits without touching (or hanging on) Zenoh."""
+    import os
+
+    pid = os.fork()
+    if pid == 0:  # child: the exit hook must skip the parent's session
+        os._exit(0 if not __import__("hilrt.bus.session", fromlist=["_OPEN"])._OPEN else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    got = []
+    hub.subscribe("hilrt/**", lambda k, m: got.append(k))
+    with BusSession.open(cfg, role="worker") as cl:
+        assert wait_until(lambda: (cl.put("hilrt/b/fault", codec.command("stop")), bool(got))[1])

@@ -57,6 +57,16 @@ def _close_all() -> None:
         s.close(timeout=1.0)
 
 
+def _forget_after_fork() -> None:
+    # Zenoh's threads do not survive fork(): a child must neither use nor close its parent's sessions.
+    with contextlib.suppress(Exception):
+        _OPEN.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_after_fork)
+
+
 def _install_exit_hook() -> None:
     global _HOOKED
     if _HOOKED:
@@ -147,6 +157,7 @@ class BusSession:
         self.hub = hub
         self.endpoints = endpoints
         self.instance = keys.sanitize_chunk(f"{socket.gethostname()}-{os.getpid()}")
+        self.pid = os.getpid()
         self._entities: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
@@ -198,7 +209,12 @@ class BusSession:
         return self._closed
 
     def close(self, timeout: float = 2.0) -> None:
-        """Undeclare everything and close the session; returns within about ``timeout`` seconds."""
+        """Undeclare everything and close the session; returns within about ``timeout`` seconds.
+
+        In a child forked after the session was opened this does nothing: the session belongs to the parent.
+        """
+        if os.getpid() != self.pid:
+            return
         with self._lock:
             if self._closed:
                 return
