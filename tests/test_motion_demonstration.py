@@ -37,11 +37,15 @@ def test_shipped_demo_loads_and_is_the_seeds_kind():
     for side in ("left", "right"):
         q = d.q[side]
         # joints 2-4 swing (shoulder lift, elbow, wrist-1 move); the others stay put
-        assert np.ptp(q[:, 1]) > 0.5 and np.ptp(q[:, 2]) > 0.5 and np.ptp(q[:, 3]) > 0.05
+        assert np.ptp(q[:, 1]) > 0.4 and np.ptp(q[:, 2]) > 0.5 and np.ptp(q[:, 3]) > 0.02
         assert np.ptp(q[:, 0]) < 0.02 and np.ptp(q[:, 4]) < 0.02
         # back-swing first: shoulder lift rises before it falls
         k = np.argmax(q[:, 1])
-        assert q[k, 1] > q[0, 1] + 0.2 and q[-1, 1] < q[0, 1] - 0.3
+        assert q[k, 1] > q[0, 1] + 0.1 and q[-1, 1] < q[0, 1] - 0.3
+        # the forward swing stops hard: its last 10 % takes the speed from its peak to rest
+        v = np.abs(np.gradient(q[:, 2], d.t))
+        peak = int(np.argmax(v))
+        assert v[peak] > 2.5 and v[min(peak + 15, v.size - 1)] < 0.3 * v[peak]
     # two people: the right arm is the mirror of the left, but not exactly
     diff = np.abs(d.q["right"] * np.array([-1, 1, 1, -1, 1, -1]) - d.q["left"])
     assert 1e-4 < diff.max() < 0.05

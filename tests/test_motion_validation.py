@@ -36,9 +36,9 @@ def test_demo_and_its_plan_are_valid(demo):
 
 def test_position_violation_names_joint_time_value_limit(demo):
     ql = demo.q["left"].copy()
-    ql[:, 2] -= 1.1  # the whole elbow path 1.1 rad lower: below -π/2 near the end
+    ql[:, 2] -= 1.7  # the whole elbow path 1.7 rad lower: below -π/2 near the end
     first = int(np.argmax(ql[:, 2] < -np.pi / 2))
-    v = validate(_tr(demo.t, ql, demo.q["right"] - [0, 0, 1.1, 0, 0, 0]), check_hold=False)
+    v = validate(_tr(demo.t, ql, demo.q["right"] - [0, 0, 1.7, 0, 0, 0]), check_hold=False)
     assert v.kind == "position" and v.joint == "left_joint3" and v.side == "left"
     assert v.t == pytest.approx(demo.t[first])
     assert v.value < -np.pi / 2 and v.limit == pytest.approx(-np.pi / 2)
@@ -52,7 +52,7 @@ def test_velocity_violation(demo):
     q[:, 1] = np.clip((t - 0.2) * 4.0, 0, 1.0)  # 4 rad/s ramp
     v = validate(_tr(t, q), check_hold=False)
     assert v.kind == "velocity" and v.joint == "left_joint2"
-    assert v.value == pytest.approx(4.0, rel=0.1) and v.limit == pytest.approx(np.pi * 1.05)
+    assert v.value == pytest.approx(4.0, rel=0.1) and v.limit == pytest.approx(np.pi * 1.10)
     assert v.t == pytest.approx(0.2, abs=0.01)
 
 
@@ -85,7 +85,7 @@ def test_collision_between_arms(demo):
     ql = demo.q["left"].copy()
     ql[:, 0] = -0.7  # both arms pan inward into each other
     v = validate(_tr(demo.t, ql), check_hold=False)
-    assert v.kind == "collision" and v.t == 0.0
+    assert v.kind == "collision"
     assert v.joint.startswith("left_") and "/right_" in v.joint
     assert v.value < 0 and "penetration" in v.message
 

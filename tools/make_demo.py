@@ -35,14 +35,15 @@ DURATION = 1.6
 SEED = 2026
 # Left-arm shape of each throwing joint: start, back-swing top, end (rad); onset after the first 0.15 s still.
 SHAPE = {
-    "joint2": (1.15, 1.45, 0.65),
-    "joint3": (-0.15, 0.35, -0.55),
-    "joint4": (0.0, 0.03, -0.06),
+    "joint2": (1.30, 1.45, 0.95),
+    "joint3": (0.45, 0.85, 0.10),
+    "joint4": (0.0, 0.01, -0.02),
 }
 ONSET = {"joint2": 0.15, "joint3": 0.20, "joint4": 0.25}
 BACKSWING = 0.45  # s
 PAUSE = 0.05  # s at the top of the back-swing
-FORWARD = 0.65  # s
+FORWARD = 0.5  # s
+STOP = 0.1  # fraction of the forward swing spent stopping
 PAN = 0.0  # left joint1, rad (facing the hoop: the hold points meet at the default spacing)
 RIGHT_LAG = 0.0015  # s
 HOOP = np.array([1.5, 0.0, 1.7])
@@ -53,12 +54,23 @@ def min_jerk(t: np.ndarray, t0: float, duration: float, a: float, b: float) -> n
     return a + (b - a) * (10 * s**3 - 15 * s**4 + 6 * s**5)
 
 
+def throw_profile(t: np.ndarray, t0: float, duration: float, a: float, b: float, stop: float) -> np.ndarray:
+    """From ``a`` to ``b``: speed rising smoothly (sin²) for the first 1 − ``stop`` of ``duration``, then
+    falling to rest in the last ``stop`` (cos²): a swing that stops hard, as a throw does."""
+    u = np.linspace(0.0, 1.0, 2001)
+    rise = 1.0 - stop
+    v = np.where(u < rise, np.sin(0.5 * np.pi * u / rise) ** 2, np.cos(0.5 * np.pi * (u - rise) / stop) ** 2)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(u))])
+    s /= s[-1]
+    return a + (b - a) * np.interp((t - t0) / duration, u, s, left=0.0, right=1.0)
+
+
 def swing(t: np.ndarray, onset: float, start: float, top: float, end: float, amp: float = 1.0) -> np.ndarray:
-    """Back-swing from ``start`` to ``top`` then forward to ``end``, shape like t."""
+    """Gentle back-swing from ``start`` to ``top``, then the forward throw to ``end``; shape like t."""
     top = start + (top - start) * amp
     end = top + (end - top) * amp
     back = min_jerk(t, onset, BACKSWING, start, top)
-    fwd = min_jerk(t, onset + BACKSWING + PAUSE, FORWARD, 0.0, end - top)
+    fwd = throw_profile(t, onset + BACKSWING + PAUSE, FORWARD, 0.0, end - top, STOP)
     return back + fwd
 
 

@@ -51,10 +51,11 @@ class RobotConfig(Section):
         description="joints the DMPs drive (seed: shoulder lift, elbow, wrist-1)",
     )
     fixed_pose: list[float] = Field(
-        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, -0.6, 0.0],
         min_length=6,
         max_length=6,
-        description="joint1..6 of the left arm for joints neither DMP nor pan drives, rad (mirrored on the right)",
+        description="joint1..6 of the left arm for joints neither DMP nor pan drives, rad (mirrored on the right); "
+        "wrist-2 at -0.6 turns the cradle's open side toward the release",
     )
     hold_tolerance: float = Field(
         0.012,
@@ -112,6 +113,12 @@ class PolicyConfig(Section):
     duration: float | None = Field(None, gt=0.0, description="DMP duration τ, s; default: the demo's")
     waypoint_step: float = Field(0.06, gt=0.0, description="max joint distance between waypoints, rad")
     waypoint_dt: float = Field(0.019, gt=0.0, description="time between waypoints, s")
+    waypoint_timing: Literal["throw", "dmp", "top_speed"] = Field(
+        "throw",
+        description="throw: the DMPs' timing through the back-swing, top speed from the forward swing on "
+        "(hard stop at the end: release); dmp: the DMPs' timing capped at top speed; top_speed: always "
+        "at top speed (the seed's wording)",
+    )
     scales: dict[str, float] = Field(
         default_factory=dict, description="override the normalisation scale of a codec slice by name"
     )

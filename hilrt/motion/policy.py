@@ -38,16 +38,19 @@ from hilrt.motion import robot_model as rm
 from hilrt.motion.codec import Layout, build_layout, check_scale_keys, resolve_scale
 from hilrt.motion.demonstration import Demonstration, load_demonstration
 from hilrt.motion.dmp import DMP, Operator, rollout_batch
-from hilrt.motion.validation import UNITS, Violation, validate
+from hilrt.motion.validation import UNITS, Violation, hold_points, release_index, validate
 from hilrt.motion.waypoints import plan_waypoints
 from hilrt.types import SIDES, Trajectory, WaypointPlan
 
 SCALES = {"delay": 0.02, "pan": 0.003, "start": 0.05, "end": 0.05}
 WEIGHT_STEP = 0.02
 """rad: one normalised unit of a weight moves its joint's path by at most this much."""
-PER_ARM_FACTOR = {"delay": 0.25, "pan": 0.25, "start": 0.04, "end": 0.04, "weights": 0.04}
-"""Per-arm scales relative to the mirrored ones: each arm explores on its own, and what one arm alone changes
-opens the grippers' hold points (0.05 rad of the shoulder lift ≈ 3 cm), so angles and weights explore less."""
+PER_ARM_DELAY_FACTOR = 0.25
+"""Per-arm delays explore a quarter as far: one arm starting a joint 5 ms late already shifts its gripper."""
+HOLD_BUDGET = 0.5
+"""Fraction of ``robot.hold_tolerance`` that a σ = 1 step of all hold-sensitive parameters together may use: each
+of the n parameters that move the grippers apart gets a per-unit budget of that / √n (independent steps add in
+quadrature), so its scale moves the hold points at most that far."""
 DELAY_BOUNDS = (-0.25, 0.5)
 ONSET_FRACTION = 0.05
 ONSET_MIN = 0.005
@@ -228,23 +231,41 @@ class ThrowPolicy:
                 lo[sl], hi[sl] = DELAY_BOUNDS
             elif s.kind == "pan":
                 p0[sl] = self.demo_pan[arm]
-                default = SCALES["pan"]
                 lo[sl], hi[sl] = rm.LOWER[0], rm.UPPER[0]
             elif s.kind in ("start", "end"):
                 f = self.fits[arm][s.joint]
                 p0[sl] = f.y0 if s.kind == "start" else f.goal
-                default = SCALES[s.kind]
                 k = rm.JOINTS.index(s.joint)
                 lo[sl], hi[sl] = rm.LOWER[k], rm.UPPER[k]
             else:  # weights
-                f = self.fits[arm][s.joint]
-                op, _ = self._operator(arm, s.joint)
-                amp = abs(f.goal - f.y0) if f.goal_scaled else 1.0
-                reach = float(np.median(np.abs(op.C).max(axis=0)))
-                default = WEIGHT_STEP / max(amp * reach, 1e-9)
-                p0[sl] = f.weights
-            factor = PER_ARM_FACTOR[s.kind] if self.codec == "per_arm" else 1.0
-            sc = resolve_scale(s, default * factor, overrides)
+                p0[sl] = self.fits[arm][s.joint].weights
+        # How far one radian of each joint (both arms mirrored, or one arm alone) moves the two grippers' hold
+        # points apart while the ball is held: the scales keep a unit step within the hold budget of that.
+        self.hold_sensitivity = self._hold_sensitivity(p0)
+        n_sensitive = sum(
+            s.size
+            for s in self.layout.specs
+            if s.kind != "delay" and self.hold_sensitivity[(s.arm, s.joint)] > 1e-3
+        )
+        self.hold_step = HOLD_BUDGET * self.robot_cfg.hold_tolerance / np.sqrt(max(n_sensitive, 1))
+        for s in self.layout.specs:
+            sl = s.slice
+            if s.kind == "delay":
+                default = SCALES["delay"] * (PER_ARM_DELAY_FACTOR if self.codec == "per_arm" else 1.0)
+            else:
+                sens = self.hold_sensitivity[(s.arm, s.joint)]
+                step = min(
+                    SCALES[s.kind] if s.kind != "weights" else WEIGHT_STEP, self.hold_step / max(sens, 1e-9)
+                )
+                if s.kind == "weights":
+                    f = self.fits[s.arm][s.joint]
+                    op, _ = self._operator(s.arm, s.joint)
+                    amp = abs(f.goal - f.y0) if f.goal_scaled else 1.0
+                    reach = float(np.median(np.abs(op.C).max(axis=0)))
+                    default = step / max(amp * reach, 1e-9)
+                else:
+                    default = step
+            sc = resolve_scale(s, default, overrides)
             scale[sl] = sc
             if s.kind == "weights":
                 w = 3.0 * float(np.abs(p0[sl]).max()) + 20.0 * sc
@@ -253,6 +274,34 @@ class ThrowPolicy:
         self.scales = scale
         self.lower = lo / scale
         self.upper = hi / scale
+
+    def _hold_sensitivity(self, p0: np.ndarray) -> dict[tuple[str, str], float]:
+        """m of hold-point separation per rad of each (arm, joint), worst over the demo's hold phase."""
+        self.scales = np.ones(self.dim)
+        t, q, n = self.decode_arrays(p0[None, :])
+        ql, qr = q["left"][0, : n[0]], q["right"][0, : n[0]]
+        k_rel = release_index(t[: n[0]], {"left": ql, "right": qr}, self.robot_cfg)
+        idx = np.unique(np.linspace(0, max(k_rel, 1), 25).astype(int))
+        ql, qr = ql[idx], qr[idx]
+
+        def sep(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            hl, hr, _ = hold_points(a, b, self.robot_cfg)
+            return hl - hr
+
+        base = sep(ql, qr)
+        eps = 1e-4
+        out = {}
+        joints = list(dict.fromkeys(["joint1", *self.throwing]))
+        for arm in self.arms:
+            for j in joints:
+                k = rm.JOINTS.index(j)
+                a, b = ql.copy(), qr.copy()
+                if arm in ("both", "left"):
+                    a[:, k] += eps
+                if arm in ("both", "right"):
+                    b[:, k] += eps * (rm.MIRROR[k] if arm == "both" else 1.0)
+                out[(arm, j)] = float(np.linalg.norm(sep(a, b) - base, axis=1).max() / eps)
+        return out
 
     # -- the codec ---------------------------------------------------------------------------------
     @property
@@ -385,10 +434,37 @@ class ThrowPolicy:
         return tk, q, n_steps
 
     # -- planning ----------------------------------------------------------------------------------
+    def top_speed_from(self, trajectories: dict[str, Trajectory]) -> float | None:
+        """When the plan switches to top speed under ``policy.waypoint_timing`` (s on the decoded clock).
+
+        ``throw``: at the top of the back-swing, the last reversal of the first throwing joint before its
+        fastest moment (either arm, whichever is earlier); 0 if it has no back-swing. ``top_speed``: 0.
+        ``dmp``: None (never).
+        """
+        mode = self.policy_cfg.waypoint_timing
+        if mode == "dmp":
+            return None
+        if mode == "top_speed":
+            return 0.0
+        k = rm.JOINTS.index(self.throwing[0])
+        out = np.inf
+        for s in SIDES:
+            tr = trajectories[s]
+            if tr.t.size < 3:
+                return 0.0
+            v = np.gradient(tr.q[:, k], tr.t)
+            peak = int(np.argmax(np.abs(v)))
+            against = np.nonzero(v[:peak] * np.sign(v[peak]) <= 0.0)[0]
+            out = min(out, float(tr.t[against[-1]]) if against.size else 0.0)
+        return out
+
     def plan(self, x: np.ndarray, check: bool = True) -> PlanResult:
-        """Decode, plan waypoints (``policy.waypoint_step``/``waypoint_dt``) and validate one vector."""
+        """Decode, plan waypoints (``policy.waypoint_step``/``waypoint_dt``/``waypoint_timing``) and validate
+        one vector."""
         traj = self.decode(x)
-        plan = plan_waypoints(traj, self.policy_cfg.waypoint_step, self.policy_cfg.waypoint_dt)
+        plan = plan_waypoints(
+            traj, self.policy_cfg.waypoint_step, self.policy_cfg.waypoint_dt, self.top_speed_from(traj)
+        )
         violation = validate(plan, self.robot_cfg, self.ball_radius, rate=self.rate) if check else None
         return PlanResult(plan=None if violation else plan, trajectories=traj, violation=violation)
 
