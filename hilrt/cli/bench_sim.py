@@ -15,8 +15,9 @@ In one process, interleaved ``--repeats`` times:
 - ``bare_pybullet_ball_untouched``: the same replay with the ball far away in free fall, i.e. what the arms
   alone cost (the issue's ≈ 56× reference); the difference to ``bare`` is the price of the soft held ball.
 
-The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (hold 0.3 s
-settling, 0.3 s swing, ≈ 0.75 s flight); ``--plan demo`` takes the shipped demonstration's path at top speed.
+The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (0.1 s
+settling, 0.3 s swing, ≈ 0.65 s flight); ``--plan policy`` is the DMP policy's x0 (what a run starts from);
+``--plan demo`` the shipped demonstration's path at top speed.
 Goals (issue 5): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz. A benchmark, not a
 test: the machine is shared, so compare the two columns of one run, not runs with each other.
 """
@@ -46,9 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=5, help="interleaved rollouts of each kind (5)")
     p.add_argument(
         "--plan",
-        choices=("throw", "demo"),
+        choices=("throw", "policy", "demo"),
         default="throw",
-        help="throw: the releasing benchmark throw (default); demo: the shipped demonstration's path at top speed",
+        help="throw: the releasing benchmark throw (default); policy: the DMP policy's x0 (what a run starts "
+        "from); demo: the shipped demonstration's path at top speed",
     )
     p.add_argument("--demo", type=Path, default=None, help="demonstration file for --plan demo")
     p.add_argument("--json", action="store_true", help="print only the JSON result")
@@ -132,6 +134,20 @@ def throw_plan() -> Any:
         for side in ("left", "right")
     }
     return plan_waypoints(trajs)
+
+
+def policy_plan(demo_file: Path) -> Any:
+    """The plan of :class:`hilrt.motion.policy.ThrowPolicy`'s initial vector (the DMP fit of the demonstration)."""
+    from hilrt.config import ExperimentConfig
+    from hilrt.motion.policy import ThrowPolicy
+
+    cfg = ExperimentConfig(name="bench-sim")
+    cfg.demonstration.path = demo_file
+    policy = ThrowPolicy.from_config(cfg)
+    planned = policy.plan(policy.x0)
+    if planned.plan is None:
+        raise CLIError(f"the policy's x0 is rejected: {planned.violation}", exit_code=2)
+    return planned.plan
 
 
 def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, list[int]]:
@@ -252,7 +268,12 @@ def run(
         import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
-    plan = throw_plan() if plan_kind == "throw" else top_speed_plan(demo or _demo_path())
+    if plan_kind == "throw":
+        plan = throw_plan()
+    elif plan_kind == "policy":
+        plan = policy_plan(demo or _demo_path())
+    else:
+        plan = top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
     with _quiet_fd1():
         backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
