@@ -82,3 +82,44 @@ def test_bad_input():
         plan_waypoints(bad)
     with pytest.raises(ValueError, match="positive"):
         plan_waypoints(tr, step=0.0)
+
+
+def _swing(n: int = 401, rate: float = 250.0) -> dict[str, Trajectory]:
+    """A slow back-swing (0-0.8 s) then a slow forward swing: the DMP timing would never reach top speed."""
+    t = np.arange(n) / rate
+    s = np.clip(t / 0.8, 0, 1)
+    back = 0.3 * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    u = np.clip((t - 0.8) / 0.8, 0, 1)
+    fwd = -1.2 * (10 * u**3 - 15 * u**4 + 6 * u**5)
+    q = np.zeros((n, 6))
+    q[:, 1] = back + fwd
+    q[:, 2] = 0.8 * (back + fwd)
+    names = tuple(f"left_joint{i}" for i in range(1, 7))
+    return {"left": Trajectory(t, q, names), "right": Trajectory(t, q * [-1, 1, 1, -1, 1, -1], names)}
+
+
+def test_top_speed_part_runs_at_the_cap_with_a_ramp_and_a_hard_stop():
+    tr = _swing()
+    slow = plan_waypoints(tr, top_speed_from=None)
+    fast = plan_waypoints(tr, top_speed_from=0.8)
+    seed = plan_waypoints(tr, top_speed_from=0.0)
+    assert seed.t[-1] < fast.t[-1] < slow.t[-1]
+    for plan in (slow, fast, seed):
+        assert np.abs(np.diff(plan.q["left"], axis=0)).max() <= 0.06 + 1e-9
+        np.testing.assert_allclose(np.diff(plan.t), 0.019, atol=1e-12)
+    # before the switch: the path's own timing (the back-swing takes its 0.8 s)
+    k = int(np.argmax(fast.q["left"][:, 1]))
+    assert fast.t[k] == pytest.approx(0.8, abs=0.03)
+    # after it: at the cap (0.06 rad per waypoint) in the middle, ramped up and stopped within a few waypoints
+    steps = np.abs(np.diff(fast.q["left"][:, 1]))
+    assert steps.max() == pytest.approx(0.06, rel=1e-6)
+    run = np.nonzero(steps > 0.059)[0]
+    assert run[0] - k <= 5 and steps.size - run[-1] <= 4
+    t, _, qd = sample_plan(fast)
+    assert np.abs(qd["left"]).max() < np.pi * 1.10
+    # the stop: from top speed to rest within ≈ 50 ms
+    v = np.abs(qd["left"][:, 1])
+    i_top = np.nonzero(v > 0.95 * v.max())[0][-1]
+    i_rest = np.nonzero(v < 0.05 * v.max())[0]
+    i_rest = i_rest[i_rest > i_top][0]
+    assert t[i_rest] - t[i_top] < 0.06

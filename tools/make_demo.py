@@ -4,12 +4,15 @@
 The seed's demonstration (§5.2) was recorded by two people each holding one arm. We cannot record one here, so
 this script synthesises one of the same kind, seeded and documented (docs/motion.md):
 
-- both arms, 250 Hz, 1.6 s; wrist-2/3 held at the fixed pose, the pan near 0 (arms facing the hoop, so the
-  rod-cradle grippers' hold points meet at the default ``robot.arm_spacing``);
-- shoulder lift (joint2), elbow (joint3) and wrist-1 (joint4) make a back-swing (the ball sinks and comes back
-  toward the body) and then a forward-up swing (joints 2 and 3 decreasing: the forearm rises, the flange moves
-  toward its +z, the cradle's open side) that releases the ball forward-up toward the hoop (1.5 m ahead, 1.7 m
-  high) and decelerates to rest; elbow and wrist-1 start 50 ms and 100 ms after the shoulder;
+- both arms, 250 Hz, 1.6 s; wrist-2/3 held at the fixed pose (wrist-2 −0.6 turns the rod cradle's open side
+  toward the release), the pan 0 (arms facing the hoop, so the grippers' hold points meet at the default
+  ``robot.arm_spacing``);
+- shoulder lift (joint2), elbow (joint3) and wrist-1 (joint4) make a gentle min-jerk back-swing (the ball sinks
+  toward the body) and then a forward-up throw (joints 2 and 3 decreasing: the forearm rises, the flange moves
+  toward its +z, the cradle's open side) whose speed rises for 90 % of the swing and falls to rest in the last
+  10 %: a hard stop, which is what lets the ball leave the cradle by its own inertia. It flies forward-up
+  toward the hoop (1.5 m ahead, 1.7 m high) and lands short; elbow and wrist-1 start 50 ms and 100 ms after the
+  shoulder;
 - the second person (right arm) is a little late (1.5 ms), swings a little differently (±0.6 % amplitude,
   ±2 mrad offsets), and both hands wobble (low-pass filtered noise, σ ≈ 1-1.5 mrad) on top of encoder noise
   (0.2 mrad). The ball couples the two people: larger asymmetry would open the grippers' hold points by more

@@ -113,13 +113,14 @@ def speed(policy: ThrowPolicy, segs, repeat: int) -> dict[str, float | str]:
     X = policy.x0 + rng.normal(0.0, 1.0, (15, policy.dim))
     out: dict[str, float | str] = {}
 
+    step, dt = policy.policy_cfg.waypoint_step, policy.policy_cfg.waypoint_dt
+
     def one():
-        tr = policy.decode(x)
-        plan_waypoints(tr, policy.policy_cfg.waypoint_step, policy.policy_cfg.waypoint_dt)
+        policy.plan(x, check=False)  # decode + rollout + waypoints (policy.waypoint_timing), no validation
 
     def batch():
         for tr in policy.decode_batch(X):
-            plan_waypoints(tr, policy.policy_cfg.waypoint_step, policy.policy_cfg.waypoint_dt)
+            plan_waypoints(tr, step, dt, policy.top_speed_from(tr))
 
     out["hilrt decode+rollout+waypoints, 1 vector (us)"] = _timeit(one, repeat, 20, "one") * 1e6
     out["hilrt decode+rollout+waypoints, batch of 15 (us per vector)"] = (

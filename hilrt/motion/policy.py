@@ -12,18 +12,12 @@ follows its DMP (start angle y0, end angle g, weights, the duration τ_j fitted 
 the pan is constant; the other joints stay at ``robot.fixed_pose`` (mirrored for the right arm). Trajectories
 are sampled at ``runtime.rate_hz`` (250 Hz) until the last joint's DMP has run its τ.
 
-Normalisation: x = p / scale per slice (docs/motion.md has the table and the reasons):
-
-| kind | scale (mirrored) | bounds (physical) |
-|---|---|---|
-| delay | 0.02 s | [−0.25, 0.5] s |
-| pan | 0.003 rad (a 1-unit pan moves the hold points ≈ 3 mm) | joint1 limits |
-| start, end | 0.05 rad | the joint's limits |
-| weights | the weight change that moves the joint's path by ≤ 0.02 rad | ±(3·max|w_demo| + 20 scales) |
-
-The per-arm codec uses a quarter of the delay and pan scales and 4 % of the angle and weight scales
-(:data:`PER_ARM_FACTOR`): each arm explores independently, and a 0.05 rad change of one arm alone already opens
-the grippers by ~3 cm. ``policy.scales`` overrides any of them by slice name
+Normalisation: x = p / scale per slice (docs/motion.md has the table and the reasons): delays 0.02 s
+(per-arm: 5 ms), start/end angles 0.05 rad, weights the change that moves the joint's path by ≤ 0.02 rad; and
+every angle or weight scale (the pan's too) is capped so that one unit moves the two grippers' hold points apart
+by at most ``hold_step`` = HOLD_BUDGET · robot.hold_tolerance / √n (n: the hold-sensitive parameters), from
+the hold sensitivity measured over the demonstration's hold phase. Bounds: delays [−0.25, 0.5] s, angles the
+joints' limits, weights ±(3·max|w_demo| + 20 scales). ``policy.scales`` overrides any scale by slice name
 (``weights.joint2``, ``left.pan``), bare name (``pan``), ``kind.joint`` or kind (``weights``).
 """
 
