@@ -167,9 +167,20 @@ def summarise(runs: list[dict[str, Any]], generations: int) -> dict[str, dict[st
         rs = [r for r in runs if r["optimizer"] == name]
         gens = [r["first_success_generation"] for r in rs if r["first_success_generation"] is not None]
         rolls = [r["first_success_rollouts"] for r in rs if r["first_success_rollouts"] is not None]
+        # Over all seeds, a seed without success counting as "later than the budget" (None if that is the median).
+        censored = sorted(
+            math.inf if r["first_success_generation"] is None else r["first_success_generation"] for r in rs
+        )
+        med_all = statistics.median(censored)
+        censored_r = sorted(
+            math.inf if r["first_success_rollouts"] is None else r["first_success_rollouts"] for r in rs
+        )
+        med_all_r = statistics.median(censored_r)
         out[name] = {
             "seeds": len(rs),
             "success_rate": len(gens) / len(rs),
+            "median_first_success_generation_all_seeds": med_all if math.isfinite(med_all) else None,
+            "median_first_success_rollouts_all_seeds": med_all_r if math.isfinite(med_all_r) else None,
             "median_first_success_generation": statistics.median(gens) if gens else None,
             "median_first_success_rollouts": statistics.median(rolls) if rolls else None,
             "first_success_generations": [r["first_success_generation"] for r in rs],
