@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -40,6 +41,25 @@ def _setup(args: argparse.Namespace) -> tuple[ExperimentConfig, PluginManager, P
     cfg = prepare_config(load_config(args.config, args.set))
     cfg.bus.enabled = False
     return cfg, pm, Parts()
+
+
+def _proc_cpu(pid: int) -> float:
+    """CPU seconds (user + system) of a process, from /proc (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu(ev: Any) -> float | None:
+    """CPU seconds used so far where the evaluator runs rollouts (this process, or its worker processes)."""
+    if ev.name == "inline":
+        return time.process_time()
+    pool = getattr(ev, "_pool", None)
+    if pool is None:
+        return None  # Ray actors: not measured
+    try:
+        return sum(_proc_cpu(w.process.pid) for w in pool)
+    except OSError:
+        return None
 
 
 def bench(args: argparse.Namespace) -> dict[str, Any]:
@@ -75,17 +95,21 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
             print(f"{name}: {exc}", file=sys.stderr)
             continue
         startup = time.perf_counter() - t0
+        cpu0 = _cpu(ev)
         t1 = time.perf_counter()
         res = ev.evaluate(timed)
         wall = time.perf_counter() - t1
+        cpu = _cpu(ev) - cpu0 if cpu0 is not None else None
         ev.close()
         costs[name] = [r.cost for r in res]
         out[name] = {
             "startup_s": round(startup, 3),
             "wall_s": round(wall, 3),
             "rollouts_per_s": round(len(res) / wall, 2),
+            "cpu_s_per_rollout": round(cpu / len(res), 4) if cpu is not None else None,
         }
         print(f"{name:8s} startup {startup:6.2f} s  {len(res) / wall:7.2f} rollouts/s", file=sys.stderr)
+    out["load_average"] = os.getloadavg()
     base = out.get("inline", {}).get("rollouts_per_s")
     for name in args.evaluators:
         if base and "rollouts_per_s" in out.get(name, {}):
