@@ -89,6 +89,10 @@ def test_round_trips(codec, mirrored, per_arm):
         p.encode({})
     with pytest.raises(ValueError, match="entries"):
         p.decode(np.zeros(p.dim + 1))
+    bad = p.x0.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="non-finite value at index 3"):
+        p.plan(bad)
 
 
 def test_bounds_come_from_joint_limits(mirrored):

@@ -326,6 +326,9 @@ class ThrowPolicy:
             raise ValueError(
                 f"parameter vector must have {self.dim} entries ({self.codec}), not {x.shape[-1]}"
             )
+        if not np.all(np.isfinite(x)):
+            bad = int(np.nonzero(~np.isfinite(np.atleast_2d(x)))[1][0])
+            raise ValueError(f"parameter vector has a non-finite value at index {bad} ({self.names[bad]})")
         return x * self.scales
 
     def params(self, x: np.ndarray) -> dict[str, float | np.ndarray]:
