@@ -181,3 +181,21 @@ def test_forked_child_leaves_the_parents_session_alone(hub, cfg):
     hub.subscribe("hilrt/**", lambda k, m: got.append(k))
     with BusSession.open(cfg, role="worker") as cl:
         assert wait_until(lambda: (cl.put("hilrt/b/fault", codec.command("stop")), bool(got))[1])
+
+
+def test_shared_session_is_one_per_process_and_refcounted(cfg):
+    a = BusSession.shared(cfg, role="runner")
+    b = BusSession.shared(cfg, role="worker")  # e.g. an inline evaluator's runtime in the runner's process
+    try:
+        assert a is b and a.hub
+        b.close()
+        assert not a.closed
+        a.put("hilrt/b/fault", codec.command("stop"))
+    finally:
+        a.close()
+    assert a.closed
+    c = BusSession.shared(cfg, role="runner")  # the shared one is gone: a new one opens
+    try:
+        assert c is not a
+    finally:
+        c.close()

@@ -265,10 +265,11 @@ class RunPublisher:
     def open(cls, cfg: Any, run_id: str, *, role: str = "runner") -> RunPublisher:
         """Open this process's bus session from an ExperimentConfig and publish the run on it.
 
-        The publisher owns the session (closed by :meth:`close`), answers the config queryable with ``cfg``,
+        The publisher holds a reference to the process's shared session (:meth:`BusSession.shared`, released
+        by :meth:`close`), answers the config queryable with ``cfg``,
         and subscribes to commands, recording them in :attr:`control` for the runner to act on.
         """
-        bus = BusSession.open(cfg.bus, role=role)
+        bus = BusSession.shared(cfg.bus, role=role)
         try:
             pub = cls(bus, cfg.robot.name, keys.sanitize_chunk(run_id), generations=cfg.generations)
             pub._owns_bus = True

@@ -44,6 +44,7 @@ HUB_ROLES = frozenset({"runner", "robot", "hub", "replay"})
 _OPEN: set[BusSession] = set()
 _OPEN_LOCK = threading.Lock()
 _HOOKED = False
+_SHARED: BusSession | None = None
 
 
 class BusError(RuntimeError):
@@ -54,13 +55,16 @@ def _close_all() -> None:
     with _OPEN_LOCK:
         sessions = list(_OPEN)
     for s in sessions:
+        s._refs = 1  # exiting: close shared sessions too
         s.close(timeout=1.0)
 
 
 def _forget_after_fork() -> None:
     # Zenoh's threads do not survive fork(): a child must neither use nor close its parent's sessions.
+    global _SHARED
     with contextlib.suppress(Exception):
         _OPEN.clear()
+    _SHARED = None
 
 
 if hasattr(os, "register_at_fork"):
@@ -161,6 +165,7 @@ class BusSession:
         self._entities: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
+        self._refs = 1
         with _OPEN_LOCK:
             _OPEN.add(self)
 
@@ -204,6 +209,25 @@ class BusSession:
         log.debug("bus: %s session (%s) on %s", role, "hub" if is_hub else "client", eps)
         return cls(z, cfg, role, is_hub, eps)
 
+    @classmethod
+    def shared(cls, cfg: BusConfig | None = None, role: str = "runner", **kw: Any) -> BusSession:
+        """This process's session: the shared one if it is open (whatever its role), else a new one opened
+        with these arguments. Each call must be matched by one :meth:`close`; the last one closes it.
+
+        This keeps one Zenoh session per process when, e.g., the runner and an inline evaluator's runtime
+        both publish.
+        """
+        global _SHARED
+        with _OPEN_LOCK:
+            s = _SHARED
+            if s is not None and not s._closed and s.pid == os.getpid():
+                s._refs += 1
+                return s
+        s = cls.open(cfg, role, **kw)
+        with _OPEN_LOCK:
+            _SHARED = s
+        return s
+
     @property
     def closed(self) -> bool:
         return self._closed
@@ -217,6 +241,9 @@ class BusSession:
             return
         with self._lock:
             if self._closed:
+                return
+            if self._refs > 1:  # a shared session: others still use it
+                self._refs -= 1
                 return
             self._closed = True
             entities, self._entities = self._entities, []

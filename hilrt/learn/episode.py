@@ -246,7 +246,7 @@ class Episode:
         except ImportError:
             return
         try:
-            self._bus = BusSession.open(self.experiment.bus, role="worker")
+            self._bus = BusSession.shared(self.experiment.bus, role="worker")  # one session per process
             realtime = bool(getattr(self.backend, "realtime", False))
             self.observers = (
                 *self.observers,
