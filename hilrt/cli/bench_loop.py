@@ -56,6 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--rate", type=float, default=250.0, help="per-arm control rate, Hz (250)")
     p.add_argument(
+        "--slice",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="phases run interleaved in slices of about this long (2): one rollout per slice",
+    )
+    p.add_argument(
         "--strategy", choices=STRATEGIES, default="auto", help="wall-clock wake-up strategy (auto)"
     )
     p.add_argument(
@@ -138,80 +145,119 @@ def _fake_capture(t: float) -> None:
     float(frame.astype(np.float32).mean())
 
 
-async def _runtime_phase(
-    duration: float, rate: float, strategy: str, sensor_hz: float = 0.0
-) -> dict[str, Any]:
-    clock = WallClock(strategy)
-    plan = swing_plan(duration=duration, amplitude=0.6, cycles=max(1, round(duration / 2.0)))
-    arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
-    # Timing is what is measured here: safety budgets wide enough that a stalled VM does not end the run.
-    cfg = RuntimeConfig(
-        rate_hz=rate,
-        timing=strategy,
-        watchdog_missed_deadlines=10**9,
-        barrier_timeout=10.0,
-        goal_time_tolerance=10.0,
-    )
-    rt = Runtime(arms, clock, cfg)
-    if sensor_hz > 0:
-        rt.add_sensor_task(_fake_capture, sensor_hz, name="camera", blocking=True)
-    c0, w0 = time.process_time(), time.monotonic()
-    r = await rt.execute(plan)
-    cpu, wall = time.process_time() - c0, time.monotonic() - w0
-    clock.close()
-    period = 1.0 / rate
-    late = np.concatenate([np.asarray(rt.last_stats[s].lateness) for s in SIDES])
-    first, second = _wake_order(rt.last_stats, period=1.0 / rate)
-    arms_out = {}
-    for s in SIDES:
-        a = r.timing["arms"][s]
-        arms_out[s] = {
-            "ticks": a["ticks"],
-            "overruns": a["overruns"],
-            "lateness": {
-                "p50_us": _us(a["lateness"]["p50"]),
-                "p99_us": _us(a["lateness"]["p99"]),
-                "max_us": _us(a["lateness"]["max"]),
+class _Rig:
+    """Two ideal arms, one wall clock, one runtime, reused for every slice (sequential rollouts)."""
+
+    def __init__(self, rate: float, strategy: str, sensor_hz: float = 0.0) -> None:
+        self.rate, self.period = rate, 1.0 / rate
+        self.clock = WallClock(strategy)
+        self.arms = {s: IdealArm(s, self.clock) for s in SIDES}
+        # Timing is what is measured: safety budgets wide enough that a stalled VM does not end a rollout.
+        cfg = RuntimeConfig(
+            rate_hz=rate,
+            timing=strategy,
+            watchdog_missed_deadlines=10**9,
+            barrier_timeout=10.0,
+            goal_time_tolerance=10.0,
+        )
+        self.rt = Runtime(self.arms, self.clock, cfg)
+        if sensor_hz > 0:
+            self.rt.add_sensor_task(_fake_capture, sensor_hz, name="camera", blocking=True)
+        self.late: dict[str, list[float]] = {s: [] for s in SIDES}
+        self.period_dev: list[float] = []
+        self.write: list[float] = []
+        self.busy: list[float] = []
+        self.first: list[float] = []
+        self.second: list[float] = []
+        self.skews: list[float] = []
+        self.overruns = self.ticks = self.waypoints = self.late_releases = self.rollouts = self.failed = 0
+        self.frames = self.sensor_overruns = 0
+        self.faults: list[str] = []
+        self.cpu = self.wall = 0.0
+
+    async def run_slice(self, duration: float) -> None:
+        plan = swing_plan(duration=duration, amplitude=0.6, cycles=max(1, round(duration / 2.0)))
+        for s in SIDES:  # the start pose, as a backend's prepare() would
+            self.arms[s]._q, self.arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
+        c0, w0 = time.process_time(), time.monotonic()
+        r = await self.rt.execute(plan)
+        self.cpu += time.process_time() - c0
+        self.wall += time.monotonic() - w0
+        self.rollouts += 1
+        self.failed += not r.ok
+        self.faults += [f"{f.kind}: {f.message}" for f in r.faults]
+        for s in SIDES:
+            st = self.rt.last_stats[s]
+            self.late[s] += st.lateness
+            self.period_dev += (np.diff(st.wake) - self.period).tolist()
+            self.write += st.write
+            self.busy += st.busy
+            self.overruns += st.overruns
+            self.ticks += st.ticks
+        first, second = _wake_order(self.rt.last_stats, self.period)
+        self.first += first.tolist()
+        self.second += second.tolist()
+        assert self.rt.last_barrier is not None
+        self.skews += self.rt.last_barrier.skews()
+        self.waypoints += r.timing["barrier"]["waypoints"]
+        self.late_releases += r.timing["barrier"]["late_releases"]
+        cam = r.timing["sensors"].get("camera")
+        if cam:
+            self.frames += cam["ticks"]
+            self.sensor_overruns += cam["overruns"]
+
+    def summary(self) -> dict[str, Any]:
+        period = self.period
+        both = self.late[SIDES[0]] + self.late[SIDES[1]]
+        lat = _lateness(both, period)
+        skew = np.asarray(self.skews) if self.skews else np.zeros(1)
+        dev = np.asarray(self.period_dev) if self.period_dev else np.zeros(1)
+        out = {
+            "strategy": self.clock.strategy,
+            "rollouts": self.rollouts,
+            "failed_rollouts": self.failed,
+            "faults": self.faults[:20],
+            "wall_s": round(self.wall, 3),
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "lateness": lat,
+            "p50_lateness_us": lat["p50_us"],
+            "p99_lateness_us": lat["p99_us"],
+            "max_lateness_us": lat["max_us"],
+            # Per deadline, the arm the loop woke first and the one it woke second (the order changes at
+            # barriers); with instantaneous arms the second starts when the first's tick ends.
+            "first_woken": _lateness(self.first, period),
+            "second_woken": _lateness(self.second, period),
+            "per_arm_p99_us": {
+                s: _us(np.percentile(self.late[s], 99)) if self.late[s] else 0.0 for s in SIDES
             },
-            "period_p50_us": _us(a["period"]["p50"]),
-            "jitter_std_us": _us(a["jitter"]["std"]),
-            "write_latency_p99_us": _us(a["write_latency"]["p99"]),
-            "busy_p50_us": _us(a["busy"]["p50"]),
+            "jitter_std_us": _us(dev.std()),
+            "write_latency_p99_us": _us(np.percentile(self.write, 99)) if self.write else 0.0,
+            "busy_p50_us": _us(np.percentile(self.busy, 50)) if self.busy else 0.0,
+            "barrier": {
+                "waypoints": self.waypoints,
+                "skew_p50_us": _us(np.percentile(skew, 50)),
+                "skew_p99_us": _us(np.percentile(skew, 99)),
+                "skew_max_us": _us(skew.max()),
+                "skew_over_period": int((skew >= period).sum()),
+                "late_releases": self.late_releases,
+            },
+            "cpu_per_arm_pct": round(100.0 * self.cpu / max(self.wall, 1e-9) / len(SIDES), 2),
+            "spin_pct_of_core": round(100.0 * self.clock.spin_time / max(self.wall, 1e-9), 2),
         }
-    b = r.timing["barrier"]
-    return {
-        "strategy": clock.strategy,
-        "ok": r.ok,
-        "stop_reason": r.stop_reason,
-        "faults": [f"{f.kind}: {f.message}" for f in r.faults],
-        "wall_s": round(wall, 3),
-        "arms": arms_out,
-        "lateness": _lateness(late, period),
-        # Per deadline, the arm the loop woke first and the one it woke second (the order changes at barriers).
-        "first_woken": _lateness(first, period),
-        "second_woken": _lateness(second, period),
-        "p99_lateness_us": max(arms_out[s]["lateness"]["p99_us"] for s in SIDES),
-        "p50_lateness_us": max(arms_out[s]["lateness"]["p50_us"] for s in SIDES),
-        "max_lateness_us": max(arms_out[s]["lateness"]["max_us"] for s in SIDES),
-        "overruns": sum(arms_out[s]["overruns"] for s in SIDES),
-        "barrier": {
-            "waypoints": b["waypoints"],
-            "skew_p50_us": _us(b["skew"]["p50"]),
-            "skew_p99_us": _us(b["skew"]["p99"]),
-            "skew_max_us": _us(b["skew"]["max"]),
-            "skew_over_period": b["skew_over_period"],
-            "late_releases": b["late_releases"],
-        },
-        "cpu_per_arm_pct": round(100.0 * cpu / wall / len(SIDES), 2),
-        "spin_pct_of_core": round(100.0 * clock.spin_time / wall, 2),
-        "sensors": r.timing["sensors"],
-    }
+        if self.frames:
+            out["camera"] = {"frames": self.frames, "sensor_overruns": self.sensor_overruns}
+        return out
+
+    def close(self) -> None:
+        self.clock.close()
 
 
-async def _naive_asyncio(duration: float, rate: float) -> dict[str, Any]:
+async def _naive_slice(duration: float, rate: float, acc: dict[str, Any]) -> None:
+    """Two tasks sleeping with ``asyncio.sleep(deadline - now)``: the naive asyncio loop."""
     period = 1.0 / rate
     n = int(duration * rate)
-    late: list[float] = []
+    late: list[float] = acc["late"]
 
     async def loop(t0: float) -> None:
         t = t0
@@ -224,11 +270,12 @@ async def _naive_asyncio(duration: float, rate: float) -> dict[str, Any]:
     c0, w0 = time.process_time(), time.monotonic()
     t0 = time.monotonic() + period
     await asyncio.gather(loop(t0), loop(t0))
-    cpu, wall = time.process_time() - c0, time.monotonic() - w0
-    return _lateness(late, period) | {"cpu_per_loop_pct": round(100.0 * cpu / wall / 2, 2)}
+    acc["cpu"] += time.process_time() - c0
+    acc["wall"] += time.monotonic() - w0
 
 
-def _threads(duration: float, rate: float) -> dict[str, Any]:
+def _thread_slice(duration: float, rate: float, acc: dict[str, Any]) -> None:
+    """Two threads sleeping with ``time.sleep`` to each deadline: the floor for a sleeping loop."""
     period = 1.0 / rate
     n = int(duration * rate)
     late: list[list[float]] = [[], []]
@@ -250,8 +297,15 @@ def _threads(duration: float, rate: float) -> dict[str, Any]:
         x.start()
     for x in th:
         x.join()
-    cpu, wall = time.process_time() - c0, time.monotonic() - w0
-    return _lateness(late[0] + late[1], period) | {"cpu_per_loop_pct": round(100.0 * cpu / wall / 2, 2)}
+    acc["cpu"] += time.process_time() - c0
+    acc["wall"] += time.monotonic() - w0
+    acc["late"] += late[0] + late[1]
+
+
+def _baseline_summary(acc: dict[str, Any], period: float) -> dict[str, Any]:
+    return _lateness(acc["late"], period) | {
+        "cpu_per_loop_pct": round(100.0 * acc["cpu"] / max(acc["wall"], 1e-9) / 2, 2)
+    }
 
 
 async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
@@ -309,41 +363,51 @@ def _ratio(a: float, b: float) -> float | None:
 
 async def _run(args: argparse.Namespace) -> dict[str, Any]:
     base_dur = args.baseline_duration if args.baseline_duration is not None else args.duration
+    n_slices = max(1, round(args.duration / args.slice))
+    rt_slice, base_slice = args.duration / n_slices, base_dur / n_slices
+    period = 1.0 / args.rate
     load0, (tot0, steal0) = os.getloadavg(), _cpu_stat()
-    runtime = await _runtime_phase(args.duration, args.rate, args.strategy)
-    naive = await _naive_asyncio(base_dur, args.rate)
-    thread = await asyncio.to_thread(_threads, base_dur, args.rate)
+    main_rig = _Rig(args.rate, args.strategy)
+    sensor_rig = _Rig(args.rate, args.strategy, sensor_hz=args.sensor_hz) if args.sensor_hz > 0 else None
+    strategy_rigs = (
+        [_Rig(args.rate, s) for s in ("asyncio", "timerfd", "spin")] if args.compare_strategies else []
+    )
+    naive: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
+    thread: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
+    # Interleaved slices, so that every phase meets the same (shared, changing) machine load.
+    for _ in range(n_slices):
+        await main_rig.run_slice(rt_slice)
+        await _naive_slice(base_slice, args.rate, naive)
+        _thread_slice(base_slice, args.rate, thread)
+        if sensor_rig is not None:
+            await sensor_rig.run_slice(base_slice)
+        for rig in strategy_rigs:
+            await rig.run_slice(base_slice)
     virtual = await _virtual_phase(args.virtual_seconds, args.rate)
+    load1, (tot1, steal1) = os.getloadavg(), _cpu_stat()
+    runtime = main_rig.summary()
+    base = {
+        "naive_asyncio": _baseline_summary(naive, period),
+        "thread_sleep": _baseline_summary(thread, period),
+    }
     with_sensor = None
-    if args.sensor_hz > 0:
-        x = await _runtime_phase(base_dur, args.rate, args.strategy, sensor_hz=args.sensor_hz)
+    if sensor_rig is not None:
+        x = sensor_rig.summary()
         with_sensor = {
             k: x[k]
             for k in ("p50_lateness_us", "p99_lateness_us", "max_lateness_us", "overruns", "cpu_per_arm_pct")
-        } | {
-            "sensor_hz": args.sensor_hz,
-            "frames": x["sensors"]["camera"]["ticks"],
-            "sensor_overruns": x["sensors"]["camera"]["overruns"],
-        }
+        } | {"sensor_hz": args.sensor_hz, **x.get("camera", {"frames": 0, "sensor_overruns": 0})}
     strategies = {}
-    if args.compare_strategies:
-        for strat in ("asyncio", "timerfd", "spin"):
-            x = await _runtime_phase(base_dur, args.rate, strat)
-            strategies[x["strategy"]] = {
-                k: x[k]
-                for k in (
-                    "p50_lateness_us",
-                    "p99_lateness_us",
-                    "max_lateness_us",
-                    "overruns",
-                    "cpu_per_arm_pct",
-                )
-            } | {
-                "first_woken_p50_us": x["first_woken"]["p50_us"],
-                "skew_p50_us": x["barrier"]["skew_p50_us"],
-            }
-    load1, (tot1, steal1) = os.getloadavg(), _cpu_stat()
-    period_us = 1e6 / args.rate
+    for rig in strategy_rigs:
+        x = rig.summary()
+        strategies[x["strategy"]] = {
+            k: x[k]
+            for k in ("p50_lateness_us", "p99_lateness_us", "max_lateness_us", "overruns", "cpu_per_arm_pct")
+        } | {"first_woken_p50_us": x["first_woken"]["p50_us"], "skew_p50_us": x["barrier"]["skew_p50_us"]}
+    for rig in (main_rig, sensor_rig, *strategy_rigs):
+        if rig is not None:
+            rig.close()
+    period_us = 1e6 * period
     goals = {
         "p99_lateness_le_300us": runtime["p99_lateness_us"] <= GOALS["p99_lateness_us"],
         "zero_overruns": runtime["overruns"] == 0,
@@ -351,18 +415,23 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "cpu_per_arm_le_10pct": runtime["cpu_per_arm_pct"] <= GOALS["cpu_per_arm_pct"],
         "virtual_ge_20k_arm_ticks": virtual["arm_ticks_per_s"] >= GOALS["virtual_arm_ticks_per_s"],
     }
+    nv, th = base["naive_asyncio"], base["thread_sleep"]
     return {
         "benchmark": "loop",
         "rate_hz": args.rate,
         "duration_s": args.duration,
         "baseline_duration_s": base_dur,
+        "slices": n_slices,
         "runtime": runtime,
-        "baselines": {"naive_asyncio": naive, "thread_sleep": thread},
+        "baselines": base,
         "ratios": {
-            "p50_lateness_naive_over_runtime": _ratio(naive["p50_us"], runtime["p50_lateness_us"]),
-            "p99_lateness_naive_over_runtime": _ratio(naive["p99_us"], runtime["p99_lateness_us"]),
-            "p50_lateness_thread_over_runtime": _ratio(thread["p50_us"], runtime["p50_lateness_us"]),
-            "p99_lateness_thread_over_runtime": _ratio(thread["p99_us"], runtime["p99_lateness_us"]),
+            "p50_lateness_naive_over_runtime": _ratio(nv["p50_us"], runtime["p50_lateness_us"]),
+            "p99_lateness_naive_over_runtime": _ratio(nv["p99_us"], runtime["p99_lateness_us"]),
+            "p50_lateness_thread_over_runtime": _ratio(th["p50_us"], runtime["p50_lateness_us"]),
+            "p99_lateness_thread_over_runtime": _ratio(th["p99_us"], runtime["p99_lateness_us"]),
+            "p50_lateness_naive_over_runtime_first_woken": _ratio(
+                nv["p50_us"], runtime["first_woken"]["p50_us"]
+            ),
         },
         "virtual": virtual,
         "with_sensor": with_sensor,
@@ -380,7 +449,8 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
 def _print(res: dict[str, Any]) -> None:
     rt, b, v, m = res["runtime"], res["baselines"], res["virtual"], res["machine"]
     print(
-        f"hilrt bench loop: 2 arms at {res['rate_hz']:g} Hz, {res['duration_s']:g} s wall clock ({rt['strategy']})"
+        f"hilrt bench loop: 2 arms at {res['rate_hz']:g} Hz, {res['duration_s']:g} s wall clock ({rt['strategy']}),"
+        f" {rt['rollouts']} rollouts interleaved with the baselines ({res['baseline_duration_s']:g} s each)"
     )
     print(
         f"  machine: {m['cpus']} CPUs, load {m['loadavg_start']} -> {m['loadavg_end']}, steal {m['steal_pct']} %"
@@ -388,7 +458,7 @@ def _print(res: dict[str, Any]) -> None:
     print("  lateness (µs)            p50      p99      max   >1ms  missed  CPU/loop")
     print(
         f"  runtime               {rt['p50_lateness_us']:7.1f}  {rt['p99_lateness_us']:7.1f}  {rt['max_lateness_us']:7.1f}"
-        f"  {rt['lateness']['over_1ms']:5d}  {rt['overruns']:6d}  {rt['cpu_per_arm_pct']:6.2f} %"
+        f"  {rt['lateness']['over_1ms']:5d}  {rt['overruns']:6d}  {rt['cpu_per_arm_pct']:6.2f} %/arm"
     )
     for name in ("first_woken", "second_woken"):
         x = rt[name]
