@@ -1,0 +1,45 @@
+"""`hilrt bench loop` runs end to end (tiny durations) and reports every figure the docs quote."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hilrt.cli import main
+
+
+@pytest.mark.realtime
+def test_bench_loop_json(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["bench", "loop", "--duration", "0.6", "--slice", "0.3", "--baseline-duration", "0.2"]
+    assert main([*argv, "--virtual-seconds", "1", "--sensor-hz", "30", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    rt = res["runtime"]
+    assert res["slices"] == 2 and rt["rollouts"] == 2 and rt["failed_rollouts"] == 0
+    assert rt["ticks"] > 0 and rt["first_woken"]["n"] > 0 and rt["barrier"]["waypoints"] > 0
+    assert {"naive_asyncio", "thread_sleep"} == set(res["baselines"])
+    assert res["virtual"]["arm_ticks_per_s"] > 0 and res["with_sensor"]["frames"] > 0
+    assert set(res["goals"]) == {
+        "p99_lateness_le_300us",
+        "zero_overruns",
+        "skew_lt_period",
+        "cpu_per_arm_le_10pct",
+        "virtual_ge_20k_arm_ticks",
+    }
+
+
+def test_bench_dispatcher_reports_unbuilt_and_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "loop", "--duration", "0"]) == 2
+    assert "must be > 0" in capsys.readouterr().err
+    assert main(["bench"]) == 2  # no benchmark named: help
+
+
+def test_a_benchmark_not_built_yet_says_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hilrt.cli import cmd_bench
+
+    real = cmd_bench._load
+    monkeypatch.setattr(cmd_bench, "_load", lambda name: (None, None) if name == "motion" else real(name))
+    assert main(["bench", "motion", "--anything"]) == 3
+    assert "`hilrt bench motion` is not built yet" in capsys.readouterr().err
