@@ -51,6 +51,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display, only the summary")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="bus: listen here for monitors, e.g. tcp/0.0.0.0:7447 (repeatable; default bus.listen)",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="bus: also connect to this router/peer (repeatable)",
+    )
     p.set_defaults(func=main)
 
 
@@ -113,6 +125,10 @@ def main(args: argparse.Namespace) -> int:
         v = getattr(args, flag)
         if v is not None and v < (0 if flag == "seed" else 1):
             raise CLIError(f"--{flag} must be at least {0 if flag == 'seed' else 1}; found {v}")
+    for flag in ("listen", "connect"):
+        for e in getattr(args, flag) or []:
+            if "/" not in e:
+                raise CLIError(f"--{flag} {e!r}: an endpoint looks like tcp/HOST:PORT")
     progress = Progress(quiet=args.quiet)
     # Programs that embed the CLI with their own policy/runtime (tests) set args.parts or PARTS.
     parts = getattr(args, "parts", None) or PARTS
@@ -144,6 +160,14 @@ def main(args: argparse.Namespace) -> int:
             runner = Runner.start(cfg, out=args.out, manager=pm, progress=progress, parts=parts)
         except FileExistsError as exc:
             raise CLIError(str(exc)) from None
+    try:  # bus endpoints are per session, not part of the experiment: applied here, not in config.yaml
+        if args.listen:
+            runner.cfg.bus.listen = list(args.listen)
+        if args.connect:
+            runner.cfg.bus.connect = list(args.connect)
+    except ValueError as exc:
+        errors = getattr(exc, "errors", lambda: [])()
+        raise CLIError(f"--listen/--connect: {errors[0]['msg'] if errors else exc}") from None
     runner.publisher = _publisher(runner.cfg, runner.run_dir.path.name)
     print(f"run directory: {runner.run_dir.path}", file=sys.stderr)
     try:
