@@ -31,7 +31,7 @@ class CertError(RuntimeError):
 
 def check_certs(certs: Path, identity: str) -> dict[str, Path]:
     """Paths of the CA and of ``identity``'s certificate and key ("hub" or "operator"), or CertError."""
-    certs = Path(certs)
+    certs = Path(certs).expanduser()
     paths = {"ca": certs / "ca.pem", "cert": certs / f"{identity}.pem", "key": certs / f"{identity}.key"}
     missing = [str(p) for p in paths.values() if not p.is_file()]
     if missing:

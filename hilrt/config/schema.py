@@ -200,6 +200,11 @@ class BusConfig(Section):
     )
     connect_timeout: float = Field(5.0, gt=0.0, description="s a client waits for the hub when opening")
 
+    @field_validator("certs")
+    @classmethod
+    def _expand(cls, v: Path | None) -> Path | None:
+        return v.expanduser() if v is not None else None
+
     @field_validator("listen", "connect", "tls_listen")
     @classmethod
     def _endpoints(cls, v: list[str]) -> list[str]:
