@@ -52,8 +52,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             bp.set_defaults(func=module.main)
         else:
             label = "[not built yet]" if error is None else "[broken]"
-            bp = bsub.add_parser(name, help=f"{what} {label}", description=what)
-            bp.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+            # No option parsing at all (any prefix char is unusual), so whatever follows reaches main() and the
+            # user reads "not built yet" rather than an argparse complaint about unknown options.
+            bp = bsub.add_parser(
+                name, help=f"{what} {label}", description=what, prefix_chars="\x01", add_help=False
+            )
+            bp.add_argument("rest", nargs="*", help=argparse.SUPPRESS)
             bp.set_defaults(func=_missing(name, error))
 
 
