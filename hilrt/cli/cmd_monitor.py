@@ -69,6 +69,8 @@ def _open(args: argparse.Namespace, deadline: float | None) -> Any:
     from hilrt.bus import BusError, BusSession
     from hilrt.config.schema import BusConfig
 
+    if args.certs is not None:
+        args.certs = args.certs.expanduser()
     if args.certs is not None and not args.certs.is_dir():
         raise CLIError(
             f"--certs {args.certs}: no such directory (create one with `hilrt bus certs --out DIR`)"
