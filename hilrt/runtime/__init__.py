@@ -6,12 +6,15 @@ executes a :class:`~hilrt.types.WaypointPlan` on per-arm 250 Hz control tasks wi
 safety and statistics. See docs/runtime.md.
 """
 
+from hilrt.runtime.barrier import WaypointBarrier
 from hilrt.runtime.clock import Clock
 from hilrt.runtime.hardware import HardwareInterface
 from hilrt.runtime.ideal_arm import IdealArm, manipulator_h_limits
+from hilrt.runtime.observers import RuntimeObserver
 from hilrt.runtime.result import ExecutionResult
 from hilrt.runtime.runtime import Runtime
 from hilrt.runtime.sensor_tasks import SensorTask
+from hilrt.runtime.stats import LoopStats
 from hilrt.runtime.trajectory_controller import JointTrajectoryController, Tolerances
 from hilrt.runtime.virtual_clock import VirtualClock
 from hilrt.runtime.wall_clock import WallClock
@@ -22,10 +25,13 @@ __all__ = [
     "HardwareInterface",
     "IdealArm",
     "JointTrajectoryController",
+    "LoopStats",
     "Runtime",
+    "RuntimeObserver",
     "SensorTask",
     "Tolerances",
     "VirtualClock",
     "WallClock",
+    "WaypointBarrier",
     "manipulator_h_limits",
 ]
