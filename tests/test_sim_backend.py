@@ -135,7 +135,7 @@ def _demo_throw_plan() -> WaypointPlan:
 
 def test_the_demonstration_throw_releases_and_lands_in_front():
     """The policy's x0 (the DMP fit of data/demo_throw.csv): a gentle back-swing, a forward swing that stops
-    hard, the ball released forward-up (measured: 1.6 m/s at 0.70 s, landing 1.32 m ahead)."""
+    hard, the ball released forward-up (measured: 1.8 m/s at 0.71 s, landing 1.42 m ahead)."""
     plan = _demo_throw_plan()
     b = _backend()
     try:
