@@ -198,3 +198,14 @@ async def test_single_arm_and_bad_plans() -> None:
     assert r.ok and r.completed_waypoints == plan.n_waypoints - 1
     with pytest.raises(ValueError, match="no waypoints for the right arm"):
         await Runtime({"right": IdealArm("right", clock)}, clock).execute(plan)
+
+
+async def test_waypoints_denser_than_the_control_period_keep_the_plan_timing() -> None:
+    plan = swing_plan(duration=1.0, dt=0.002)  # 500 waypoints, two per 4 ms tick
+    _clock, _arms, rt = setup(plan)
+    r = await rt.execute(plan)
+    assert r.ok and r.completed_waypoints == plan.n_waypoints - 1
+    assert r.duration == pytest.approx(plan.t[-1], abs=2 * PERIOD)
+    cmd = r.commanded["left"]
+    q_ref, _ = sample_cubic(plan, "left", cmd.t)
+    assert np.abs(cmd.q - q_ref).max() < 1e-9

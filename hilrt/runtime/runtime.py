@@ -44,6 +44,9 @@ from hilrt.types import Fault, JointCommand, Trajectory, WaypointPlan
 
 log = logging.getLogger("hilrt.runtime")
 
+MAX_WAYPOINTS_PER_TICK = 16
+"""Bound on the waypoints one tick may pass when waypoints are closer together than a control period."""
+
 
 @dataclass
 class _Stop:
@@ -469,7 +472,7 @@ class Runtime:
         q_prev, t_prev = ex.q_start[side], t0 - period
         last_read_t = -math.inf
         stale = missed_row = 0
-        started: int | None = None
+        started: list[int] = []
         wait_since = 0.0
         wake_l, late_l, read_l, write_l, busy_l = st.wake, st.lateness, st.read, st.write, st.busy
 
@@ -515,25 +518,13 @@ class Runtime:
 
             # -- update: barrier, then the controller ------------------------------------------------------
             released = False
-            if ctrl.due(wake, q_meas):
-                k = ctrl.arrive()
-                t_arr = clock.now()  # after the read: a slow read makes a late arrival
-                wait_since = t_arr
-                rel = barrier.arrive(side, k, t_arr, ctrl.segment_end())
-                if rel is None:
-                    rel = await barrier.wait(k, clock, t_arr + 0.5 * period)
-                if rel is not None:
-                    ctrl.release(rel)
-                    released = True
-                    started = k
-                    ex.completed = max(ex.completed, k)
-            elif ctrl.waiting:
+            if ctrl.waiting:
                 k = ctrl.next_waypoint
                 rel = barrier.released(k)
                 if rel is not None:
                     ctrl.release(rel)
                     released = True
-                    started = k
+                    started.append(k)
                     ex.completed = max(ex.completed, k)
                 elif wake - wait_since > cfg.barrier_timeout:
                     late = barrier.missing(k)
@@ -545,7 +536,23 @@ class Runtime:
                         "hold",
                     )
                     return
-            elif not ctrl.settling and wake - ctrl.segment_end() > cfg.barrier_timeout:
+            # Waypoints closer than a period pass several per tick (bounded), each through the barrier.
+            passes = 0
+            while passes < MAX_WAYPOINTS_PER_TICK and ctrl.due(wake, q_meas):
+                passes += 1
+                k = ctrl.arrive()
+                t_arr = clock.now()  # after the read: a slow read makes a late arrival
+                wait_since = t_arr
+                rel = barrier.arrive(side, k, t_arr, ctrl.segment_end())
+                if rel is None:
+                    rel = await barrier.wait(k, clock, t_arr + 0.5 * period)
+                if rel is None or self._stop is not None:
+                    break
+                ctrl.release(rel)
+                released = True
+                started.append(k)
+                ex.completed = max(ex.completed, k)
+            if not ctrl.waiting and not ctrl.settling and wake - ctrl.segment_end() > cfg.barrier_timeout:
                 # This arm cannot finish its waypoint (waypoint tolerance): it is the late one.
                 ex.late_arm = side
                 self._request_stop(
@@ -594,9 +601,11 @@ class Runtime:
             q_prev, t_prev = qc, t_cmd
             cmd_t.append(t_cmd - t0)
             cmd_q.append(qc)
-            if started is not None:
-                barrier.started(side, started, clock.now())
-                started = None
+            if started:
+                t_w = clock.now()
+                for k in started:
+                    barrier.started(side, k, t_w)
+                started.clear()
             if observers.joint_state:
                 observers.emit("on_joint_state", side, state)
             ex.t_last = max(ex.t_last, clock.now())
