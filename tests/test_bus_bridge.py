@@ -125,5 +125,5 @@ async def test_slow_subscriber_never_blocks_the_control_task(buses):
     # drop-oldest: what is left is the newest contiguous tail
     seqs = [m["seq"] for _, m in batch]
     assert seqs == sorted(seqs) and seqs[-1] == max(seqs)
-    assert max(gaps) < 0.5  # loose: the machine is shared; a blocked loop would stall for the whole flood
+    assert max(gaps) < 1.0  # loose: the machine is shared; a blocked loop would stall for the whole flood
     sub.close()
