@@ -456,6 +456,8 @@ def compare(run_paths: Sequence[Path], out: Path) -> tuple[Path, list[Path]]:
             f"successful runs {len(hit)}/{len(members)}"
             + (f"; first success median generation {float(np.median(hit)):.1f}" if hit else "")
         )
+    if all(float(best_so_far(r).min()) > 0 for r in runs if r.generations):
+        ax.set_yscale("log")
     ax.set_xlabel("iteration (generation)")
     ax.set_ylabel("best cost so far")
     ax.grid(alpha=0.3)
