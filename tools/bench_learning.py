@@ -243,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write every run and the summary here")
     ap.add_argument("--figure", type=Path, default=None, help="default docs/figures/learning_<task>.png")
     ap.add_argument(
+        "--options", default=None, help="JSON merged into every optimiser's options, e.g. '{\"scale\": 0.5}'"
+    )
+    ap.add_argument(
         "--label", default="", help="suffix for the optimiser names in the records (e.g. @per_arm)"
     )
     ap.add_argument(
@@ -260,6 +263,14 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"unknown optimiser(s) {unknown}; known: {list(OPTIMIZERS)}", file=sys.stderr)
         return 2
+    if args.options:
+        try:
+            extra = json.loads(args.options)
+        except json.JSONDecodeError as exc:
+            print(f"--options is not JSON: {exc}", file=sys.stderr)
+            return 2
+        for n in names:
+            OPTIMIZERS[n] = {**OPTIMIZERS[n], **extra}
     runs: list[dict[str, Any]] = []
     if args.merge:
         for path in args.merge:
@@ -285,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
                     return 3
                 raise
             rec["optimizer"] += args.label
+            rec["options"] = OPTIMIZERS[name]
             rec["config"] = str(args.config) if args.task == "hoop" else None
             runs.append(rec)
             g = rec["first_success_generation"]
