@@ -272,3 +272,16 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
     res = subprocess.run(_cli("run", "--resume", str(out), "-q"), capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert len(RunDir.open(out).generations()) == 6
+
+
+def test_a_run_directory_in_use_is_refused(tmp_path: Path, pm: PluginManager) -> None:
+    from hilrt.learn.rundir import RunDirBusy
+
+    runner = run(fake_cfg(tmp_path, generations=1), pm, tmp_path / "busy")
+    holder = RunDir.open(runner.run_dir.path)
+    holder.lock()  # as a still-running `hilrt run` would
+    with pytest.raises(RunDirBusy, match=f"in use by another hilrt run \\(pid {os.getpid()}\\)"):
+        Runner.resume(runner.run_dir.path, generations=2, manager=pm, parts=PARTS)
+    holder.unlock()
+    Runner.resume(runner.run_dir.path, generations=2, manager=pm, parts=PARTS).run()
+    assert len(RunDir.open(runner.run_dir.path).generations()) == 2

@@ -117,6 +117,7 @@ def main(args: argparse.Namespace) -> int:
     from hilrt.cli.common import load_experiment
     from hilrt.learn.evaluator import EvaluatorError
     from hilrt.learn.progress import Progress
+    from hilrt.learn.rundir import RunDirBusy
     from hilrt.learn.runner import Runner, prepare_config
     from hilrt.plugins import PluginManager
 
@@ -141,14 +142,17 @@ def main(args: argparse.Namespace) -> int:
         if not (args.resume / "config.yaml").exists():
             raise CLIError(f"--resume {args.resume}: not a run directory (no config.yaml)")
         pm = PluginManager.default()
-        runner = Runner.resume(
-            args.resume,
-            generations=args.generations,
-            workers=args.workers,
-            manager=pm,
-            progress=progress,
-            parts=parts,
-        )
+        try:
+            runner = Runner.resume(
+                args.resume,
+                generations=args.generations,
+                workers=args.workers,
+                manager=pm,
+                progress=progress,
+                parts=parts,
+            )
+        except RunDirBusy as exc:
+            raise CLIError(str(exc)) from None
     else:
         if args.config is None:
             raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
@@ -158,7 +162,7 @@ def main(args: argparse.Namespace) -> int:
             cfg = _with_gui(cfg, pm)
         try:
             runner = Runner.start(cfg, out=args.out, manager=pm, progress=progress, parts=parts)
-        except FileExistsError as exc:
+        except (FileExistsError, RunDirBusy) as exc:
             raise CLIError(str(exc)) from None
     try:  # bus endpoints are per session, not part of the experiment: applied here, not in config.yaml
         if args.listen:
@@ -180,7 +184,7 @@ def main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    except EvaluatorError as exc:
+    except (EvaluatorError, RunDirBusy) as exc:
         raise CLIError(str(exc), exit_code=exc.exit_code) from None
     finally:
         if runner.publisher is not None:

@@ -52,12 +52,19 @@ def read_jsonl(path: Path) -> Iterator[dict[str, Any]]:
                 continue
 
 
+class RunDirBusy(RuntimeError):
+    """Another process is running in this run directory."""
+
+    exit_code = 2
+
+
 class RunDir:
     """One run's directory. Create with :meth:`create`, reopen with :meth:`open`."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self._files: dict[str, IO[str]] = {}
+        self._lock: IO[str] | None = None
 
     @classmethod
     def create(cls, parent: Path, name: str, out: Path | None = None) -> RunDir:
@@ -135,6 +142,32 @@ class RunDir:
     def write_status(self, status: str, **extra: Any) -> None:
         record = {"status": status, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra}
         _atomic_write(self.status_path, (json.dumps(record, indent=2) + "\n").encode())
+
+    def lock(self) -> None:
+        """Hold ``.lock`` for as long as this object lives (released by the kernel on a crash or kill -9);
+        raises :class:`RunDirBusy` when another process runs in this directory."""
+        import fcntl
+
+        if self._lock is not None:
+            return
+        f = open(self.path / ".lock", "a+")  # noqa: SIM115 - held until unlock()
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            pid = f.read().strip() or "?"
+            f.close()
+            raise RunDirBusy(f"{self.path} is in use by another hilrt run (pid {pid})") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._lock = f
+
+    def unlock(self) -> None:
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     # reading
     def load_checkpoint(self) -> dict[str, Any] | None:

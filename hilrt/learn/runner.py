@@ -110,6 +110,7 @@ class Runner:
     def start(cls, cfg: ExperimentConfig, out: Path | None = None, **kw: Any) -> Runner:
         """A new run: creates ``<output.dir>/<name>-<time>/`` (or ``out``) and writes config.yaml."""
         run_dir = RunDir.create(cfg.output.dir, cfg.name, out)
+        run_dir.lock()
         run_dir.write_config(dump_config(cfg))
         return cls(cfg, run_dir, **kw)
 
@@ -119,6 +120,7 @@ class Runner:
     ) -> Runner:
         """Continue the run in ``path`` from its last finished generation (``generations`` may extend it)."""
         run_dir = RunDir.open(path)
+        run_dir.lock()
         cfg = prepare_config(load_config(run_dir.config_path), generations=generations, workers=workers)
         if generations is not None or workers is not None:
             run_dir.write_config(dump_config(cfg))
@@ -292,6 +294,7 @@ class Runner:
         """Run to the end (or until Ctrl-C, which stops after the last finished generation's checkpoint)."""
         t0 = time.perf_counter()
         history: list[float] = []
+        self.run_dir.lock()
         self.run_dir.write_status("starting")
         try:
             self._setup()
@@ -303,6 +306,17 @@ class Runner:
             while (reason := self.stop_reason() or self._bus_control()) is None:
                 rec = self._generation()
                 history.append(rec["cost_best"])
+            c = self.counters
+            self.run_dir.write_status(
+                "finished",
+                reason=reason,
+                generation=c.generation,
+                rollouts=c.rollouts,
+                best_cost=c.best["cost"] if c.best else None,
+                first_success=c.first_success,
+                elapsed=round(c.elapsed, 3),
+            )
+            self._publish("status", {"status": "finished", "reason": reason, "generation": c.generation})
         except KeyboardInterrupt:
             self.progress.close()
             self.run_dir.write_status("interrupted", generation=self.counters.generation)
@@ -317,17 +331,7 @@ class Runner:
             if self.evaluator is not None:
                 self.evaluator.close()
             self.run_dir.close()
-        c = self.counters
-        self.run_dir.write_status(
-            "finished",
-            reason=reason,
-            generation=c.generation,
-            rollouts=c.rollouts,
-            best_cost=c.best["cost"] if c.best else None,
-            first_success=c.first_success,
-            elapsed=round(c.elapsed, 3),
-        )
-        self._publish("status", {"status": "finished", "reason": reason, "generation": c.generation})
+            self.run_dir.unlock()
         return RunSummary(self.run_dir.path, c, reason, time.perf_counter() - t0, history)
 
 
