@@ -109,3 +109,26 @@ async def test_commands_from_the_hub_itself_reach_the_loop(buses):
     assert st["last_command"]["verb"] == "pause"
     assert st["v"] == codec.SCHEMA_VERSION
     pub.close()
+
+
+def test_accepted_commands_show_in_the_status_at_once(buses):
+    hub, _ = buses
+    pub = RunPublisher(hub, "bot", "r2")
+    pub.on_command(pub.control.handle)
+    pub.status("running")
+
+    def state():
+        ((_, st),) = hub.get(keys.run_key("r2", "status"))
+        return st["state"]
+
+    send_command(hub, "bot", "pause", run_id="r2", wait=1.0)
+    assert wait_until(lambda: state() == "pausing") and pub.control.paused
+    pub.status("paused")  # what the runner says once the generation is over
+    send_command(hub, "bot", "pause", run_id="r2", wait=1.0)
+    time.sleep(0.2)
+    assert state() == "paused"  # a second pause changes nothing
+    send_command(hub, "bot", "stop", run_id="r2", wait=1.0)
+    assert wait_until(lambda: state() == "stopping") and pub.control.stop_requested == "stop"
+    pub.status({"status": "finished", "reason": "bus stop"})
+    assert state() == "stopped"
+    pub.close()

@@ -7,6 +7,7 @@ blocking), so they are safe to call from a control task on the asyncio loop.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import threading
 import time
@@ -374,10 +375,27 @@ class RunPublisher:
         rollout), ``estop`` (now). The accepted command is also recorded in the status as ``last_command``.
         """
 
+        # verb -> (states it applies in, state to show until the runner reports the real one)
+        acked = {
+            "pause": (("running",), "pausing"),
+            "resume": (("paused", "pausing"), "running"),
+            "stop": (("running", "paused", "pausing"), "stopping"),
+            "estop": (("running", "paused", "pausing", "stopping"), "stopping"),
+        }
+
         def _cb(cmd: Command) -> Any:
             with self._lock:
                 self._status["last_command"] = {"verb": cmd.verb, "sender": cmd.sender, "wall": cmd.wall}
-            return callback(cmd)
+                state = self._status["state"]
+            try:
+                out = callback(cmd)
+            finally:
+                # immediate feedback for the operator; the runner publishes paused/stopped when it gets there
+                applies, shown = acked[cmd.verb]
+                if state in applies:
+                    with contextlib.suppress(Exception):
+                        self.status(shown, message=f"{cmd.verb} from {cmd.sender or '?'}")
+            return out
 
         lst = CommandListener(self.bus, self.robot, _cb, run_id=self.run_id, loop=loop)
         self._listeners.append(lst)
