@@ -160,7 +160,7 @@ def _write_cfg(tmp_path: Path, sleep_s: float = 0.0) -> Path:
 
 
 def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path) -> None:
-    cfg = _write_cfg(tmp_path, sleep_s=0.05)
+    cfg = _write_cfg(tmp_path, sleep_s=0.1)
     ref = subprocess.run(
         _cli("run", str(cfg), "--out", str(tmp_path / "ref"), "-q"),
         capture_output=True,
@@ -177,7 +177,7 @@ def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path) -> Non
         if gens.exists() and len(gens.read_text().splitlines()) >= 2:
             break
         time.sleep(0.01)
-    time.sleep(0.07)  # into the third generation
+    time.sleep(0.15)  # into the third generation
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     assert not (tmp_path / "kill" / "status.json").read_text().count("finished")
