@@ -125,3 +125,54 @@ def test_cli_record_and_replay(tmp_path, capsys):
     rc = cli(["bus", "replay", str(out), "--speed", "50", "--listen", cfg2.listen[0]])
     assert rc == 0
     assert "replayed" in capsys.readouterr().out
+
+
+@pytest.mark.zenoh
+def test_export_turns_a_recording_back_into_a_run_directory(tmp_path, capsys):
+    from hilrt.bus import RunPublisher
+
+    cfg = test_bus_config()
+    out = tmp_path / "rec.jsonl"
+    hub = BusSession.open(cfg, role="runner")
+    rec_bus = BusSession.open(cfg, role="recorder")
+    rec = Recorder(rec_bus, out)
+    rollouts = [
+        {"v": 1, "rollout_id": i, "generation": i // 2, "cost": 1.0 / (i + 1), "success": False, "valid": True,
+         "x": [0.1 * i] * 54, "params": {"pan": 0.01 * i}, "seed": 100 + i}
+        for i in range(4)
+    ]  # fmt: skip
+    gens = [
+        {"v": 1, "generation": g, "popsize": 2, "cost_best": 1.0 / (2 * g + 2), "cost_mean": 0.5, "successes": 0,
+         "successes_total": 0, "best_so_far": {"cost": 1.0 / (2 * g + 2)}, "x_best": [0.0] * 54}
+        for g in range(2)
+    ]  # fmt: skip
+    try:
+        pub = RunPublisher(hub, "bot", "r-exp", generations=2)
+        pub.set_config({"name": "exported", "generations": 2})
+        time.sleep(0.3)
+        pub.status("running")
+        for g in range(2):
+            for r in rollouts[2 * g : 2 * g + 2]:
+                pub.rollout(r)
+            pub.generation(gens[g])
+            time.sleep(0.2)  # the recorder asks for best/config after each generation
+        pub.status({"status": "finished", "reason": "generations"})
+        time.sleep(0.5)
+        pub.close()
+    finally:
+        rec.close()
+        rec_bus.close()
+        hub.close()
+    run_dir = tmp_path / "run"
+    assert cli(["bus", "export", str(out), "--out", str(run_dir)]) == 0
+    assert "4 rollouts, 2 generations" in capsys.readouterr().out
+    got = [orjson.loads(line) for line in (run_dir / "rollouts.jsonl").read_bytes().splitlines()]
+    assert got == rollouts
+    got_g = [orjson.loads(line) for line in (run_dir / "generations.jsonl").read_bytes().splitlines()]
+    assert got_g == gens
+    best = json.loads((run_dir / "best.json").read_text())
+    assert best["rollout_id"] == 3 and best["params"] == {"pan": 0.03}
+    assert json.loads((run_dir / "status.json").read_text())["status"] == "finished"
+    assert "name: exported" in (run_dir / "config.yaml").read_text()
+    assert cli(["bus", "export", str(out), "--out", str(run_dir)]) == 2  # holds a run already
+    assert cli(["bus", "export", str(out), "--out", str(tmp_path / "x"), "--run", "nope"]) == 2

@@ -230,7 +230,11 @@ _GEN_RECORD_EXTRA = (
 
 
 def generation_from_record(run_id: str, rec: Mapping[str, Any]) -> dict[str, Any]:
-    """A generation message from a line of the run directory's ``generations.jsonl`` (hilrt.learn.records)."""
+    """A generation message from a line of the run directory's ``generations.jsonl`` (hilrt.learn.records).
+
+    The summary fields come first; the whole line is kept under ``record`` (so a recording of the bus can be
+    turned back into a run directory, ``hilrt bus export``).
+    """
     best_so_far = rec.get("best_so_far") or {}
     extra = {k: rec[k] for k in _GEN_RECORD_EXTRA if k in rec}
     return _msg(
@@ -243,6 +247,7 @@ def generation_from_record(run_id: str, rec: Mapping[str, Any]) -> dict[str, Any
         mean_cost=_f(rec.get("cost_mean")),
         total_successes=int(rec.get("successes_total", rec.get("successes", 0))),
         **extra,
+        record=dict(rec),
     )
 
 

@@ -245,3 +245,54 @@ class Replayer:
             self.bus.forget(tok)
         self._tokens.clear()
         self.bus.forget(self._queryable)
+
+
+_ENVELOPE = ("kind", "run_id", "wall")
+
+
+def extract_run(path: Path, run_id: str | None = None) -> dict[str, Any]:
+    """What a recording holds about one run, shaped like a run directory's files.
+
+    Returns ``{"run_id", "config": dict | None, "rollouts": [records], "generations": [records],
+    "best": dict | None, "status": dict | None}``: rollout and generation records are the runner's own lines
+    (``rollouts.jsonl``/``generations.jsonl``) as they were published, the latest of each id kept. With several
+    runs in the recording ``run_id`` must name one (RecordError otherwise).
+    """
+    runs: dict[str, dict[str, Any]] = {}
+    for rec in read_recording(path):
+        info = keys.parse(rec["key"])
+        payload = rec.get("payload")
+        if info["scope"] != "run" or not isinstance(payload, dict):
+            continue
+        r = runs.setdefault(
+            info["run_id"], {"config": None, "rollouts": {}, "generations": {}, "best": None, "status": None}
+        )
+        kind = payload.get("kind")
+        body = {k: v for k, v in payload.items() if k not in _ENVELOPE}
+        if kind == "config":
+            r["config"] = payload.get("config")
+        elif kind == "rollout" and "rollout_id" in body:
+            r["rollouts"][int(body["rollout_id"])] = body
+        elif kind == "generation" and "generation" in body:
+            r["generations"][int(body["generation"])] = body.get("record") or body
+        elif kind == "best":
+            r["best"] = body
+        elif kind == "status":
+            r["status"] = body
+    if not runs:
+        raise RecordError(f"{path}: no run in this recording")
+    if run_id is None:
+        if len(runs) > 1:
+            raise RecordError(f"{path} holds several runs ({', '.join(sorted(runs))}); choose one with --run")
+        run_id = next(iter(runs))
+    if run_id not in runs:
+        raise RecordError(f"{path}: no run {run_id!r} (found {', '.join(sorted(runs))})")
+    r = runs[run_id]
+    return {
+        "run_id": run_id,
+        "config": r["config"],
+        "rollouts": [r["rollouts"][k] for k in sorted(r["rollouts"])],
+        "generations": [r["generations"][k] for k in sorted(r["generations"])],
+        "best": r["best"],
+        "status": r["status"],
+    }

@@ -2,6 +2,7 @@
 
 - ``hilrt bus record --out FILE [--connect EP] [--duration S]``: every sample (key, time, payload) as JSON lines.
 - ``hilrt bus replay FILE [--speed X] [--listen EP | --connect EP]``: republish with the original timing.
+- ``hilrt bus export FILE --out DIR``: the recorded run as a run directory, for ``hilrt report``.
 - ``hilrt bus certs --out DIR [--host NAME]``: a CA, the hub's and the operator's certificates (openssl).
 """
 
@@ -53,6 +54,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     y.add_argument("--linger", type=float, default=0.0, metavar="S",
                    help="keep answering queries S seconds after the last sample")  # fmt: skip
 
+    x = bs.add_parser("export", help="turn a recording of a run back into a run directory (for hilrt report)")
+    x.add_argument("file", type=Path, metavar="FILE")
+    x.add_argument("--out", type=Path, required=True, metavar="DIR", help="run directory to create")
+    x.add_argument(
+        "--run", dest="run_id", metavar="RUN_ID", help="which run (when the recording holds several)"
+    )
+
     c = bs.add_parser("certs", help="create a CA and TLS certificates for the hub and an operator")
     c.add_argument("--out", type=Path, required=True, metavar="DIR")
     c.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
@@ -67,7 +75,7 @@ def main(args: argparse.Namespace) -> int:
     if cmd is None:
         args._bus_parser.print_help()
         return 2
-    return {"record": _record, "replay": _replay, "certs": _certs}[cmd](args)
+    return {"record": _record, "replay": _replay, "export": _export, "certs": _certs}[cmd](args)
 
 
 def _open_client(connect: list[str], namespace: str | None, timeout: float, role: str):  # type: ignore[no-untyped-def]
@@ -198,6 +206,45 @@ def _replay(args: argparse.Namespace) -> int:
         return 0
     finally:
         bus.close()
+
+
+def _export(args: argparse.Namespace) -> int:
+    import yaml
+
+    from hilrt.bus.record import RecordError, extract_run
+    from hilrt.learn.rundir import RunDir
+
+    try:
+        run = extract_run(args.file, args.run_id)
+    except RecordError as exc:
+        raise CLIError(str(exc)) from None
+    if run["config"] is None:
+        raise CLIError(
+            f"{args.file}: the run's config was never recorded (the recorder asks for it when a run appears; "
+            "start `hilrt bus record` before or during the run)"
+        )
+    if (args.out / "config.yaml").exists() or (args.out / "rollouts.jsonl").exists():
+        raise CLIError(f"--out {args.out} already holds a run")
+    args.out.mkdir(parents=True, exist_ok=True)
+    rd = RunDir(args.out)
+    try:
+        rd.write_config(yaml.safe_dump(run["config"], sort_keys=False))
+        for rec in run["rollouts"]:
+            rd.append_rollout(rec)
+        for rec in run["generations"]:
+            rd.append_generation(rec)
+        if run["best"] is not None:
+            rd.write_best(run["best"])
+        st = dict(run["status"] or {})
+        state = st.pop("state", "unknown")
+        rd.write_status(state, exported_from=str(args.file), **{k: v for k, v in st.items() if k != "v"})
+    finally:
+        rd.close()
+    print(
+        f"{args.out}: run {run['run_id']}, {len(run['rollouts'])} rollouts, {len(run['generations'])} generations"
+        f"{'' if run['best'] else ', no best parameters'} (hilrt report {args.out})"
+    )
+    return 0
 
 
 def _certs(args: argparse.Namespace) -> int:
