@@ -150,7 +150,7 @@ def zenoh_config_dict(
 class BusSession:
     """A process's Zenoh session plus everything declared on it (closed together).
 
-    Use :meth:`open`; ``role`` names the component (``runner``, ``worker``, ``monitor`` …) and decides whether
+    Use :meth:`shared` (one per process, refcounted) or :meth:`open` (always a new one); ``role`` names the component (``runner``, ``worker``, ``monitor`` …) and decides whether
     this process is the hub. Publishing helpers encode :mod:`hilrt.bus.codec` messages and set the encoding.
     """
 
