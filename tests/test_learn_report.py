@@ -75,3 +75,36 @@ def test_compare_overlays_runs(runs: list[Path], tmp_path: Path) -> None:
 def test_report_of_a_non_run_is_an_error(tmp_path: Path, capsys) -> None:
     assert main(["report", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_progress_rich_and_plain(tmp_path: Path, caplog) -> None:
+    import io
+    import logging
+
+    from hilrt.learn.progress import Progress
+
+    rec = {
+        "generation": 0,
+        "rollouts_total": 6,
+        "cost_best": 0.5,
+        "cost_mean": 1.0,
+        "successes": 1,
+        "successes_total": 1,
+        "rollouts_per_s": 12.345,
+        "best_so_far": {"cost": 0.5},
+    }
+    out = io.StringIO()
+    rich = Progress(stream=out, rich=True)
+    rich.start("fake", 2, 0, 6)
+    rich.begin_generation(0, 6)
+    rich.rollout(None)
+    rich.generation(rec)
+    rich.close()
+    assert "fake" in out.getvalue() and "12.3 rollouts/s" in out.getvalue()
+    with caplog.at_level(logging.INFO, logger="hilrt.learn"):
+        plain = Progress(stream=io.StringIO(), rich=False)
+        plain.start("fake", 2, 0, 6)
+        plain.generation(rec)
+    assert any(
+        "gen 1/2  rollouts 6  best 0.5 (run 0.5)" in m and "12.3 rollouts/s" in m for m in caplog.messages
+    )
