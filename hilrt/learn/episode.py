@@ -45,7 +45,8 @@ class Policy(Protocol):
 
     ``x0``/``lower``/``upper`` are arrays, shape (dim,), in the normalised space the optimiser searches;
     ``groups`` maps a group name to parameter indices (GrouPS); ``names`` has one name per parameter;
-    ``slices`` maps a codec slice name to its ``slice`` of the vector.
+    ``slices`` maps a codec slice name to its ``slice`` of the vector. A policy may also have
+    ``params(x) -> dict`` (named physical values), which the run records use instead of ``decode``.
     """
 
     dim: int
@@ -238,10 +239,11 @@ class Episode:
 
     _bus: Any = None
 
-    def attach_bus(self) -> None:
-        """Publish this episode's joint states / loop statistics on the bus, if the bus is built and reachable."""
+    def attach_bus(self, telemetry: bool = True) -> None:
+        """Publish this episode's joint states / loop statistics on the bus (``telemetry``) and let an
+        authenticated bus e-stop stop its runtime (always), if the bus is built and reachable."""
         try:
-            from hilrt.bus.publisher import BusObserver
+            from hilrt.bus.publisher import BusObserver, EstopRelay
             from hilrt.bus.session import BusSession
         except ImportError:
             return
@@ -250,7 +252,9 @@ class Episode:
             realtime = bool(getattr(self.backend, "realtime", False))
             self.observers = (
                 *self.observers,
-                BusObserver.for_config(self._bus, self.experiment, realtime=realtime),
+                BusObserver.for_config(self._bus, self.experiment, realtime=realtime)
+                if telemetry
+                else EstopRelay(self._bus, self.experiment.robot.name),
             )
         except Exception as exc:  # the bus is never required for a rollout
             import logging
@@ -302,13 +306,13 @@ class EpisodeSpec:
     def build(self, worker: str, manager: PluginManager | None = None, telemetry: bool = False) -> Episode:
         """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and
         loop statistics on the bus, through a Zenoh session this worker opens itself (sessions do not
-        survive a fork)."""
+        survive a fork); every worker's runtime obeys an authenticated bus e-stop."""
         pm = manager or PluginManager.default()
         for name in self.plugin_modules:
             # An object registered by hand is not a module: then entry points must provide it.
             with contextlib.suppress(ImportError):
                 pm.register(importlib.import_module(name))
         episode = Episode.from_config(self.experiment, pm, self.parts, worker=worker)
-        if telemetry and self.experiment.bus.enabled:
-            episode.attach_bus()
+        if self.experiment.bus.enabled:
+            episode.attach_bus(telemetry=telemetry)
         return episode
