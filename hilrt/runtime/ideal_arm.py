@@ -42,7 +42,7 @@ def first_order_step(
     """
     e = target - q
     mag = np.abs(e)
-    if (mag <= v_max * tau).all():  # fast path: every joint in its exponential approach (no ramp)
+    if np.count_nonzero(mag > v_max * tau) == 0:  # fast path: every joint in its exponential approach
         e = e * math.exp(-dt / tau)
         return target - e, e * (1.0 / tau)
     sign = np.sign(e)

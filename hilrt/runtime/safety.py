@@ -47,7 +47,7 @@ def clamp_command(
     lo = np.maximum(q_prev - step, limits.lower)
     hi = np.minimum(q_prev + step, limits.upper)
     qc = np.minimum(np.maximum(q, lo), hi)
-    clamped = bool((qc != q).any())
+    clamped = np.count_nonzero(qc != q) > 0  # count_nonzero: no Python-level wrapper, unlike .any()
     if qd is not None:
         # Feed-forward velocity: clipped, not counted (the position command is what the servo executes).
         v = limits.velocity

@@ -127,7 +127,7 @@ class JointTrajectoryController:
     def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
         """Index of the first joint outside the path tolerance, or None."""
         bad = np.abs(q_measured - q_desired) > self.tol.path
-        return int(np.argmax(bad)) if bad.any() else None
+        return int(np.argmax(bad)) if np.count_nonzero(bad) else None
 
     def goal_reached(self, q_measured: np.ndarray) -> bool:
         return bool(np.all(np.abs(q_measured - self.q_wp[-1]) <= self.tol.goal))
