@@ -224,6 +224,44 @@ def plot(runs: list[dict[str, Any]], summary: dict[str, Any], path: Path, title:
     plt.close(fig)
 
 
+def plot_latent(run_dir: Path, path: Path) -> None:
+    """GrouPS's latent space per generation from a run directory: E[α] and W's column norms per group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gens = [json.loads(line) for line in (run_dir / "generations.jsonl").read_text().splitlines()]
+    diags = [g.get("optimizer") or {} for g in gens]
+    diags = [d for d in diags if d.get("alpha")]
+    if not diags:
+        raise SystemExit(f"{run_dir}: no GrouPS diagnostics (alpha) in generations.jsonl")
+    names = diags[0]["groups"]
+    alpha = np.array([d["alpha"] for d in diags])  # (generations, G, k)
+    scale = np.array([d["latent_scale"] for d in diags])
+    noise = np.array([d["noise_std"] for d in diags])
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    g = np.arange(1, len(diags) + 1)
+    for m, name in enumerate(names):
+        (line,) = axes[0].plot(g, alpha[:, m].mean(axis=1), label=name)
+        axes[0].fill_between(
+            g, alpha[:, m].min(axis=1), alpha[:, m].max(axis=1), color=line.get_color(), alpha=0.2
+        )
+        axes[1].semilogy(g, np.maximum(scale[:, m].max(axis=1), 1e-6), color=line.get_color(), label=name)
+        axes[2].plot(g, noise[:, m], color=line.get_color(), label=name)
+    axes[0].set_title("E[α] per group (mean, min-max over latent dims)")
+    axes[1].set_title("largest column norm of W^m (latent use)")
+    axes[2].set_title("sampling noise std per group")
+    for ax in axes:
+        ax.set_xlabel("generation")
+        ax.grid(alpha=0.3)
+    axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--task", choices=["hoop", "rosenbrock"], default="hoop")
@@ -255,7 +293,18 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="summarise and plot the runs of earlier --json files",
     )
+    ap.add_argument(
+        "--latent-figure",
+        type=Path,
+        default=None,
+        help="plot GrouPS's α / W per generation of this run directory",
+    )
     args = ap.parse_args(argv)
+    if args.latent_figure:
+        figure = args.figure or ROOT / "docs" / "figures" / "groups_latent.png"
+        plot_latent(args.latent_figure, figure)
+        print(f"figure: {figure}")
+        return 0
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
     names = [n.strip() for n in args.optimizers.split(",") if n.strip()]
