@@ -8,8 +8,9 @@ In one run:
 - baselines, same rate, same duration, two loops each, no work in the loop: ``naive_asyncio`` (two tasks
   doing ``asyncio.sleep(deadline - now)``) and ``thread_sleep`` (two threads doing ``time.sleep`` to each
   deadline, the floor for a sleeping loop); ratios runtime / baseline.
-- ``virtual``: the same runtime on :class:`VirtualClock`: arm-ticks per second of wall time for two arms, and
-  the bare clock (two tasks only sleeping on it) as its baseline.
+- ``virtual``: the same runtime on :class:`VirtualClock`: arm-ticks per second of wall time for two arms (ideal
+  arms; and null arms that cost nothing, for the runtime alone), and the bare clock (two tasks only sleeping on
+  it) as its baseline.
 - ``machine``: load average and CPU steal over the run, and how many ticks of each phase were more than 1 ms
   late (on a shared VM these stalls hit every phase alike: they are the host's, not the loop's).
 
@@ -31,10 +32,11 @@ import numpy as np
 
 from hilrt.cli import CLIError
 from hilrt.config.schema import RuntimeConfig
-from hilrt.runtime import IdealArm, Runtime, VirtualClock, WallClock
+from hilrt.motion import robot_model
+from hilrt.runtime import IdealArm, Runtime, VirtualClock, WallClock, manipulator_h_limits
 from hilrt.runtime.plans import swing_plan
 from hilrt.runtime.wall_clock import STRATEGIES
-from hilrt.types import SIDES
+from hilrt.types import SIDES, JointCommand, JointState
 
 GOALS = {"p99_lateness_us": 300.0, "overruns": 0, "cpu_per_arm_pct": 10.0, "virtual_arm_ticks_per_s": 20000.0}
 
@@ -308,6 +310,48 @@ def _baseline_summary(acc: dict[str, Any], period: float) -> dict[str, Any]:
     }
 
 
+class _NullArm:
+    """The cheapest possible arm (reads its last command back): isolates the runtime's own cost per tick."""
+
+    def __init__(self, side: str, clock: VirtualClock, q0: np.ndarray) -> None:
+        self.side, self.clock, self.limits = side, clock, manipulator_h_limits()
+        self.joint_names = robot_model.joint_names(side)
+        self.q, self._zero = q0.copy(), np.zeros_like(q0)
+
+    async def read(self) -> JointState:
+        return JointState(self.clock.now(), self.q, self._zero)
+
+    async def write(self, command: JointCommand) -> None:
+        self.q = command.position
+
+    async def enable(self) -> None:
+        pass
+
+    async def disable(self) -> None:
+        pass
+
+    async def hold(self) -> None:
+        pass
+
+    def faults(self) -> list[Any]:
+        return []
+
+
+async def _null_arm_rate(seconds: float, rate: float) -> float:
+    clock = VirtualClock()
+    plan = swing_plan(duration=2.0, amplitude=0.6)
+    arms = {s: _NullArm(s, clock, plan.start(s)) for s in SIDES}
+    rt = Runtime(arms, clock, RuntimeConfig(rate_hz=rate))
+    rates = []
+    while clock.now() < seconds:
+        for s in SIDES:
+            arms[s].q = plan.start(s).copy()
+        r0 = time.perf_counter()
+        r = await rt.execute(plan)
+        rates.append(sum(r.timing["arms"][s]["ticks"] for s in SIDES) / (time.perf_counter() - r0))
+    return float(np.median(rates))
+
+
 async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
     clock = VirtualClock()
     plan = swing_plan(duration=2.0, amplitude=0.6)
@@ -345,6 +389,7 @@ async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
         await asyncio.gather(loop(), loop())
         bare_rates.append(2 * n / (time.perf_counter() - b0))
     bare_rate = max(bare_rates)
+    null_rate = await _null_arm_rate(min(seconds, 20.0), rate)
     return {
         "rollouts": rollouts,
         "virtual_s": round(virt, 3),
@@ -352,6 +397,7 @@ async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
         "arm_ticks_per_s": round(ticks / wall),
         "arm_ticks_per_s_median_rollout": round(float(np.median(rates))),
         "realtime_factor": round(virt / wall, 1),
+        "null_arm_arm_ticks_per_s_median_rollout": round(null_rate),
         "bare_clock_arm_ticks_per_s": round(bare_rate),
         "bare_clock_over_runtime": round(bare_rate / float(np.median(rates)), 2),
     }
@@ -483,6 +529,7 @@ def _print(res: dict[str, Any]) -> None:
     print(
         f"  virtual: {v['arm_ticks_per_s']} arm-ticks/s (median rollout {v['arm_ticks_per_s_median_rollout']};"
         f" {v['realtime_factor']}x real time, {v['rollouts']} rollouts);"
+        f" runtime alone (null arms) {v['null_arm_arm_ticks_per_s_median_rollout']};"
         f" bare clock {v['bare_clock_arm_ticks_per_s']} arm-ticks/s"
     )
     ws = res["with_sensor"]
