@@ -152,3 +152,17 @@ async def test_fallback_without_a_ready_queue(monkeypatch: pytest.MonkeyPatch) -
 
     await asyncio.gather(ticker(), reader())
     assert log == [("reader", 0.0), ("ticker", 0.004)]
+
+
+async def test_two_clocks_on_one_loop_do_not_wait_for_each_other() -> None:
+    a, b = VirtualClock(), VirtualClock(100.0)
+
+    async def ticks(clock: VirtualClock, n: int) -> float:
+        t = clock.now()
+        for _ in range(n):
+            t += 0.004
+            await clock.sleep_until(t)
+        return clock.now()
+
+    ta, tb = await asyncio.wait_for(asyncio.gather(ticks(a, 250), ticks(b, 500)), timeout=5.0)
+    assert ta == pytest.approx(1.0) and tb == pytest.approx(102.0)

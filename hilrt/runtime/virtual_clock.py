@@ -18,7 +18,9 @@ queue is empty does time advance. Work that completes from outside the loop (a t
 timer) is not ready work and does not hold virtual time back; wrap it in ``with clock.busy():`` when virtual
 time must wait for it (e.g. a camera capture done in ``asyncio.to_thread``). On a loop without ``_ready``
 (uvloop) the check falls back to requiring :attr:`VirtualClock.idle_rounds` consecutive rounds in which no
-task ran, which is reliable for tasks that yield a bounded number of times between sleeps.
+task ran, which is reliable for tasks that yield a bounded number of times between sleeps. Several virtual
+clocks may share one loop (say, two simulations run concurrently): a clock's check ignores the other clocks'
+checks in the ready queue, so each advances when its own tasks are idle.
 """
 
 from __future__ import annotations
@@ -140,7 +142,10 @@ class VirtualClock:
             return
         ready = self._ready_queue()
         if ready is not None:
-            if ready:
+            # Another VirtualClock's check is not work: two clocks on one loop must not wait for each other.
+            if ready and any(
+                getattr(getattr(h, "_callback", None), "__func__", None) is not _CHECK for h in ready
+            ):
                 self._queue_check()
                 return
         else:
@@ -178,3 +183,6 @@ class VirtualClock:
                 fut.set_result(None)
         if heap:  # others still sleep: look again once the woken tasks have run
             self._queue_check()
+
+
+_CHECK = VirtualClock._check
