@@ -132,3 +132,18 @@ def test_accepted_commands_show_in_the_status_at_once(buses):
     pub.status({"status": "finished", "reason": "bus stop"})
     assert state() == "stopped"
     pub.close()
+
+
+def test_observer_reports_a_latched_estop_as_a_fault(buses):
+    hub, mon = buses
+    faults = []
+    mon.subscribe(keys.fault("bot"), lambda k, m: faults.append(m), kind="fault")
+    obs = BusObserver(hub, "bot", tokens=False)  # listens for e-stops from construction
+    time.sleep(0.2)
+    send_command(hub, "bot", "estop", reason="test", wait=1.0)
+    assert wait_until(lambda: bool(faults))
+    assert faults[0]["fault"] == "estop" and "test" in faults[0]["message"]
+    assert obs.relay.estopped == "bus e-stop: test"
+    obs.relay.reset_estop()
+    assert obs.relay.estopped is None
+    obs.close()

@@ -31,10 +31,19 @@ class EstopRelay:
     once, before it moves, until :meth:`reset_estop`. Other verbs are the runner's business.
     """
 
-    def __init__(self, bus: BusSession, robot: str, *, run_id: str | None = None) -> None:
+    def __init__(
+        self,
+        bus: BusSession,
+        robot: str,
+        *,
+        run_id: str | None = None,
+        on_estop: Callable[[str], Any] | None = None,
+    ) -> None:
         self.bus = bus
         self.robot = keys.check_robot(robot)
         self.run_id = run_id
+        self.on_estop = on_estop
+        """Called with the reason (on a Zenoh thread) when an e-stop latches."""
         self.listener: CommandListener | None = None
         self.estopped: str | None = None
         """The latched e-stop reason, or None."""
@@ -61,6 +70,13 @@ class EstopRelay:
         with self._lock:
             self._runtimes = [(r, lp) for r, lp in self._runtimes if r is not runtime]
 
+    # the observer-style names, so a relay alone can sit among a runtime's observers (e-stop, no telemetry)
+    def attach_runtime(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
+        self.attach(runtime, loop)
+
+    def detach_runtime(self, runtime: Any) -> None:
+        self.detach(runtime)
+
     def reset_estop(self) -> None:
         """Clear the latched e-stop (an operator decision; each runtime's own latch is its business)."""
         self.estopped = None
@@ -69,6 +85,11 @@ class EstopRelay:
         if cmd.verb != "estop":
             return
         self.estopped = f"bus e-stop: {cmd.reason or 'no reason given'}"
+        if self.on_estop is not None:
+            try:
+                self.on_estop(self.estopped)
+            except Exception:
+                log.exception("bus: e-stop callback failed")
         with self._lock:
             targets = list(self._runtimes)
         for runtime, loop in targets:
@@ -121,17 +142,22 @@ class BusObserver:
         self._tokens = [bus.token(robot, f"arm_{s}") for s in self._pubs] if tokens else []
         self.published = 0
         self.errors = 0
-        self.relay = relay
+        # Listen for e-stops from the start (no window before the first rollout); a latched e-stop is also
+        # reported as a fault of the robot at once, whether or not a runtime was moving.
+        self.relay = relay if relay is not None else EstopRelay(bus, robot)
+        if self.relay.on_estop is None:
+            self.relay.on_estop = self._estop_fault
+        self.relay.listen()
+
+    def _estop_fault(self, reason: str) -> None:
+        self.on_fault(Fault("estop", reason))
 
     def attach_runtime(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
         """Let accepted ``estop`` commands stop ``runtime`` (call on its loop, before ``execute``)."""
-        if self.relay is None:
-            self.relay = EstopRelay(self.bus, self.robot)
         self.relay.attach(runtime, loop)
 
     def detach_runtime(self, runtime: Any) -> None:
-        if self.relay is not None:
-            self.relay.detach(runtime)
+        self.relay.detach(runtime)
 
     @classmethod
     def for_config(cls, bus: BusSession, cfg: Any, *, realtime: bool, **kw: Any) -> BusObserver:
@@ -186,8 +212,7 @@ class BusObserver:
             self.bus.forget(t)
         self._pubs.clear()
         self._tokens.clear()
-        if self.relay is not None:
-            self.relay.close()
+        self.relay.close()
 
 
 class BallPublisher:
