@@ -47,20 +47,12 @@ def hermite_coefficients(t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.nda
 def eval_segment(c: np.ndarray | tuple[np.ndarray, ...], tau: float) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity on one segment at local time ``tau``.
 
-    ``c`` is ``(c0, c1, c2, c3)``, each shape (n_joints,) (a (4, n_joints) array works too); the velocity
-    form wants ``(c0, c1, 2 c2, 3 c3)`` precomputed, see :func:`segment_tables`.
+    ``c`` is ``(c0, c1, c2, c3)``, each shape (n_joints,), or one (4, n_joints) array.
     """
     c0, c1, c2, c3 = c
     q = c0 + tau * (c1 + tau * (c2 + tau * c3))
     qd = c1 + tau * (2.0 * c2 + tau * 3.0 * c3)
     return q, qd
-
-
-def segment_tables(c: np.ndarray) -> list[tuple[np.ndarray, ...]]:
-    """Per segment ``(c0, c1, c2, c3, 2 c2, 3 c3)`` as separate contiguous arrays (fast per-tick evaluation)."""
-    return [
-        (s[0].copy(), s[1].copy(), s[2].copy(), s[3].copy(), 2.0 * s[2], 3.0 * s[3]) for s in np.asarray(c)
-    ]
 
 
 def sample_cubic(plan: WaypointPlan, side: str, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.runtime.hermite import hermite_coefficients, segment_tables
+from hilrt.runtime.hermite import hermite_coefficients
 from hilrt.types import WaypointPlan
 
 
@@ -67,7 +67,7 @@ class JointTrajectoryController:
         self.tol = tolerances
         self.q_wp = np.asarray(plan.q[side], dtype=float)
         self.coeffs = hermite_coefficients(plan.t, self.q_wp, plan.qd[side])
-        self._tables = segment_tables(self.coeffs)
+        self._segments = [np.ascontiguousarray(c) for c in self.coeffs]  # (4, n_joints) each
         self.h = np.diff(np.asarray(plan.t, dtype=float)).tolist()
         self.n_segments = len(self.h)
         self._zero = np.zeros(self.q_wp.shape[1])
@@ -121,8 +121,11 @@ class JointTrajectoryController:
         if self.waiting:
             return self.q_wp[self.k + 1], self._zero
         tau = min(max(t - self.seg_start, 0.0), self.h[self.k])
-        c0, c1, c2, c3, c2x2, c3x3 = self._tables[self.k]
-        return c0 + tau * (c1 + tau * (c2 + tau * c3)), c1 + tau * (c2x2 + tau * c3x3)
+        # Position and velocity in one product: [[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]] @ c (half the cost of
+        # evaluating the two polynomials term by term on 6-vectors).
+        t2 = tau * tau
+        qq = np.array(((1.0, tau, t2, t2 * tau), (0.0, 1.0, 2.0 * tau, 3.0 * t2))) @ self._segments[self.k]
+        return qq[0], qq[1]
 
     def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
         """Index of the first joint outside the path tolerance, or None."""
