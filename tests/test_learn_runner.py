@@ -159,15 +159,12 @@ def _write_cfg(tmp_path: Path, sleep_s: float = 0.0) -> Path:
     return p
 
 
-def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path) -> None:
+def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path, pm: PluginManager) -> None:
+    # The reference runs here, without the fake's sleep (wall time only: the results are the same).
+    (tmp_path / "ref_cfg").mkdir()
+    ref_cfg = prepare_config(load_config(_write_cfg(tmp_path / "ref_cfg", sleep_s=0.0)))
+    Runner.start(ref_cfg, out=tmp_path / "ref", manager=pm, parts=PARTS).run()
     cfg = _write_cfg(tmp_path, sleep_s=0.1)
-    ref = subprocess.run(
-        _cli("run", str(cfg), "--out", str(tmp_path / "ref"), "-q"),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert ref.returncode == 0, ref.stderr
     proc = subprocess.Popen(
         _cli("run", str(cfg), "--out", str(tmp_path / "kill"), "-q"), stderr=subprocess.PIPE
     )
