@@ -209,3 +209,16 @@ async def test_waypoints_denser_than_the_control_period_keep_the_plan_timing() -
     cmd = r.commanded["left"]
     q_ref, _ = sample_cubic(plan, "left", cmd.t)
     assert np.abs(cmd.q - q_ref).max() < 1e-9
+
+
+async def test_one_clock_advance_per_control_period() -> None:
+    """Both arms and the supervisor share one bit-identical deadline grid: the simulator is stepped once per
+    period, never by a sliver of float drift."""
+    plan = swing_plan(duration=1.0)
+    clock, _arms, rt = setup(plan)
+    steps: list[float] = []
+    clock.set_on_advance(lambda a, b: steps.append(b - a))
+    r = await rt.execute(plan)
+    assert r.ok
+    assert clock.advances == r.timing["arms"]["left"]["ticks"] - 1
+    np.testing.assert_allclose(steps, PERIOD, rtol=1e-9)

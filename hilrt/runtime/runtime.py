@@ -354,13 +354,13 @@ class Runtime:
         """
         clock, period = self.clock, self.period
         budget = self.config.watchdog_missed_deadlines * period
-        step = max(1, self.config.watchdog_missed_deadlines // 5) * period
+        every = max(1, self.config.watchdog_missed_deadlines // 5)
         last = dict(ex.progress)
         since = dict.fromkeys(self.arms, ex.t0)
-        t = ex.t0
+        n = 0
         while self._stop is None:
-            t += step
-            await clock.sleep_until(t)
+            n += every
+            await clock.sleep_until(ex.t0 + n * period)  # the control tasks' grid, bit for bit
             now = clock.now()
             for s in self.arms:
                 if ex.done.get(s) or ex.sleeping[s]:
@@ -468,7 +468,7 @@ class Runtime:
         stats_owner = side == next(iter(self.arms))
         next_stats = t0 + 1.0
         marks = {s: 0 for s in ex.stats}
-        deadline = t0
+        deadline, n_tick = t0, 0
         q_prev, t_prev = ex.q_start[side], t0 - period
         last_read_t = -math.inf
         stale = missed_row = 0
@@ -615,11 +615,15 @@ class Runtime:
                 return
 
             # -- next deadline: skip the ones already missed -------------------------------------------------
-            deadline += period
+            # t0 + n·period, never accumulated: every task on the grid (both arms, the supervisor) computes
+            # bit-identical deadlines, so a virtual clock wakes them in one instant.
+            n_tick += 1
+            deadline = t0 + n_tick * period
             now = clock.now()
             if deadline <= now:
                 n = int((now - deadline) // period) + 1
-                deadline += n * period
+                n_tick += n
+                deadline = t0 + n_tick * period
                 st.overruns += n
                 missed_row += n
                 if missed_row >= cfg.watchdog_missed_deadlines:
