@@ -103,7 +103,8 @@ async def test_slightly_late_arm_is_waited_for_then_both_continue() -> None:
     assert r.ok, r.faults
     b = r.timing["barrier"]
     assert b["late_releases"] == 1 and 0 < b["wait"]["max"] < 7 * PERIOD
-    assert b["skew"]["max"] < PERIOD
+    # The late arm starts at its arrival, between the other's ticks: the other follows within one period.
+    assert b["skew"]["max"] <= PERIOD * (1 + 1e-9)
     assert r.timing["arms"]["right"]["overruns"] >= 1
     assert r.duration > plan.t[-1] + PERIOD  # the whole throw was delayed, not squeezed
 

@@ -188,7 +188,8 @@ async def test_cancelled_execution_holds_the_arms_then_raises() -> None:
     with pytest.raises(asyncio.CancelledError):
         await task
     assert all(a.holding for a in arms.values())
-    assert arms["left"].n_writes == arms["right"].n_writes
+    # A cancel landing in the instant of a tick may catch one arm before its tick and the other after it.
+    assert abs(arms["left"].n_writes - arms["right"].n_writes) <= 1
 
 
 async def test_path_tolerance_violation_holds_both() -> None:
@@ -243,7 +244,8 @@ async def test_hung_io_on_both_arms_is_caught_by_the_supervisor() -> None:
 
     r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.3, hang))
     assert r.stop_reason == "watchdog" and "hung I/O" in r.faults[0].message
-    assert 0.3 + 0.1 <= r.faults[0].t <= 0.3 + 0.1 + 0.03
+    # Budget 25 periods (0.1 s), checked every 5 periods: caught within the budget plus two checks.
+    assert 0.3 + 0.1 <= r.faults[0].t <= 0.3 + 0.1 + 0.04 + 1e-9
     assert {f.kind for f in r.faults} >= {"watchdog", "stuck"}  # the hold could not be confirmed either
 
 

@@ -363,9 +363,7 @@ class Runtime:
             await clock.sleep_until(ex.t0 + n * period)  # the control tasks' grid, bit for bit
             now = clock.now()
             for s in self.arms:
-                if ex.done.get(s) or ex.sleeping[s]:
-                    since[s] = now
-                elif ex.progress[s] != last[s]:
+                if ex.done.get(s) or ex.sleeping[s] or ex.progress[s] != last[s]:
                     last[s], since[s] = ex.progress[s], now
                 elif now - since[s] > budget:
                     self._request_stop(
