@@ -100,3 +100,22 @@ async def test_wall_clock_wakes_after_the_deadline_in_deadline_order(strategy: s
 def test_wall_clock_rejects_unknown_strategy() -> None:
     with pytest.raises(ValueError, match="unknown timing strategy"):
         WallClock("sleepy")
+
+
+def test_controller_segments_match_the_planners_sampler() -> None:
+    """The runtime's per-segment coefficients and hilrt.motion.waypoints.sample_cubic are the same cubic."""
+    from hilrt.motion.waypoints import sample_cubic as planner_sample
+    from hilrt.runtime import JointTrajectoryController, Tolerances
+
+    plan = swing_plan(duration=0.8)
+    ctrl = JointTrajectoryController(plan, "right", Tolerances.build(6, 0.5, 0.05, 0.5))
+    ctrl.begin(0.0)
+    for k in range(ctrl.n_segments):
+        for frac in (0.0, 0.3, 0.77, 1.0):
+            tau = frac * ctrl.h[k]
+            q, qd = ctrl.desired(ctrl.seg_start + tau)
+            q_ref, qd_ref = planner_sample(plan, "right", plan.t[k] + tau)
+            np.testing.assert_allclose(q, q_ref, atol=1e-12)
+            np.testing.assert_allclose(qd, qd_ref, atol=1e-9)
+        ctrl.arrive()
+        ctrl.release(ctrl.seg_start + ctrl.h[k])
