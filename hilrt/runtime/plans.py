@@ -9,22 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from hilrt.motion import robot_model
+from hilrt.motion.waypoints import waypoint_velocities
 from hilrt.types import SIDES, WaypointPlan
 
-
-def waypoint_velocities(t: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Velocities at the waypoints for smooth cubic segments: central differences, zero at both ends.
-
-    Args:
-        t: array, shape (n,); q: array, shape (n, n_joints).
-
-    Returns:
-        array, shape (n, n_joints), rad/s.
-    """
-    qd = np.zeros_like(q)
-    if q.shape[0] > 2:
-        qd[1:-1] = (q[2:] - q[:-2]) / (t[2:] - t[:-2])[:, None]
-    return qd
+__all__ = ["swing_plan", "waypoint_velocities"]
 
 
 def swing_plan(
