@@ -227,6 +227,13 @@ def test_positive_rewards():
     raw = positive_rewards(np.array([0.0, 2.0]), beta=1.0, cost_scale="none")
     assert raw.tolist() == pytest.approx([1.0, math.exp(-2)])
     assert np.all(positive_rewards(np.array([0.0, 1.0, 10.0]), beta=10.0) > 0)
+    # One outlier (a rejected plan's penalty) flattens the batch-range weights of the good rollouts; the
+    # elites' range does not.
+    c = np.array([0.1, 0.2, 0.3, 50.0])
+    assert positive_rewards(c, 1.0)[:3].tolist() == pytest.approx(np.exp(-np.array([0, 0.1, 0.2]) / 49.9))
+    el = positive_rewards(c, 1.0, "elites", elites=3)
+    assert el[:3].tolist() == pytest.approx([1.0, math.exp(-0.5), math.exp(-1.0)])
+    assert el[3] > 0
 
 
 def test_config_defaults_are_the_ports():

@@ -10,7 +10,9 @@ a weak prior on the mean (σ_M²) and the same noise-precision update.
 
 Reward transform (our choice; the spec asks for any strictly positive one): with ``cost_scale: range``
 (default) ``R = exp(-β (c - c_min) / (c_max - c_min))`` over the batch, so β is independent of the cost's
-units; with ``cost_scale: none``, ``R = exp(-β (c - c_min))``.
+units; ``cost_scale: elites`` divides by the range of the K elites' costs instead (so a few very bad
+rollouts, e.g. rejected plans with their penalty, do not flatten the elites' weights); with
+``cost_scale: none``, ``R = exp(-β (c - c_min))``.
 
 The optimiser works on ``x / (scale · scales)`` (``scale`` from the config, 1 by default; ``scales`` the
 codec's per-slice scales, ones by default), so exploration is scaled per slice. With the port's priors the
@@ -49,8 +51,8 @@ class PowerConfig(BaseModel):
     tol: float = Field(0.01, ge=0.0, description="stop the inner loop when Σ|Δμ_M| ≤ tol")
     init_tau: float = Field(10**-1.5, gt=0.0, description="initial sampling precision τ (variance 1/τ)")
     beta: float = Field(10.0, gt=0.0, description="reward transform R = exp(-β (c - c_min) / scale)")
-    cost_scale: Literal["range", "none"] = Field(
-        "range", description="scale of the reward transform: the batch's cost range, or 1"
+    cost_scale: Literal["range", "elites", "none"] = Field(
+        "range", description="scale of the reward transform: the batch's cost range, the elites' range, or 1"
     )
     bounds: bool = Field(True, description="clip samples to the codec's bounds")
     scale: float = Field(
@@ -75,16 +77,22 @@ class GroupsConfig(PowerConfig):
     init_w_std: float = Field(1.0, ge=0.0, description="initial W entries ~ N(0, init_w_std²)")
 
 
-def positive_rewards(costs: np.ndarray, beta: float, cost_scale: str = "range") -> np.ndarray:
+def positive_rewards(
+    costs: np.ndarray, beta: float, cost_scale: str = "range", elites: int | None = None
+) -> np.ndarray:
     """Strictly positive rewards from costs (lower cost → higher reward, best = 1), shape (n,).
+
+    ``cost_scale``: ``range`` divides ``c - c_min`` by the batch's range, ``elites`` by the range of the
+    ``elites`` lowest costs, ``none`` by 1.
 
     >>> positive_rewards(np.array([1.0, 2.0, 3.0]), beta=2.0).round(4).tolist()
     [1.0, 0.3679, 0.1353]
     """
     c = np.asarray(costs, dtype=float)
     u = c - c.min()
-    if cost_scale == "range":
-        span = float(u.max())
+    if cost_scale in ("range", "elites"):
+        top = np.sort(u)[: elites or len(u)] if cost_scale == "elites" else u
+        span = float(top.max())
         u = u / span if span > 0 else np.zeros_like(u)
     return np.exp(-beta * u)
 
@@ -148,8 +156,8 @@ class GrouPS:
             raise RuntimeError(f"{self.name}: tell() without a pending ask()")
         x, costs = check_tell(x, costs, self.problem.dim, len(self._pending_Z))
         costs, n_bad = finite_costs(costs)
-        rewards = positive_rewards(costs, self.config.beta, self.config.cost_scale)
         K = min(self.config.elites, len(costs))
+        rewards = positive_rewards(costs, self.config.beta, self.config.cost_scale, K)
         elite = np.argsort(costs, kind="stable")[:K]
         w = rewards[elite] / rewards[elite].sum()
         y = x / self._unit
