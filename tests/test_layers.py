@@ -78,6 +78,7 @@ def test_only_the_bus_imports_zenoh() -> None:
         mod
         for mod, path in _modules()
         # Benchmarks measure raw Zenoh as their baseline, so they may import it.
-        if not mod.startswith(("hilrt.bus", "hilrt.cli.bench_")) and any(i.split(".")[0] == "zenoh" for i in _imports(path))
+        if not mod.startswith(("hilrt.bus", "hilrt.cli.bench_"))
+        and any(i.split(".")[0] == "zenoh" for i in _imports(path))
     ]
     assert not bad, bad
