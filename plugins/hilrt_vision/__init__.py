@@ -1,26 +1,56 @@
-"""Ball tracker (HSV threshold, contours, depth) and cameras (replay, OpenCV, Kinect v2).
+"""Ball tracker (HSV threshold, contours, depth) and the replay camera.
 
-Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`).
+Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`): tracker ``hsv``
+(:class:`~hilrt_vision.tracker.HsvTracker`) and camera ``replay``
+(:class:`~hilrt_vision.replay.ReplayCamera`). Docs: docs/vision.md.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from hilrt.plugins import PluginSpec, hookimpl
 
 __version__ = "0.1.0"
 
-_NOT_BUILT = "not built yet (tracked in issue #9)"
+
+def _make_tracker(options: Any, **context: Any) -> Any:
+    from hilrt_vision.tracker import make_tracker
+
+    return make_tracker(options, **context)
+
+
+def _make_replay(options: Any, **context: Any) -> Any:
+    from hilrt_vision.replay import make_replay_camera
+
+    return make_replay_camera(options, **context)
 
 
 @hookimpl
 def hilrt_trackers() -> list[PluginSpec]:
+    from hilrt_vision.tracker import HsvOptions
+
     return [
         PluginSpec(
             kind="tracker",
             name="hsv",
-            factory=None,
-            description="Ball tracker (HSV threshold, contours, depth) and cameras (replay, OpenCV, Kinect v2).",
-            available=False,
-            status=_NOT_BUILT,
+            factory=_make_tracker,
+            config_model=HsvOptions,
+            description="ball tracker (seed Algorithm 1): HSV threshold, largest contour, depth, back-projection",
+        )
+    ]
+
+
+@hookimpl
+def hilrt_cameras() -> list[PluginSpec]:
+    from hilrt_vision.replay import ReplayOptions
+
+    return [
+        PluginSpec(
+            kind="camera",
+            name="replay",
+            factory=_make_replay,
+            config_model=ReplayOptions,
+            description="replays recorded RGB-D frames from an .npz (hilrt_vision.replay format)",
         )
     ]
