@@ -1,0 +1,59 @@
+"""The official ``dynamixel_sdk`` (Protocol 2.0 low-level API) talks to the emulator over the pty."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import dynamixel_sdk as sdk
+import pytest
+
+from hilrt_dynamixel import control_table as ct
+from hilrt_dynamixel.emulator import ServoBusEmulator
+
+IDS = (1, 2, 3, 4, 5, 6)
+
+
+@pytest.fixture
+def sdk_bus() -> Iterator[tuple[ServoBusEmulator, sdk.PortHandler, sdk.Protocol2PacketHandler]]:
+    with ServoBusEmulator() as emu:
+        port = sdk.PortHandler(emu.path)
+        assert port.openPort() and port.setBaudRate(3_000_000)
+        try:
+            yield emu, port, sdk.PacketHandler(2.0)
+        finally:
+            port.closePort()
+
+
+def test_sdk_ping_read_write_sync(sdk_bus) -> None:  # type: ignore[no-untyped-def]
+    emu, port, ph = sdk_bus
+    model, res, err = ph.ping(port, 1)
+    assert (model, res, err) == (54024, sdk.COMM_SUCCESS, 0)
+    model, res, err = ph.read2ByteTxRx(port, 6, ct.MODEL_NUMBER[0])
+    assert (model, res) == (51200, sdk.COMM_SUCCESS)
+
+    for i in IDS:
+        res, err = ph.write1ByteTxRx(port, i, ct.TORQUE_ENABLE[0], 1)
+        assert (res, err) == (sdk.COMM_SUCCESS, 0)
+    res, err = ph.write1ByteTxRx(port, 1, ct.RETURN_DELAY_TIME[0], 0)
+    assert (res, err) == (sdk.COMM_SUCCESS, 7)  # Access Error: EEPROM with torque on
+
+    goals = {
+        i: int(ct.model_info(54024 if i <= 2 else 53768 if i <= 4 else 51200).rad_to_pulse(0.01 * i))
+        for i in IDS
+    }
+    gsw = sdk.GroupSyncWrite(port, ph, ct.GOAL_POSITION[0], 4)
+    for i, g in goals.items():
+        assert gsw.addParam(i, list((g & 0xFFFFFFFF).to_bytes(4, "little")))
+    assert gsw.txPacket() == sdk.COMM_SUCCESS
+    time.sleep(0.3)  # txPacket returns before the emulator applied it; the servos need time to get there
+
+    gsr = sdk.GroupSyncRead(port, ph, ct.PRESENT_POSITION[0], 8)
+    for i in IDS:
+        assert gsr.addParam(i)
+    assert gsr.txRxPacket() == sdk.COMM_SUCCESS
+    for i in IDS:
+        raw = gsr.getData(i, ct.PRESENT_POSITION[0], 4)
+        signed = raw - (1 << 32) if raw >= 1 << 31 else raw  # the SDK returns unsigned values
+        assert abs(signed - goals[i]) <= 2
+    assert emu.crc_errors == 0
