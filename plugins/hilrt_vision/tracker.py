@@ -5,12 +5,13 @@ external contour, sample the registered depth inside it (eroded a little, so the
 where depth mixes ball and background — does not count), and back-project through the pinhole model into the
 camera frame, then into the robot frame with ``frame.camera_to_robot``.
 
-The depth camera sees the ball's near surface, so the centre is further along the viewing ray. For a sphere
-of radius R seen under a small angle, a pixel at fraction ρ of the apparent radius from the centre sees the
-surface ``R·sqrt(1 - ρ²)`` nearer than the centre; the median over a disk sampled out to ρ_max lies at
-ρ² = ρ_max²/2, so the centre is ``R·sqrt(1 - ρ_max²/2)`` behind the median surface depth
-(:func:`surface_to_centre`). Without usable depth the range comes from the apparent size (``fx·R / r_px``),
-with half the confidence.
+The ball's direction comes from the cone of viewing rays through its silhouette (:func:`fit_cone`; a
+sphere's silhouette is a circle on the sphere of directions, an ellipse in the image far off-axis), so a ball
+cut by the image border keeps its true centre. The depth camera sees the ball's near surface, so the centre
+is further along the viewing ray: each depth sample in the blob gives the range of a centre one ball radius
+behind it (:func:`centre_ranges`; the radius itself at the blob's centre, less towards the silhouette), and
+the median of those is the range. Without usable depth the range comes from the apparent size
+(``R / sin(alpha)``), with half the confidence.
 
 >>> import numpy as np
 >>> from hilrt.runtime.sensors import Frame, Intrinsics
@@ -51,6 +52,9 @@ class HsvOptions(BaseModel):
     kernel: int = Field(3, ge=0, le=31, description="morphological opening kernel, px (0 or 1: none)")
     min_area: float = Field(12.0, ge=0.0, description="smallest blob taken for the ball, px²")
     erode: int = Field(2, ge=0, le=50, description="px shaved off the blob before sampling depth")
+    depth_core: float = Field(
+        0.7, gt=0.0, le=1.0, description="depth samples within this fraction of the apparent radius count"
+    )
     depth_stat: Literal["median", "mean"] = Field(
         "median", description="statistic of the valid depth inside the blob (the seed averages)"
     )
@@ -118,12 +122,44 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float] | None:
     return float(u), float(v), float(np.sqrt(r2))
 
 
-def blob_circle(contour: np.ndarray, shape: tuple[int, int]) -> tuple[float, float, float, bool]:
+def fit_cone(k: Intrinsics, points: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The circular cone of viewing rays through silhouette ``points`` (m, 2) (u, v), least squares.
+
+    A sphere's silhouette is a circle on the sphere of directions (in the image it is an ellipse stretched
+    away from the principal point, by 1/cos of the off-axis angle), so the rays d_i satisfy
+    ``d_i · c = cos(alpha)`` for the direction c of the centre and the half-angle alpha: linear in
+    ``n = c / cos(alpha)``.
+
+    Returns:
+        (c: unit direction of the centre, shape (3,), camera frame; alpha, rad), or None if degenerate.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if pts.shape[0] < 5:
+        return None
+    d = np.stack([(pts[:, 0] - k.cx) / k.fx, (pts[:, 1] - k.cy) / k.fy, np.ones(pts.shape[0])], 1)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n, *_ = np.linalg.lstsq(d, np.ones(pts.shape[0]), rcond=None)
+    norm = float(np.linalg.norm(n))
+    if not np.isfinite(norm) or norm <= 1.0 or n[2] <= 0:
+        return None
+    return n / norm, float(np.arccos(1.0 / norm))
+
+
+def project_ray(k: Intrinsics, ray: np.ndarray) -> tuple[float, float]:
+    """Pixel (u, v) of a camera-frame direction ``ray`` (3,) with positive z."""
+    return k.fx * ray[0] / ray[2] + k.cx, k.fy * ray[1] / ray[2] + k.cy
+
+
+def blob_circle(
+    contour: np.ndarray, shape: tuple[int, int], k: Intrinsics | None = None
+) -> tuple[float, float, float, bool]:
     """The ball's image circle from its contour (k, 1, 2) in an image of ``shape`` (H, W).
 
-    A blob clear of the image border: its centroid and the radius of a disk of its area (+ half a pixel for
-    the boundary). A blob cut by the border (the ball partly out of frame): a circle fitted to the contour
-    points off the border, so the centre is not pulled inside the image.
+    With intrinsics ``k``: the cone of rays through the contour points off the image border
+    (:func:`fit_cone`), so the centre is right for a ball far off-axis or cut by the border (the ball partly
+    out of frame); the radius is ``f·tan(alpha)``. A whole blob whose cone disagrees with its area by more
+    than a quarter (an occluded, notched ball), or no ``k``: the centroid and the radius of a disk of its area
+    (+ half a pixel for the boundary); a clipped blob without ``k``: a circle fitted in the image.
 
     Returns:
         (u, v, radius_px, clipped).
@@ -131,17 +167,27 @@ def blob_circle(contour: np.ndarray, shape: tuple[int, int]) -> tuple[float, flo
     h, w = shape
     pts = contour.reshape(-1, 2)
     on_border = (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] >= h - 1)
-    if on_border.any():
-        fit = fit_circle(pts[~on_border])
-        if fit is not None:
-            return fit[0], fit[1], fit[2], True
+    clipped = bool(on_border.any())
     m = cv2.moments(contour)
     area = m["m00"]
+    r_area = float(np.sqrt(max(area, 0.0) / np.pi)) + 0.5
+    free = pts[~on_border]
+    if k is not None:
+        cone = fit_cone(k, free)
+        if cone is not None:
+            ray, alpha = cone
+            u, v = project_ray(k, ray)
+            r = 0.5 * (k.fx + k.fy) * float(np.tan(alpha)) + 0.5
+            if clipped or abs(r - r_area) <= 0.25 * r_area:
+                return float(u), float(v), r, clipped
+    elif clipped:
+        fit = fit_circle(free)
+        if fit is not None:
+            return fit[0], fit[1], fit[2] + 0.5, True
     if area <= 0:
         u, v = pts.mean(axis=0)
-        return float(u), float(v), 0.5, bool(on_border.any())
-    r = float(np.sqrt(area / np.pi)) + 0.5
-    return m["m10"] / area, m["m01"] / area, r, bool(on_border.any())
+        return float(u), float(v), 0.5, clipped
+    return m["m10"] / area, m["m01"] / area, r_area, clipped
 
 
 def blob_depth(
@@ -151,28 +197,30 @@ def blob_depth(
     erode: int,
     depth_min: float,
     depth_max: float,
-    stat: str = "median",
-) -> tuple[float, int]:
-    """The ``stat`` of the valid depth inside the contour, eroded by ``erode`` px.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The valid depth pixels inside the contour, eroded by ``erode`` px (the silhouette's edge mixes ball and
+    background).
 
     Args:
-        depth: array, shape (Hd, Wd), metres, 0 where unknown; when its size differs from the colour image
-            (H, W) = ``color_shape`` the contour is scaled to it (same field of view assumed).
+        depth: array, shape (Hd, Wd), metres (z-depth), 0 where unknown; when its size differs from the colour
+            image (H, W) = ``color_shape`` the contour is scaled to it (same field of view assumed).
         contour: array, shape (k, 1, 2), colour-image pixels.
 
     Returns:
-        (value m or nan, number of valid pixels used).
+        (u, v, z): arrays, shape (m,): colour-image pixel coordinates of the samples and their depth, m.
     """
     hd, wd = depth.shape[:2]
+    sx, sy = wd / color_shape[1], hd / color_shape[0]
     pts = contour.reshape(-1, 2).astype(np.float64)
-    if (hd, wd) != tuple(color_shape):
-        pts = pts * np.array([wd / color_shape[1], hd / color_shape[0]])
-        erode = round(erode * wd / color_shape[1])
+    if (sx, sy) != (1.0, 1.0):
+        pts = (pts + 0.5) * np.array([sx, sy]) - 0.5
+        erode = round(erode * sx)
     x0, y0 = np.floor(pts.min(axis=0)).astype(int) - 1
     x1, y1 = np.ceil(pts.max(axis=0)).astype(int) + 2
     x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, wd), min(y1, hd)
+    empty = np.zeros(0)
     if x1 <= x0 or y1 <= y0:
-        return float("nan"), 0
+        return empty, empty, empty
     roi = np.zeros((y1 - y0, x1 - x0), np.uint8)
     local = np.round(pts - [x0, y0]).astype(np.int32).reshape(-1, 1, 2)
     cv2.drawContours(roi, [local], -1, 255, thickness=cv2.FILLED)
@@ -180,21 +228,12 @@ def blob_depth(
         eroded = cv2.erode(roi, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode + 1, 2 * erode + 1)))
         if eroded.any():  # a tiny blob keeps its pixels rather than losing them all
             roi = eroded
-    d = depth[y0:y1, x0:x1][roi > 0]
-    d = d[(d >= depth_min) & (d <= depth_max)]
-    if d.size == 0:
-        return float("nan"), 0
-    return float(np.median(d) if stat == "median" else np.mean(d)), int(d.size)
-
-
-def surface_to_centre(rho_max: float, stat: str = "median") -> float:
-    """How far behind the sampled surface depth the ball's centre lies, in ball radii, for depth sampled over
-    a disk out to ``rho_max`` (0..1) of the apparent radius (see the module docstring)."""
-    p = float(np.clip(rho_max, 1e-6, 1.0))
-    if stat == "median":
-        return float(np.sqrt(1.0 - 0.5 * p * p))
-    # mean of sqrt(1 - ρ²) over the disk of radius p
-    return float((2.0 / (3.0 * p * p)) * (1.0 - (1.0 - p * p) ** 1.5))
+    d = depth[y0:y1, x0:x1]
+    ok = (roi > 0) & (d >= depth_min) & (d <= depth_max)
+    vs, us = np.nonzero(ok)
+    u = (us + x0 + 0.5) / sx - 0.5
+    v = (vs + y0 + 0.5) / sy - 0.5
+    return u, v, d[ok].astype(np.float64)
 
 
 def pixel_ray(k: Intrinsics, u: float, v: float) -> np.ndarray:
@@ -203,26 +242,43 @@ def pixel_ray(k: Intrinsics, u: float, v: float) -> np.ndarray:
     return r / np.linalg.norm(r)
 
 
+def centre_ranges(
+    k: Intrinsics, ray: np.ndarray, u: np.ndarray, v: np.ndarray, z: np.ndarray, ball_radius: float
+) -> np.ndarray:
+    """For each depth sample on the ball's near surface, the range along ``ray`` (3,) of a centre one
+    ``ball_radius`` away from it, shape (m,).
+
+    The sample is the 3-D point P = z·((u - cx)/fx, (v - cy)/fy, 1); the centre s·ray with |P - s·ray| = R on
+    the near side gives ``s = P·ray + sqrt(R² - |P⊥|²)`` (P⊥: P's offset from the ray). At the blob's centre
+    that is the surface range + R (the ball-radius correction along the viewing ray); off-centre samples see
+    the surface nearer the silhouette and get the matching, smaller correction, so a ball cut by the image
+    border or far off-axis is ranged right too.
+    """
+    p = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
+    along = p @ ray
+    perp2 = np.maximum(np.einsum("ij,ij->i", p, p) - along * along, 0.0)
+    return along + np.sqrt(np.maximum(ball_radius * ball_radius - perp2, 0.0))
+
+
 def ball_centre_camera(
     k: Intrinsics,
     u: float,
     v: float,
     radius_px: float,
-    surface_depth: float | None,
     ball_radius: float,
-    rho_max: float,
+    samples: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     stat: str = "median",
 ) -> np.ndarray:
     """The ball's centre in the camera frame, shape (3,), m.
 
-    With ``surface_depth`` (z-depth of the near surface, m): the surface point on the ray through (u, v), then
-    ``ball_radius · surface_to_centre(rho_max)`` further along it. Without: the range at which a sphere of
-    ``ball_radius`` appears ``radius_px`` wide (``R / sin(angle)``, angle from the focal length).
+    With depth ``samples`` (u, v, z arrays, see :func:`blob_depth`): at the ``stat`` of the
+    :func:`centre_ranges` along the ray through (u, v). Without: at the range where a sphere of
+    ``ball_radius`` looks ``radius_px`` wide (``R / sin(alpha)``, alpha from the focal length).
     """
     ray = pixel_ray(k, u, v)
-    if surface_depth is not None and np.isfinite(surface_depth):
-        surface_range = surface_depth / ray[2]
-        return ray * (surface_range + ball_radius * surface_to_centre(rho_max, stat))
+    if samples is not None and samples[2].size:
+        s = centre_ranges(k, ray, *samples, ball_radius)
+        return ray * float(np.median(s) if stat == "median" else np.mean(s))
     f = 0.5 * (k.fx + k.fy)
     half_angle = np.arctan2(max(radius_px, 0.5), f)
     return ray * (ball_radius / np.sin(half_angle))
@@ -266,25 +322,19 @@ class HsvTracker:
         if contour is None:
             return None
         shape = color.shape[:2]
-        u, v, r_px, clipped = blob_circle(contour, shape)
-        surface, n = float("nan"), 0
+        u, v, r_px, clipped = blob_circle(contour, shape, frame.intrinsics)
+        samples = None
         if frame.depth is not None:
-            surface, n = blob_depth(
-                frame.depth, contour, shape, o.erode, o.depth_min, o.depth_max, o.depth_stat
-            )
-        has_depth = n >= o.min_depth_pixels
+            samples = blob_depth(frame.depth, contour, shape, o.erode, o.depth_min, o.depth_max)
+            # The core of the disk: where a depth sensor's edge noise and a mesh's facets matter least.
+            core = np.hypot(samples[0] - u, samples[1] - v) <= o.depth_core * r_px
+            if core.sum() >= o.min_depth_pixels:
+                samples = (samples[0][core], samples[1][core], samples[2][core])
+        has_depth = samples is not None and samples[2].size >= o.min_depth_pixels
         if not has_depth and not o.size_fallback:
             return None
-        rho_max = max(r_px - o.erode, 0.5) / max(r_px, 0.5)
         p_cam = ball_centre_camera(
-            frame.intrinsics,
-            u,
-            v,
-            r_px,
-            surface if has_depth else None,
-            self.ball_radius,
-            rho_max,
-            o.depth_stat,
+            frame.intrinsics, u, v, r_px, self.ball_radius, samples if has_depth else None, o.depth_stat
         )
         # How disk-like the blob is (1 for a clean, whole ball), halved without depth, 0.8× when clipped.
         area = cv2.contourArea(contour) + 0.5 * len(contour)
