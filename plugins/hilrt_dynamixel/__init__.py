@@ -1,26 +1,36 @@
 """Dynamixel PRO Protocol 2.0 arms over pyserial-asyncio, and a servo emulator on a pty.
 
-Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`).
+Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`): backend ``dynamixel``
+(:class:`~hilrt_dynamixel.backend.DynamixelBackend`). Modules: :mod:`~hilrt_dynamixel.protocol` (packets),
+:mod:`~hilrt_dynamixel.control_table`, :mod:`~hilrt_dynamixel.emulator`, :mod:`~hilrt_dynamixel.driver`,
+:mod:`~hilrt_dynamixel.arm`, :mod:`~hilrt_dynamixel.cli` (``hilrt dxl``). Docs: docs/dynamixel.md.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from hilrt.plugins import PluginSpec, hookimpl
 
 __version__ = "0.1.0"
 
-_NOT_BUILT = "not built yet (tracked in issue #8)"
+
+def _make_backend(options: Any, **context: Any) -> Any:
+    from hilrt_dynamixel.backend import make_backend
+
+    return make_backend(options, **context)
 
 
 @hookimpl
 def hilrt_backends() -> list[PluginSpec]:
+    from hilrt_dynamixel.backend import DynamixelOptions
+
     return [
         PluginSpec(
             kind="backend",
             name="dynamixel",
-            factory=None,
+            factory=_make_backend,
+            config_model=DynamixelOptions,
             description="Dynamixel PRO Protocol 2.0 arms over pyserial-asyncio, and a servo emulator on a pty.",
-            available=False,
-            status=_NOT_BUILT,
         )
     ]

@@ -1,0 +1,206 @@
+"""The ``dynamixel`` backend: two Manipulator-H arms on Dynamixel PRO buses, on the wall clock.
+
+One episode::
+
+    await backend.prepare(plan)      # connect (first time), torque on, move both arms to the start pose
+    await Runtime(backend.arms, backend.clock, cfg.runtime).execute(plan)
+    trail = await backend.finish()   # no ball tracker yet: an empty trail (logged once)
+
+Each side either opens a serial ``port`` or, with ``emulate: true``, starts a
+:class:`~hilrt_dynamixel.emulator.ServoBusEmulator` on a pseudo-terminal and opens that, so the whole stack
+(driver, wall-clock runtime) runs as it would on the robot.
+
+``prepare`` is the seed's pick-from-stand step simplified: a straight line in joint space from the present
+pose to the plan's start, at ``prepare_speed`` rad/s for the joint that moves furthest, one exchange per
+250 Hz tick, then a wait until every joint is within ``prepare_tolerance``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from hilrt.config import ExperimentConfig
+from hilrt.motion import robot_model as rm
+from hilrt.runtime import WallClock
+from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt_dynamixel import control_table as ct
+from hilrt_dynamixel import protocol as pr
+from hilrt_dynamixel.arm import DynamixelArm
+from hilrt_dynamixel.driver import DynamixelBus
+from hilrt_dynamixel.emulator import ServoBusEmulator
+
+log = logging.getLogger("hilrt.dynamixel")
+
+
+class SideOptions(BaseModel):
+    """One arm's bus: a serial ``port``, or ``emulate: true`` for an emulator on a pty."""
+
+    model_config = ConfigDict(extra="forbid")
+    port: str | None = None
+    emulate: bool = False
+
+
+class DynamixelOptions(BaseModel):
+    """Options of ``backend: {name: dynamixel, …}``."""
+
+    model_config = ConfigDict(extra="forbid")
+    left: SideOptions = Field(default_factory=lambda: SideOptions(port="/dev/ttyUSB0"))
+    right: SideOptions = Field(default_factory=lambda: SideOptions(port="/dev/ttyUSB1"))
+    baud: int = Field(3_000_000, description="bus bit rate (one of the servos' rates); a pty ignores it")
+    ids: list[int] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6], description="ids of joints 1..6")
+    return_delay: int = Field(0, ge=0, le=254, description="Return Delay Time to program, 2 µs units")
+    timeout: float = Field(0.01, gt=0.0, le=1.0, description="wait for the replies of one request, s")
+    retries: int = Field(1, ge=0, le=5, description="extra attempts after a timeout or a bad CRC")
+    prepare_speed: float = Field(0.5, gt=0.0, le=2.0, description="rad/s of the move to the start pose")
+    prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
+    prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
+    emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+
+    @field_validator("baud")
+    @classmethod
+    def _baud(cls, v: int) -> int:
+        if v not in ct.BAUD_RATES.values():
+            rates = ", ".join(str(r) for r in ct.BAUD_RATES.values())
+            raise ValueError(f"{v} bps is not a Dynamixel PRO rate; use one of {rates}")
+        return v
+
+    @field_validator("ids")
+    @classmethod
+    def _ids(cls, v: list[int]) -> list[int]:
+        if len(v) != rm.N_JOINTS or len(set(v)) != len(v) or not all(0 <= i <= 252 for i in v):
+            raise ValueError(f"ids: {rm.N_JOINTS} distinct ids in 0..252, one per joint")
+        return v
+
+
+class DynamixelBackend:
+    """The dual-arm robot on two Dynamixel buses (see the module docstring).
+
+    Attributes:
+        emulators: side → emulator, for sides with ``emulate: true`` (tests inject faults through them).
+        buses: side → :class:`~hilrt_dynamixel.driver.DynamixelBus`.
+    """
+
+    name = "dynamixel"
+    realtime = True
+
+    def __init__(self, options: DynamixelOptions, experiment: ExperimentConfig, seed: int = 0) -> None:
+        self.options = options
+        self.experiment = experiment
+        self.clock = WallClock.from_config(experiment.runtime)
+        self.period = 1.0 / experiment.runtime.rate_hz
+        self.emulators: dict[str, ServoBusEmulator] = {}
+        self.buses: dict[str, DynamixelBus] = {}
+        self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
+        for side in SIDES:
+            so: SideOptions = getattr(options, side)
+            if so.emulate:
+                emu = ServoBusEmulator(options.ids, tau=options.emulator_tau, return_delay=250).start()
+                self.emulators[side] = emu
+                port = emu.path
+            elif so.port:
+                port = so.port
+            else:
+                raise ValueError(f"backend.{side}: set port or emulate: true")
+            bus = DynamixelBus(port, options.baud, options.timeout, options.retries)
+            self.buses[side] = bus
+            self.arms[side] = DynamixelArm(side, bus, options.ids, self.clock, options.return_delay)
+        self._warned_no_tracker = False
+        self._connected_loop: asyncio.AbstractEventLoop | None = None
+
+    async def connect(self) -> None:
+        """Open both buses on the running loop and identify the servos (again after a loop change)."""
+        loop = asyncio.get_running_loop()
+        if self._connected_loop is loop:
+            return
+        await asyncio.gather(*(a.connect() for a in self.arms.values()))
+        self._connected_loop = loop
+
+    async def prepare(self, plan: WaypointPlan) -> None:
+        """Torque on and move both arms in a straight joint-space line to ``plan``'s start pose."""
+        for s in SIDES:
+            if tuple(plan.joint_names[s]) != rm.joint_names(s):
+                raise ValueError(
+                    f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
+                )
+        await self.connect()
+        arms = self.arms
+        for a in arms.values():
+            if not a.enabled:
+                await a.enable()
+        faults = [f for a in arms.values() for f in a.faults()]
+        if faults:
+            raise RuntimeError(f"prepare: {faults[0].message}")
+        states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
+        q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
+        q1 = {s: arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in arms}
+        dist = max(float(np.max(np.abs(q1[s] - q0[s]))) for s in arms)
+        duration = dist / self.options.prepare_speed
+        clock = self.clock
+        t0 = clock.now()
+        deadline = t0
+        while True:
+            deadline += self.period
+            await clock.sleep_until(deadline)
+            a = min(1.0, (clock.now() - t0) / duration) if duration > 0 else 1.0
+            targets = {s: q0[s] + a * (q1[s] - q0[s]) for s in arms}
+            states = await asyncio.gather(*(arms[s].exchange(targets[s]) for s in arms))
+            faults = [f for arm in arms.values() for f in arm.faults()]
+            if faults:
+                for arm in arms.values():
+                    await arm.hold()
+                raise RuntimeError(f"prepare: {faults[0].message}")
+            err = max(float(np.max(np.abs(st.position - q1[s]))) for s, st in zip(arms, states, strict=True))
+            if a >= 1.0 and err <= self.options.prepare_tolerance:
+                return
+            if clock.now() - t0 > duration + self.options.prepare_timeout:
+                for arm in arms.values():
+                    await arm.hold()
+                raise RuntimeError(f"prepare: start pose not reached (error {err:.3f} rad)")
+
+    async def finish(self) -> BallTrail:
+        """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
+        if not self._warned_no_tracker:
+            log.warning(
+                "dynamixel backend: no ball tracker is configured; finish() returns an empty trail, "
+                "so rewards reflect no throw"
+            )
+            self._warned_no_tracker = True
+        for a in self.arms.values():
+            await a.hold()
+        return BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+
+    def close(self) -> None:
+        """Arms per ``runtime.on_shutdown`` (hold or torque off), buses closed, emulators stopped."""
+        torque_off = self.experiment.runtime.on_shutdown == "torque_off"
+        for a in self.arms.values():
+            if a.bus._writer is not None:
+                try:
+                    if torque_off:
+                        a.bus.send_now(pr.write(pr.BROADCAST, ct.TORQUE_ENABLE[0], b"\x00"))
+                    elif a.last is not None:
+                        goals = {
+                            i: p.to_bytes(4, "little", signed=True)
+                            for i, p in a.to_pulses(a.last.position).items()
+                        }
+                        a.bus.send_now(pr.sync_write(ct.GOAL_POSITION[0], 4, goals))
+                except Exception as exc:  # closing must not raise on a dead bus
+                    log.error("%s arm: shutdown command failed: %s", a.side, exc)
+            a.bus._drop()
+        for emu in self.emulators.values():
+            emu.stop()
+        self.emulators.clear()
+        self.clock.close()
+
+
+def make_backend(
+    options: DynamixelOptions, *, experiment: ExperimentConfig, seed: int = 0
+) -> DynamixelBackend:
+    """The plugin factory (``backend: {name: dynamixel, …}``)."""
+    return DynamixelBackend(options, experiment, seed)
+
+
+__all__ = ["DynamixelBackend", "DynamixelOptions", "SideOptions", "make_backend"]
