@@ -335,7 +335,7 @@ class ServoBusEmulator:
 
     def _single(self, s: EmulatedServo, inst: int, params: bytes) -> tuple[int, bytes]:
         if inst == pr.PING:
-            return 0, struct.pack("<HB", s.model.number, FIRMWARE)
+            return 0, struct.pack("<HB", s.get(ct.MODEL_NUMBER), s.get(ct.FIRMWARE_VERSION))
         if inst == pr.READ:
             if len(params) != 4:
                 return DATA_LENGTH, b""
