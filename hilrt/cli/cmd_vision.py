@@ -1,21 +1,272 @@
-"""``hilrt vision``: ball tracker tools (calibrate, track a recording)"""
+"""``hilrt vision``: ball tracker tools.
+
+- ``hilrt vision track RECORDING [--json] [--option KEY=VALUE …] [--config EXPERIMENT]``: run the ``hsv``
+  tracker (or ``--tracker NAME``) over every frame of a recording (``.npz`` or a directory of images, the
+  ``replay`` camera's formats) and print one observation per frame, then the trail's landing point and the
+  task's reward computed from it.
+- ``hilrt vision hsv IMAGE [--at U V] [--radius PX]``: HSV statistics to pick thresholds: of a patch around
+  (U, V) with suggested ``hsv_lower``/``hsv_upper``, or of the whole image's saturated pixels; and what the
+  tracker finds with the current options.
+
+Both go through :class:`hilrt.plugins.PluginManager` (tracker ``hsv``, camera ``replay`` of the
+``hilrt_vision`` plugin); nothing here imports the plugin.
+"""
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
 
 from hilrt.cli import CLIError
+from hilrt.config import ExperimentConfig, load_config
+from hilrt.plugins import PluginManager
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "vision",
-        help="ball tracker tools (calibrate, track a recording) [not built yet]",
-        description="ball tracker tools (calibrate, track a recording)",
+        help="ball tracker tools (track a recording, pick HSV thresholds)",
+        description="ball tracker tools (track a recording, pick HSV thresholds)",
     )
-    p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-    p.set_defaults(func=main)
+    vs = p.add_subparsers(dest="vision_command", metavar="COMMAND")
+
+    t = vs.add_parser("track", help="track the ball in every frame of a recording (.npz or image directory)")
+    t.add_argument("recording", type=Path, metavar="RECORDING", help=".npz or directory of frames")
+    _tracker_args(t)
+    t.add_argument("--min-confidence", type=float, default=0.0, help="trail: drop observations below this")
+    t.add_argument("--json", action="store_true", help="one JSON object per line, then a summary object")
+    t.set_defaults(func=main_track)
+
+    h = vs.add_parser("hsv", help="HSV statistics of an image, to pick the tracker's thresholds")
+    h.add_argument("image", type=Path, metavar="IMAGE", help="colour image, or a recording (.npz: --frame)")
+    h.add_argument("--at", type=float, nargs=2, metavar=("U", "V"), help="the ball's pixel (column, row)")
+    h.add_argument("--radius", type=float, default=5.0, help="patch radius around --at, px")
+    h.add_argument("--frame", type=int, default=0, help="frame index of a recording")
+    _tracker_args(h)
+    h.add_argument("--json", action="store_true", help="machine-readable output")
+    h.set_defaults(func=main_hsv)
+    p.set_defaults(func=lambda args: _usage(p))
 
 
-def main(args: argparse.Namespace) -> int:
-    raise CLIError("`hilrt vision` is not built yet (tracked in issue #9)", exit_code=3)
+def _tracker_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tracker", default="hsv", help="tracker plugin (default: hsv)")
+    p.add_argument(
+        "--option",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="tracker option, e.g. --option 'hsv_lower=[20, 120, 80]' (repeatable; VALUE is YAML)",
+    )
+    p.add_argument("--config", type=Path, help="experiment file: its sensors.tracker options, ball and hoop")
+
+
+def _usage(p: argparse.ArgumentParser) -> int:
+    p.print_help()
+    return 2
+
+
+def _parse_options(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CLIError(f"--option wants KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise CLIError(f"--option {key}: not YAML: {exc}") from None
+    return out
+
+
+def _tracker(args: argparse.Namespace) -> tuple[Any, ExperimentConfig, PluginManager]:
+    pm = PluginManager.default()
+    options: dict[str, Any] = {}
+    if args.config is not None:
+        exp = load_config(args.config, [])
+        section = exp.sensors.tracker
+        if section is not None and section.name == args.tracker:
+            options = {k: v for k, v in section.model_dump().items() if k != "name"}
+    else:
+        exp = ExperimentConfig(name="vision")
+    options.update(_parse_options(args.options))
+    try:
+        tracker = pm.create("tracker", args.tracker, options, experiment=exp)
+    except ValidationError as exc:
+        msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise CLIError(f"tracker {args.tracker!r} options: {msgs}") from None
+    except ValueError as exc:
+        raise CLIError(f"tracker {args.tracker!r}: {exc}") from None
+    return tracker, exp, pm
+
+
+def _frames(pm: PluginManager, path: Path, exp: ExperimentConfig) -> list[Any]:
+    if not path.exists():
+        raise CLIError(f"no recording at {path}")
+    try:
+        camera = pm.create("camera", "replay", {"path": str(path)}, experiment=exp)
+    except (ValueError, OSError) as exc:
+        raise CLIError(str(exc)) from None
+
+    async def read_all() -> list[Any]:
+        frames = []
+        while True:
+            try:
+                frames.append(await camera.read())
+            except EOFError:
+                return frames
+
+    try:
+        return asyncio.run(read_all())
+    finally:
+        camera.close()
+
+
+def _obs_dict(i: int, obs: Any, ms: float) -> dict[str, Any]:
+    if obs is None:
+        return {"frame": i, "seen": False, "ms": round(ms, 3)}
+    return {
+        "frame": i,
+        "seen": True,
+        "t": obs.t,
+        "xyz": [round(float(x), 5) for x in obs.xyz],
+        "pixel": None if obs.pixel is None else [round(float(x), 2) for x in obs.pixel],
+        "radius": None if obs.radius is None else round(float(obs.radius), 2),
+        "confidence": round(float(obs.confidence), 3),
+        "ms": round(ms, 3),
+    }
+
+
+def main_track(args: argparse.Namespace) -> int:
+    tracker, exp, pm = _tracker(args)
+    frames = _frames(pm, args.recording, exp)
+    rows, observations = [], []
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        obs = tracker.observe(frame)
+        rows.append(_obs_dict(i, obs, (time.perf_counter() - t0) * 1e3))
+        observations.append(obs)
+    summary: dict[str, Any] = {
+        "frames": len(frames),
+        "seen": sum(o is not None for o in observations),
+        "ms_per_frame": round(float(np.mean([r["ms"] for r in rows])), 3) if rows else None,
+    }
+    if hasattr(tracker, "trail"):
+        trail = tracker.trail(observations, min_confidence=args.min_confidence)
+        summary["landing_point"] = (
+            None if trail.landing_point is None else trail.landing_point.round(4).tolist()
+        )
+        if len(trail.t):
+            reward = pm.create("reward", exp.task.reward or exp.task.kind, None, experiment=exp)
+            value = reward(trail, exp.task)
+            summary["task"] = exp.task.kind
+            summary["cost"] = round(float(value.cost), 4)
+            summary["success"] = bool(value.success)
+    if args.json:
+        for r in rows:
+            print(json.dumps(r))
+        print(json.dumps({"summary": summary}))
+        return 0
+    print(f"{'frame':>5} {'t':>8} {'x':>8} {'y':>8} {'z':>8} {'u':>7} {'v':>7} {'r px':>6} {'conf':>5}")
+    for r in rows:
+        if not r["seen"]:
+            print(f"{r['frame']:>5} {'-':>8}  not seen")
+            continue
+        x, y, z = r["xyz"]
+        u, v = r["pixel"]
+        print(
+            f"{r['frame']:>5} {r['t']:>8.3f} {x:>8.3f} {y:>8.3f} {z:>8.3f} {u:>7.1f} {v:>7.1f} "
+            f"{r['radius']:>6.1f} {r['confidence']:>5.2f}"
+        )
+    print(f"seen in {summary['seen']}/{summary['frames']} frames, {summary['ms_per_frame']} ms per frame")
+    if "landing_point" in summary:
+        print(f"landing point: {summary['landing_point']}")
+    if "cost" in summary:
+        print(f"{summary['task']} cost from the trail: {summary['cost']} (success: {summary['success']})")
+    return 0
+
+
+def _load_image(path: Path, index: int, pm: PluginManager) -> Any:
+    if not path.exists():
+        raise CLIError(f"no image at {path}")
+    if path.suffix == ".npz" or path.is_dir():
+        frames = _frames(pm, path, ExperimentConfig(name="vision"))
+        if not 0 <= index < len(frames):
+            raise CLIError(f"{path} has {len(frames)} frames; --frame {index} is out of range")
+        return frames[index].color
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise CLIError(f"{path}: not an image OpenCV can read")
+    return img
+
+
+def main_hsv(args: argparse.Namespace) -> int:
+    import cv2
+
+    from hilrt.runtime.sensors import Frame, Intrinsics
+
+    tracker, _, pm = _tracker(args)
+    color = _load_image(args.image, args.frame, pm)
+    h, w = color.shape[:2]
+    hsv = cv2.cvtColor(color, cv2.COLOR_BGR2HSV).reshape(-1, 3).astype(int)
+    out: dict[str, Any] = {"image": [w, h]}
+    if args.at is not None:
+        u, v = args.at
+        if not (0 <= u < w and 0 <= v < h):
+            raise CLIError(f"--at {u:g} {v:g} is outside the {w}×{h} image")
+        vv, uu = np.mgrid[0:h, 0:w]
+        sel = ((uu - u) ** 2 + (vv - v) ** 2 <= args.radius**2).reshape(-1)
+        patch = hsv[sel]
+        lo, med, hi = (np.percentile(patch, q, axis=0) for q in (2, 50, 98))
+        out["patch"] = {
+            "pixels": int(sel.sum()),
+            "p2": lo.tolist(),
+            "median": med.tolist(),
+            "p98": hi.tolist(),
+        }
+        out["suggested"] = {
+            "hsv_lower": [int(max(lo[0] - 4, 0)), int(max(lo[1] * 0.7, 0)), int(max(lo[2] * 0.6, 0))],
+            "hsv_upper": [int(min(hi[0] + 4, 179)), 255, 255],
+        }
+    else:
+        sat = hsv[hsv[:, 1] > 80]
+        hist = np.bincount(sat[:, 0] // 10, minlength=18) if sat.size else np.zeros(18, int)
+        out["saturated_hue_histogram"] = {f"{10 * i}-{10 * i + 9}": int(c) for i, c in enumerate(hist) if c}
+    mask = tracker.mask(Frame(0.0, color, None, Intrinsics(1.0, 1.0, 0.0, 0.0, w, h), np.eye(4)))
+    out["in_band"] = int(np.count_nonzero(mask))
+    k = Intrinsics(
+        fx=1081.37 * w / 1920, fy=1081.37 * h / 1080, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h
+    )
+    obs = tracker.observe(Frame(0.0, color, None, k, np.eye(4)))
+    out["blob"] = (
+        None if obs is None else {"pixel": [round(x, 1) for x in obs.pixel], "radius": round(obs.radius, 1)}
+    )
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"image {w}×{h}")
+    if "patch" in out:
+        pt = out["patch"]
+        print(f"patch of {pt['pixels']} px: H S V 2% {pt['p2']}  median {pt['median']}  98% {pt['p98']}")
+        s = out["suggested"]
+        print(f"suggested: --option 'hsv_lower={s['hsv_lower']}' --option 'hsv_upper={s['hsv_upper']}'")
+    else:
+        print(
+            "hue histogram of saturated pixels (OpenCV H, 0-179):", out["saturated_hue_histogram"] or "none"
+        )
+    print(f"pixels in the tracker's band: {out['in_band']}")
+    b = out["blob"]
+    print(
+        "largest blob: none" if b is None else f"largest blob at pixel {b['pixel']}, radius {b['radius']} px"
+    )
+    return 0

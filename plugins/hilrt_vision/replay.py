@@ -8,6 +8,13 @@ The format is one ``.npz`` (``numpy.savez_compressed``):
 - ``intrinsics``: float64, shape (6,): fx, fy, cx, cy, width, height of the colour image;
 - ``camera_to_robot``: float64, shape (4, 4) (fixed camera) or (n, 4, 4).
 
+or a directory of images (frames from another tool):
+
+- colour images ``*.png``/``*.jpg`` in name order (BGR as OpenCV reads them);
+- depth beside each, optional: ``<stem>_depth.npy`` (float, metres) or ``<stem>_depth.png`` (uint16, mm);
+- ``camera.json``: ``fx``, ``fy``, ``cx``, ``cy`` (pixels), ``camera_to_robot`` (4×4, default identity) and
+  ``fps`` (default 30; frame i is at i / fps) or ``t`` (a list of times).
+
 >>> rec = FrameRecorder()  # doctest: +SKIP
 >>> for _ in range(30): rec.add(await camera.read())  # doctest: +SKIP
 >>> rec.save("throw.npz")  # doctest: +SKIP
@@ -17,6 +24,7 @@ The format is one ``.npz`` (``numpy.savez_compressed``):
 from __future__ import annotations
 
 import asyncio
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -36,7 +44,7 @@ class ReplayOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    path: Path = Field(..., description="recording (.npz, see hilrt_vision.replay)")
+    path: Path = Field(..., description="recording: .npz or a directory of images (see hilrt_vision.replay)")
     loop: bool = Field(False, description="start again after the last frame (else EndOfRecording)")
     pace: bool = Field(False, description="wait between frames as long as they were apart when recorded")
 
@@ -76,9 +84,63 @@ def save_frames(path: str | Path, frames: list[Frame]) -> Path:
     return path
 
 
-def load_frames(path: str | Path) -> list[Frame]:
-    """Every frame of a recording (see the module docstring for the format)."""
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+
+
+def load_frame_dir(path: str | Path) -> list[Frame]:
+    """Every frame of a directory of images (see the module docstring for the layout)."""
+    import cv2
+
     path = Path(path)
+    meta_path = path / "camera.json"
+    if not meta_path.is_file():
+        raise ValueError(f"{path}: a frame directory needs camera.json (fx, fy, cx, cy, camera_to_robot)")
+    try:
+        meta = json.loads(meta_path.read_text())
+        fx, fy, cx, cy = (float(meta[key]) for key in ("fx", "fy", "cx", "cy"))
+        pose = np.asarray(meta.get("camera_to_robot", np.eye(4)), dtype=float)
+        fps = float(meta.get("fps", 30.0))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{meta_path}: {exc!r} (needs numbers fx, fy, cx, cy)") from exc
+    if pose.shape != (4, 4):
+        raise ValueError(f"{meta_path}: camera_to_robot must be 4×4")
+    images = sorted(
+        f for f in path.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES and not f.stem.endswith("_depth")
+    )
+    if not images:
+        raise ValueError(f"{path}: no colour images ({', '.join(IMAGE_SUFFIXES)})")
+    times = meta.get("t")
+    if times is not None and len(times) != len(images):
+        raise ValueError(f"{meta_path}: {len(times)} times for {len(images)} images")
+    frames = []
+    for i, img in enumerate(images):
+        color = cv2.imread(str(img), cv2.IMREAD_COLOR)
+        if color is None:
+            raise ValueError(f"{img}: not an image OpenCV can read")
+        depth = None
+        if (img.parent / f"{img.stem}_depth.npy").is_file():
+            depth = np.load(img.parent / f"{img.stem}_depth.npy").astype(np.float32)
+        elif (img.parent / f"{img.stem}_depth.png").is_file():
+            raw = cv2.imread(str(img.parent / f"{img.stem}_depth.png"), cv2.IMREAD_UNCHANGED)
+            depth = None if raw is None else raw.astype(np.float32) / 1000.0
+        h, w = color.shape[:2]
+        frames.append(
+            Frame(
+                t=float(times[i]) if times is not None else i / fps,
+                color=color,
+                depth=depth,
+                intrinsics=Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=w, height=h),
+                camera_to_robot=pose,
+            )
+        )
+    return frames
+
+
+def load_frames(path: str | Path) -> list[Frame]:
+    """Every frame of a recording: an ``.npz`` or a directory of images (see the module docstring)."""
+    path = Path(path)
+    if path.is_dir():
+        return load_frame_dir(path)
     if not path.is_file():
         raise FileNotFoundError(f"no recording at {path}")
     try:

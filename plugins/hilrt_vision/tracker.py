@@ -307,6 +307,13 @@ class HsvTracker:
             radius = float(experiment.task.ball.radius) if experiment is not None else 0.13
         self.ball_radius = float(radius)
 
+    def trail(self, observations: Any, **kwargs: Any) -> Any:
+        """:func:`hilrt_vision.trail.build_trail` of ``observations`` with this tracker's ball radius (so code
+        that holds only the plugin, like the CLI, can score a recording)."""
+        from hilrt_vision.trail import build_trail
+
+        return build_trail(observations, self.ball_radius, **kwargs)
+
     def mask(self, frame: Frame) -> np.ndarray:
         """The thresholded, opened mask of ``frame``, shape (H, W) uint8."""
         o = self.options
