@@ -19,5 +19,9 @@ evaluator:
   name: inline
 backend:
   name: dynamixel
+  left: {emulate: true}   # a servo-bus emulator on a pty per arm (docs/dynamixel.md)
+  right: {emulate: true}
+  baud: 3000000
+  timeout: 0.05           # the emulator is a Python thread on a shared host (10 ms is the default for the robot)
 runtime:
   on_shutdown: hold

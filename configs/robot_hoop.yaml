@@ -20,6 +20,10 @@ evaluator:
   name: inline
 backend:
   name: dynamixel
+  left: {port: /dev/ttyUSB0}   # one RS-485 chain per arm; FTDI latency_timer 1 ms (docs/dynamixel.md)
+  right: {port: /dev/ttyUSB1}
+  baud: 3000000                 # the seed's "300000 bps" read as 3 Mbps (not a PRO rate otherwise)
+  return_delay: 0
 sensors:
   tracker:
     name: hsv

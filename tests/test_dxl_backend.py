@@ -1,0 +1,102 @@
+"""The dynamixel backend on two emulated buses, driven by the real Runtime on the wall clock."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hilrt.config.loader import load_config
+from hilrt.plugins import PluginManager
+from hilrt.runtime import Runtime
+from hilrt.runtime.plans import swing_plan
+from hilrt.types import SIDES
+from hilrt_dynamixel.backend import DynamixelBackend
+
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
+
+pytestmark = pytest.mark.realtime
+
+
+def _backend(**runtime: object) -> tuple[DynamixelBackend, object]:
+    overrides = [f"runtime.{k}={v}" for k, v in runtime.items()]
+    cfg = load_config(CONFIG, overrides)
+    backend = PluginManager.default().create(
+        "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
+    )
+    assert isinstance(backend, DynamixelBackend) and set(backend.emulators) == set(SIDES)
+    return backend, cfg
+
+
+def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixture) -> None:
+    # A shared 2-core host stalls for tens of ms now and then: a lenient watchdog, loose tolerances.
+    backend, cfg = _backend(watchdog_missed_deadlines=100)
+    plan = swing_plan(duration=1.0, amplitude=0.3)
+    # Start away from the plan so prepare() has to move the arms there.
+    for emu in backend.emulators.values():
+        for s in emu.servos.values():
+            s.q = float(s.model.rad_to_pulse(0.15))
+
+    async def main() -> None:
+        await backend.prepare(plan)
+        for side, emu in backend.emulators.items():
+            assert np.allclose(list(emu.positions().values()), plan.start(side), atol=0.03)
+        result = await Runtime(backend.arms, backend.clock, cfg.runtime).execute(plan)  # type: ignore[attr-defined]
+        assert result.ok, (result.stop_reason, result.faults)
+        for side in SIDES:
+            tr = result.trajectories[side]
+            assert tr.q.shape[0] > 150  # ~250 ticks in 1 s, fewer if the host stalls
+            # Follows the planned path: every measured pose is near it (time may stretch at the barrier).
+            s = np.linspace(plan.t[0], plan.t[-1], 2000)
+            path = np.stack([np.interp(s, plan.t, plan.q[side][:, j]) for j in range(6)], axis=1)
+            gap = np.min(np.max(np.abs(tr.q[:, None, :] - path[None, :, :]), axis=2), axis=1)
+            assert np.max(gap) < 0.03
+            assert np.max(np.abs(tr.q)) == pytest.approx(0.3, abs=0.05)
+        with caplog.at_level(logging.WARNING, logger="hilrt.dynamixel"):
+            trail = await backend.finish()
+            await backend.finish()
+        assert trail.t.shape == (0,) and trail.xyz.shape == (0, 3)
+        assert sum("no ball tracker" in r.message for r in caplog.records) == 1
+
+    try:
+        asyncio.run(main())
+    finally:
+        backend.close()
+
+
+def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
+    backend, cfg = _backend(watchdog_missed_deadlines=100, watchdog_disable_after=0.05)
+    plan = swing_plan(duration=1.5, amplitude=0.5)
+
+    async def main() -> None:
+        await backend.prepare(plan)
+        runtime = Runtime(backend.arms, backend.clock, cfg.runtime)  # type: ignore[attr-defined]
+        left = backend.emulators["left"]
+
+        async def cut() -> None:
+            await asyncio.sleep(0.5)
+            left.silent = True  # the left bus stops answering mid-swing
+
+        task = asyncio.create_task(cut())
+        result = await runtime.execute(plan)
+        await task
+        assert not result.ok and result.stop_reason == "hardware_fault"
+        assert any(f.kind == "bus_timeout" and f.side == "left" for f in result.faults)
+        assert result.final_action["right"] in ("hold", "torque_off")
+        await asyncio.sleep(0.3)
+        # Not left mid-command: each servo's goal is where it stopped, or its torque is off.
+        for side, emu in backend.emulators.items():
+            pos, goal, torque = emu.positions(), emu.goals(), emu.torques()
+            for i in pos:
+                assert not torque[i] or abs(pos[i] - goal[i]) < 1e-3, (side, i, pos[i], goal[i])
+        right = backend.emulators["right"].positions()
+        mid = result.trajectories["right"].q[-1]
+        assert np.allclose(list(right.values()), mid, atol=0.05)  # the right arm stayed put
+
+    try:
+        asyncio.run(main())
+    finally:
+        backend.close()
