@@ -113,6 +113,9 @@ class DynamixelBus:
         if self._writer is not None and self._loop is asyncio.get_running_loop():
             with contextlib.suppress(Exception):
                 self._writer.close()
+            await asyncio.sleep(0)  # let the transport's connection_lost run before the loop goes
+            self._reader = self._writer = None
+            self._loop = None
         self._drop()
 
     # -- requests -------------------------------------------------------------------------------------------
