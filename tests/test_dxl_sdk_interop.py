@@ -57,3 +57,11 @@ def test_sdk_ping_read_write_sync(sdk_bus) -> None:  # type: ignore[no-untyped-d
         signed = raw - (1 << 32) if raw >= 1 << 31 else raw  # the SDK returns unsigned values
         assert abs(signed - goals[i]) <= 2
     assert emu.crc_errors == 0
+
+
+def test_transaction_bench_runs_all_three_clients(capsys) -> None:  # type: ignore[no-untyped-def]
+    from hilrt_dynamixel.bench import main
+
+    res = main(["--ticks", "20", "--rounds", "1"])
+    assert {"raw", "driver", "sdk"} <= set(res)
+    assert all(res[k]["p50_ms"] > 0 for k in ("raw", "driver", "sdk"))
