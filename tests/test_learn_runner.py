@@ -105,6 +105,18 @@ def test_stop_on_success_streak_and_budget(tmp_path: Path, pm: PluginManager) ->
     assert r.counters.rollouts == 18  # 3 full generations of 6 fit in 20
 
 
+def test_success_streak_of_one_stops_after_the_generation_of_the_first_success(
+    tmp_path: Path, pm: PluginManager
+) -> None:
+    cfg = fake_cfg(tmp_path, generations=60)
+    cfg.stop.success_streak = 1
+    r = run(cfg, pm, tmp_path / "s")
+    first = r.counters.first_success
+    assert first is not None and r.counters.generation == first["generation"] + 1
+    status = json.loads((tmp_path / "s" / "status.json").read_text())
+    assert status.get("reason") == "success_streak"
+
+
 def test_rejected_plan_costs_the_penalty_without_the_backend(tmp_path: Path, pm: PluginManager) -> None:
     cfg = fake_cfg(tmp_path, generations=1)
     cfg.optimizer = PluginSection(name="fake", popsize=6, sigma0=20.0)

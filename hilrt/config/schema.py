@@ -170,7 +170,11 @@ class RuntimeConfig(Section):
 
 
 class StopConfig(Section):
-    success_streak: int | None = Field(None, ge=1, description="stop after this many successes in a row")
+    success_streak: int | None = Field(
+        None,
+        ge=1,
+        description="stop after the generation in which this many rollouts in a row succeeded (1: the first success)",
+    )
     target_cost: float | None = Field(None, description="stop once the best cost is at or below this")
 
 

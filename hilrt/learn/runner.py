@@ -40,6 +40,7 @@ class Counters:
     rollouts: int = 0
     successes: int = 0
     streak: int = 0  # successful rollouts in a row, in rollout-id order
+    longest_streak: int = 0  # the longest such run so far (a streak may end inside a generation)
     first_success: dict[str, int] | None = None  # {"generation", "rollout_id"} of the first success
     best: dict[str, Any] | None = None  # {"rollout_id", "generation", "cost", "x", "params", "success"}
     elapsed: float = 0.0  # wall time of finished generations, s (over all sessions of the run)
@@ -187,7 +188,7 @@ class Runner:
             return "generations"
         if cfg.max_rollouts is not None and c.rollouts + self.optimizer.popsize > cfg.max_rollouts:
             return "max_rollouts"
-        if cfg.stop.success_streak is not None and c.streak >= cfg.stop.success_streak:
+        if cfg.stop.success_streak is not None and c.longest_streak >= cfg.stop.success_streak:
             return "success_streak"
         if cfg.stop.target_cost is not None and c.best is not None and c.best["cost"] <= cfg.stop.target_cost:
             return "target_cost"
@@ -236,6 +237,7 @@ class Runner:
         self.optimizer.tell(x, costs)
         for r in sorted(results, key=lambda r: r.rollout_id):
             c.streak = c.streak + 1 if r.success else 0
+            c.longest_streak = max(c.longest_streak, c.streak)
             if r.success:
                 c.successes += 1
                 if c.first_success is None:
