@@ -32,6 +32,11 @@ from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
 
 
+def _finest_groups(policy: Any) -> dict[str, Any]:
+    by = getattr(policy, "groups_by", None)
+    return by("joint") if callable(by) else policy.groups
+
+
 @dataclass
 class Counters:
     """What the run has done so far; saved in the checkpoint with the optimiser's state."""
@@ -152,7 +157,8 @@ class Runner:
             "x0": np.asarray(self.policy.x0, dtype=float),
             "lower": np.asarray(self.policy.lower, dtype=float),
             "upper": np.asarray(self.policy.upper, dtype=float),
-            "groups": {k: list(v) for k, v in dict(self.policy.groups).items()},
+            # The finest structure the codec has (arm and joint); each optimiser coarsens it as configured.
+            "groups": {k: list(v) for k, v in dict(_finest_groups(self.policy)).items()},
             "seed": cfg.seed,
         }
         try:

@@ -7,6 +7,8 @@ Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`): b
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 from hilrt.plugins import PluginSpec, hookimpl
@@ -14,13 +16,37 @@ from hilrt.plugins import PluginSpec, hookimpl
 __version__ = "0.1.0"
 
 
+def _import_pybullet_quietly() -> None:
+    """Import pybullet with stderr silenced: its C module prints its build time there on import, which would
+    land in the middle of ``hilrt run``'s progress, once per worker."""
+    if "pybullet" in sys.modules:
+        return
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (pytest capture, embedded)
+        import pybullet
+
+        return
+    sys.stderr.flush()
+    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
 def _make_backend(options: Any, **context: Any) -> Any:
+    _import_pybullet_quietly()
     from hilrt_pybullet.backend import make_backend
 
     return make_backend(options, **context)
 
 
 def _make_camera(options: Any, **context: Any) -> Any:
+    _import_pybullet_quietly()
     from hilrt_pybullet.camera import make_camera
 
     return make_camera(options, **context)
