@@ -109,3 +109,11 @@ def test_defaults_are_the_seeds() -> None:
     assert cfg.runtime.rate_hz == 250.0
     assert cfg.task.ball.radius == 0.13 and cfg.robot.shoulder_height == 1.6
     assert cfg.bus.listen == ["tcp/127.0.0.1:7447"] and cfg.bus.multicast_scouting is False
+
+
+def test_configuration_reference_matches_the_schema() -> None:
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "tools/gen_config_docs.py", "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
