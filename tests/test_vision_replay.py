@@ -201,3 +201,34 @@ def test_cli_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     argv = [a.format(rec=rec, junk=junk) for a in argv]
     assert cli(argv) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.zenoh
+def test_cli_track_publishes_the_observations_on_the_bus(tmp_path, capsys):
+    import time
+
+    import yaml
+
+    from hilrt.bus import BusSession, keys
+    from hilrt.bus.testing import test_bus_config
+
+    bus_cfg = test_bus_config()
+    config = tmp_path / "exp.yaml"
+    config.write_text(
+        yaml.safe_dump({"name": "pub", "robot": {"name": "visbot"}, "bus": bus_cfg.model_dump(mode="json")})
+    )
+    rec = save_frames(tmp_path / "rec.npz", flight(5))
+    hub = BusSession.open(bus_cfg, role="runner")
+    got: list[dict] = []
+    try:
+        hub.subscribe(keys.ball("visbot"), lambda k, m: got.append(m), kind="ball")
+        assert cli(["vision", "track", str(rec), "--config", str(config), "--publish", "--json"]) == 0
+        deadline = time.monotonic() + 3.0
+        while len(got) < 5 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        hub.close()
+    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()][:-1]
+    assert len(got) == 5
+    assert [m["t"] for m in got] == [r["t"] for r in rows]
+    assert got[0]["xyz"] == pytest.approx(rows[0]["xyz"], abs=1e-4) and got[0]["source"] == "camera"

@@ -43,6 +43,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     _tracker_args(t)
     t.add_argument("--min-confidence", type=float, default=0.0, help="trail: drop observations below this")
     t.add_argument("--json", action="store_true", help="one JSON object per line, then a summary object")
+    t.add_argument(
+        "--publish",
+        action="store_true",
+        help="also publish each observation on the bus (hilrt/<robot>/vision/ball; bus and robot of --config)",
+    )
+    t.add_argument("--pace", action="store_true", help="replay at the recorded frame rate (with --publish)")
     t.set_defaults(func=main_track)
 
     h = vs.add_parser("hsv", help="HSV statistics of an image, to pick the tracker's thresholds")
@@ -145,15 +151,37 @@ def _obs_dict(i: int, obs: Any, ms: float) -> dict[str, Any]:
     }
 
 
+def _publisher(exp: ExperimentConfig) -> Any:
+    from hilrt.bus import BusSession
+    from hilrt.bus.publisher import BallPublisher
+
+    try:
+        bus = BusSession.open(exp.bus, role="camera")
+    except Exception as exc:  # BusError and Zenoh's own: one line, not a traceback
+        raise CLIError(f"--publish: {exc}") from None
+    return BallPublisher(bus, exp.robot.name)
+
+
 def main_track(args: argparse.Namespace) -> int:
     tracker, exp, pm = _tracker(args)
     frames = _frames(pm, args.recording, exp)
+    publisher = _publisher(exp) if args.publish else None
     rows, observations = [], []
-    for i, frame in enumerate(frames):
-        t0 = time.perf_counter()
-        obs = tracker.observe(frame)
-        rows.append(_obs_dict(i, obs, (time.perf_counter() - t0) * 1e3))
-        observations.append(obs)
+    try:
+        t_wall0 = time.monotonic()
+        for i, frame in enumerate(frames):
+            if args.pace and i:
+                time.sleep(max(0.0, (frame.t - frames[0].t) - (time.monotonic() - t_wall0)))
+            t0 = time.perf_counter()
+            obs = tracker.observe(frame)
+            rows.append(_obs_dict(i, obs, (time.perf_counter() - t0) * 1e3))
+            observations.append(obs)
+            if publisher is not None and obs is not None:
+                publisher.publish(obs)
+    finally:
+        if publisher is not None:
+            publisher.close()
+            publisher.bus.close()
     summary: dict[str, Any] = {
         "frames": len(frames),
         "seen": sum(o is not None for o in observations),
