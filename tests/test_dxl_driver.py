@@ -99,3 +99,24 @@ def test_unknown_model_is_refused_at_connect() -> None:
 
     with ServoBusEmulator() as emu:
         asyncio.run(main(emu))
+
+
+def test_a_late_reply_is_discarded_not_taken_for_the_next() -> None:
+    async def main(emu: ServoBusEmulator) -> None:
+        bus = DynamixelBus(emu.path, timeout=0.03, retries=0)
+        await bus.open()
+        emu.reply_delay = 0.08
+        with pytest.raises(BusError):
+            await bus.sync_read(ct.PRESENT_POSITION[0], 4, [1])
+        await asyncio.sleep(0.15)  # the late reply (position 0) arrives now
+        emu.reply_delay = 0.0
+        with emu.lock:
+            emu.servos[1].q = 1234.0  # torque is off: it stays there
+            emu.servos[1]._publish()
+        replies = await bus.sync_read(ct.PRESENT_POSITION[0], 4, [1])
+        assert int.from_bytes(replies[1].data, "little", signed=True) == 1234
+        assert bus.stats.discarded == 1
+        await bus.close()
+
+    with ServoBusEmulator() as emu:
+        asyncio.run(main(emu))

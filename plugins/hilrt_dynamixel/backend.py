@@ -177,7 +177,7 @@ class DynamixelBackend:
         """Arms per ``runtime.on_shutdown`` (hold or torque off), buses closed, emulators stopped."""
         torque_off = self.experiment.runtime.on_shutdown == "torque_off"
         for a in self.arms.values():
-            if a.bus._writer is not None:
+            if a.bus.opened:
                 try:
                     if torque_off:
                         a.bus.send_now(pr.write(pr.BROADCAST, ct.TORQUE_ENABLE[0], b"\x00"))

@@ -39,19 +39,49 @@ class StatusError(RuntimeError):
 
 @dataclass
 class BusStats:
-    """Counters of one bus. ``durations``: seconds per completed request (kept for the last 10 000)."""
+    """Counters of one bus. ``discarded``: unasked packets dropped before a request. ``durations``: seconds per completed request (kept for the last 10 000)."""
 
     requests: int = 0
     timeouts: int = 0
     crc_errors: int = 0
     retries: int = 0
     failures: int = 0
+    discarded: int = 0
     durations: list[float] = field(default_factory=list)
 
     def record(self, dt: float) -> None:
         self.durations.append(dt)
         if len(self.durations) > 10_000:
             del self.durations[:5_000]
+
+
+class _BusProtocol(asyncio.Protocol):
+    """Feeds every received byte to one parser; requests wait on :attr:`event` for new packets."""
+
+    def __init__(self) -> None:
+        self.parser = pr.PacketParser()
+        self.packets: list[pr.Packet | pr.CorruptPacket] = []
+        self.event = asyncio.Event()
+        self.transport: asyncio.Transport | None = None
+        self.lost = False
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def data_received(self, data: bytes) -> None:
+        self.packets += self.parser.feed(data)
+        self.event.set()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.lost = True
+        self.event.set()
+
+    def discard(self) -> int:
+        """Drop what arrived unasked (late replies of a timed-out request, noise); returns how many packets."""
+        n = len(self.packets)
+        self.packets.clear()
+        self.parser.reset()
+        return n
 
 
 class DynamixelBus:
@@ -62,6 +92,9 @@ class DynamixelBus:
         baud: bit rate (a pty ignores it).
         timeout: how long one attempt waits for its replies, s.
         retries: extra attempts after a timeout or a bad CRC.
+
+    Before each attempt, packets that arrived unasked (a late reply to a timed-out request) are discarded and
+    counted in ``stats.discarded``, so they cannot be taken for this request's replies.
     """
 
     def __init__(self, port: str, baud: int = 3_000_000, timeout: float = 0.01, retries: int = 1) -> None:
@@ -70,16 +103,14 @@ class DynamixelBus:
         self.timeout = timeout
         self.retries = retries
         self.stats = BusStats()
-        self._reader: asyncio.StreamReader | None = None
-        self._writer: asyncio.StreamWriter | None = None
+        self._proto: _BusProtocol | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._lock: asyncio.Lock | None = None
-        self._parser = pr.PacketParser()
 
     # -- connection -----------------------------------------------------------------------------------------
     @property
     def is_open(self) -> bool:
-        return self._writer is not None and self._loop is asyncio.get_running_loop()
+        return self._proto is not None and self._loop is asyncio.get_running_loop()
 
     async def open(self) -> None:
         """Open the port on the running loop (again, if it was opened on another loop)."""
@@ -88,48 +119,55 @@ class DynamixelBus:
         self._drop()
         import serial_asyncio
 
+        loop = asyncio.get_running_loop()
         try:
-            self._reader, self._writer = await serial_asyncio.open_serial_connection(
-                url=self.port, baudrate=self.baud
+            transport, proto = await serial_asyncio.create_serial_connection(
+                loop, _BusProtocol, self.port, baudrate=self.baud
             )
         except Exception as exc:  # serial.SerialException, FileNotFoundError, PermissionError
             raise BusError(f"cannot open Dynamixel port {self.port}: {exc}") from exc
-        serial = self._writer.transport.serial  # type: ignore[attr-defined]
         # ASYNC_LOW_LATENCY: wanted on an FTDI adapter, refused by a pty; never fatal.
         with contextlib.suppress(Exception):
-            serial.set_low_latency_mode(True)
-        self._loop = asyncio.get_running_loop()
+            transport.serial.set_low_latency_mode(True)  # type: ignore[attr-defined]
+        proto.transport = transport  # connection_made may not have run yet
+        self._proto = proto
+        self._loop = loop
         self._lock = asyncio.Lock()
-        self._parser = pr.PacketParser()
+
+    @property
+    def opened(self) -> bool:
+        """Whether a port is held (on any loop)."""
+        return self._proto is not None
+
+    def _transport(self) -> asyncio.Transport:
+        if self._proto is None or self._proto.transport is None:
+            raise BusError(f"Dynamixel port {self.port} is not open")
+        return self._proto.transport
 
     def _drop(self) -> None:
-        if self._writer is not None:
+        if self._proto is not None and self._proto.transport is not None:
             with contextlib.suppress(Exception):
-                self._writer.transport.abort()  # the old loop may be closed already
-        self._reader = self._writer = None
+                self._proto.transport.abort()  # the old loop may be closed already
+        self._proto = None
         self._loop = None
 
     async def close(self) -> None:
-        if self._writer is not None and self._loop is asyncio.get_running_loop():
+        if self._proto is not None and self._loop is asyncio.get_running_loop():
             with contextlib.suppress(Exception):
-                self._writer.close()
+                self._transport().close()
             await asyncio.sleep(0)  # let the transport's connection_lost run before the loop goes
-            self._reader = self._writer = None
+            self._proto = None
             self._loop = None
         self._drop()
 
     # -- requests -------------------------------------------------------------------------------------------
     def send(self, pkt: bytes) -> None:
         """Write an instruction that gets no reply."""
-        if self._writer is None:
-            raise BusError(f"Dynamixel port {self.port} is not open")
-        self._writer.write(pkt)
+        self._transport().write(pkt)
 
     def send_now(self, pkt: bytes) -> None:
         """Write straight to the port, outside the event loop (shutdown after the loop closed)."""
-        if self._writer is None:
-            raise BusError(f"Dynamixel port {self.port} is not open")
-        serial = self._writer.transport.serial  # type: ignore[attr-defined]
+        serial = self._transport().serial  # type: ignore[attr-defined]
         serial.write(pkt)
         serial.flush()
 
@@ -140,19 +178,21 @@ class DynamixelBus:
 
         ``timeout`` overrides the bus's per-attempt timeout (setup steps are not time-critical)."""
         timeout = self.timeout if timeout is None else timeout
-        if self._writer is None or self._reader is None or self._lock is None:
-            raise BusError(f"Dynamixel port {self.port} is not open")
+        transport = self._transport()
+        proto = self._proto
+        assert proto is not None and self._lock is not None
         async with self._lock:
             self.stats.requests += 1
             got: dict[int, pr.Packet] = {}
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.stats.retries += 1
-                self._parser.reset()
+                self.stats.discarded += proto.discard()
                 t0 = time.perf_counter()
-                self._writer.write(pkt)
+                transport.write(pkt)
+                got = {}
                 try:
-                    got, corrupt = await asyncio.wait_for(self._collect(ids), timeout)
+                    corrupt = await asyncio.wait_for(self._collect(proto, ids, got), timeout)
                 except TimeoutError:
                     self.stats.timeouts += 1
                     continue
@@ -169,24 +209,25 @@ class DynamixelBus:
                 f"after {self.retries + 1} attempt(s) of {timeout * 1e3:.0f} ms"
             )
 
-    async def _collect(self, ids: Sequence[int]) -> tuple[dict[int, pr.Packet], int]:
-        assert self._reader is not None
+    async def _collect(self, proto: _BusProtocol, ids: Sequence[int], got: dict[int, pr.Packet]) -> int:
         want = set(ids)
-        got: dict[int, pr.Packet] = {}
         corrupt = 0
-        while want - got.keys():
-            data = await self._reader.read(4096)
-            if not data:
-                raise BusError(f"Dynamixel port {self.port} closed")
-            for p in self._parser.feed(data):
+        while True:
+            proto.event.clear()
+            for p in proto.packets:
                 if isinstance(p, pr.CorruptPacket):
                     corrupt += 1
-                    # The rest of this reply set is suspect only for that id; keep collecting the others.
+                    # That servo's reply is lost; stop waiting for it (the request is retried).
                     if p.id in want and p.id not in got:
                         want.discard(p.id)
                 elif p.is_status and p.id in want:
                     got[p.id] = p
-        return got, corrupt
+            proto.packets.clear()
+            if not want - got.keys():
+                return corrupt
+            if proto.lost:
+                raise BusError(f"Dynamixel port {self.port} closed")
+            await proto.event.wait()
 
     # -- instructions ---------------------------------------------------------------------------------------
     async def ping(self, dxl_id: int, timeout: float = 0.1, retries: int = 1) -> tuple[int, int] | None:

@@ -164,7 +164,8 @@ class ServoBusEmulator:
         packet_timeout: gap after which a partial packet is dropped, s.
 
     Fault injection: ``silent`` (process instructions, never reply), ``dead`` (ignore everything),
-    ``corrupt_replies`` (flip the CRC of that many following replies).
+    ``corrupt_replies`` (flip the CRC of that many following replies), ``reply_delay`` (s, on top of Return
+    Delay Time: a slow or congested bus).
 
     Counters: ``packets`` (instructions parsed), ``crc_errors``, ``replies``.
 
@@ -194,6 +195,7 @@ class ServoBusEmulator:
         self.silent = False
         self.dead = False
         self.corrupt_replies = 0
+        self.reply_delay = 0.0
         self.packets = 0
         self.crc_errors = 0
         self.replies = 0
@@ -286,6 +288,8 @@ class ServoBusEmulator:
         if self.corrupt_replies > 0:
             self.corrupt_replies -= 1
             reply = reply[:-1] + bytes([reply[-1] ^ 0xFF])
+        if self.reply_delay > 0:
+            time.sleep(self.reply_delay)
         if delay > 0:
             t_end = time.perf_counter() + delay
             while time.perf_counter() < t_end:
