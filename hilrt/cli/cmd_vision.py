@@ -3,7 +3,7 @@
 - ``hilrt vision track RECORDING [--json] [--option KEY=VALUE …] [--config EXPERIMENT]``: run the ``hsv``
   tracker (or ``--tracker NAME``) over every frame of a recording (``.npz`` or a directory of images, the
   ``replay`` camera's formats) and print one observation per frame, then the trail's landing point and the
-  task's reward computed from it.
+  task's reward computed from it; ``--publish`` also puts each observation on the bus (``BallPublisher``).
 - ``hilrt vision hsv IMAGE [--at U V] [--radius PX]``: HSV statistics to pick thresholds: of a patch around
   (U, V) with suggested ``hsv_lower``/``hsv_upper``, or of the whole image's saturated pixels; and what the
   tracker finds with the current options.
