@@ -100,3 +100,25 @@ def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
         asyncio.run(main())
     finally:
         backend.close()
+
+
+def test_emulators_in_their_own_processes() -> None:
+    cfg = load_config(CONFIG, ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"])
+    backend = PluginManager.default().create(
+        "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
+    )
+    procs = list(backend.emulator_procs)
+    assert backend.emulators == {} and len(procs) == 2
+    plan = swing_plan(duration=0.5, amplitude=0.2)
+
+    async def main() -> None:
+        await backend.prepare(plan)
+        result = await Runtime(backend.arms, backend.clock, cfg.runtime).execute(plan)
+        assert result.ok, (result.stop_reason, result.faults)
+        assert np.max(np.abs(result.trajectories["left"].q)) == pytest.approx(0.2, abs=0.05)
+
+    try:
+        asyncio.run(main())
+    finally:
+        backend.close()
+    assert all(p.poll() is not None for p in procs)  # close() ended them

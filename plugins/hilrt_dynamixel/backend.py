@@ -18,7 +18,10 @@ pose to the plan's start, at ``prepare_speed`` rad/s for the joint that moves fu
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import subprocess
+import sys
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -59,6 +62,9 @@ class DynamixelOptions(BaseModel):
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
     emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+    emulator_process: bool = Field(
+        False, description="run each emulator in its own process (no GIL shared with the control loop)"
+    )
 
     @field_validator("baud")
     @classmethod
@@ -93,11 +99,14 @@ class DynamixelBackend:
         self.clock = WallClock.from_config(experiment.runtime)
         self.period = 1.0 / experiment.runtime.rate_hz
         self.emulators: dict[str, ServoBusEmulator] = {}
+        self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
         self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
         for side in SIDES:
             so: SideOptions = getattr(options, side)
-            if so.emulate:
+            if so.emulate and options.emulator_process:
+                port = self._spawn_emulator()
+            elif so.emulate:
                 emu = ServoBusEmulator(options.ids, tau=options.emulator_tau, return_delay=250).start()
                 self.emulators[side] = emu
                 port = emu.path
@@ -110,6 +119,19 @@ class DynamixelBackend:
             self.arms[side] = DynamixelArm(side, bus, options.ids, self.clock, options.return_delay)
         self._warned_no_tracker = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
+
+    def _spawn_emulator(self) -> str:
+        o = self.options
+        cmd = [sys.executable, "-m", "hilrt_dynamixel.emulator", "--ids", ",".join(map(str, o.ids))]
+        cmd += ["--tau", str(o.emulator_tau), "--return-delay", "250"]
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.emulator_procs.append(proc)
+        assert proc.stdout is not None
+        path = proc.stdout.readline().strip()
+        if not path.startswith("/dev/"):
+            self.close()
+            raise RuntimeError(f"the emulator process did not start (printed {path!r})")
+        return path
 
     async def connect(self) -> None:
         """Open both buses on the running loop and identify the servos (again after a loop change)."""
@@ -193,6 +215,11 @@ class DynamixelBackend:
         for emu in self.emulators.values():
             emu.stop()
         self.emulators.clear()
+        for proc in self.emulator_procs:
+            with contextlib.suppress(Exception):
+                proc.terminate()
+                proc.wait(timeout=5)
+        self.emulator_procs.clear()
         self.clock.close()
 
 

@@ -356,3 +356,29 @@ class ServoBusEmulator:
 
 
 __all__ = ["EmulatedServo", "ServoBusEmulator"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hilrt_dynamixel.emulator [--ids 1,2,…] [--tau S] [--return-delay N]``: an emulator in its own
+    process; prints the device path, runs until stdin closes or SIGTERM (the backend's ``emulator_process``)."""
+    import argparse
+    import signal
+    import sys
+
+    ap = argparse.ArgumentParser(description="Dynamixel PRO servo-bus emulator on a pty")
+    ap.add_argument("--ids", default="1,2,3,4,5,6")
+    ap.add_argument("--tau", type=float, default=0.02)
+    ap.add_argument("--return-delay", type=int, default=250)
+    args = ap.parse_args(argv)
+    ids = [int(x) for x in args.ids.split(",")]
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    with ServoBusEmulator(ids, tau=args.tau, return_delay=args.return_delay) as emu:
+        print(emu.path, flush=True)
+        threading.Thread(target=lambda: (sys.stdin.read(), done.set()), daemon=True).start()
+        done.wait()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
