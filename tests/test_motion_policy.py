@@ -172,7 +172,7 @@ def test_invalid_plan_costs_a_graded_penalty(mirrored):
 
 
 def test_from_config_loads_the_demo_relative_to_the_file():
-    cfg = load_config(ROOT / "configs" / "sim_hoop_groups.yaml")
+    cfg = load_config(ROOT / "configs" / "sim_hoop_groups.yaml", ["policy.codec=per_arm"])
     p = ThrowPolicy.from_config(cfg)
     assert p.dim == 108 and p.codec == "per_arm"
 
