@@ -122,3 +122,12 @@ def test_emulators_in_their_own_processes() -> None:
     finally:
         backend.close()
     assert all(p.poll() is not None for p in procs)  # close() ended them
+
+
+def test_real_ports_without_ball_tracking_refuse_to_start() -> None:
+    from hilrt.plugins import NotBuiltError
+
+    cfg = load_config(Path(__file__).parent.parent / "configs" / "robot_hoop.yaml")
+    pm = PluginManager.default()
+    with pytest.raises(NotBuiltError, match="camera into the tracker"):
+        pm.create("backend", "dynamixel", cfg.backend.options, experiment=cfg, seed=0)

@@ -117,6 +117,17 @@ def test_success_streak_of_one_stops_after_the_generation_of_the_first_success(
     assert status.get("reason") == "success_streak"
 
 
+def test_a_backend_that_cannot_run_any_rollout_stops_the_run(tmp_path: Path, pm: PluginManager) -> None:
+    from hilrt.learn.runner import RolloutsFailed
+
+    cfg = fake_cfg(tmp_path, generations=5, broken=True)
+    cfg.evaluator = PluginSection(name="inline", retries=0)
+    with pytest.raises(RolloutsFailed, match="cannot reach its hardware"):
+        run(cfg, pm, tmp_path / "b")
+    status = json.loads((tmp_path / "b" / "status.json").read_text())
+    assert status["status"] == "failed" and status["generation"] == 0
+
+
 def test_rejected_plan_costs_the_penalty_without_the_backend(tmp_path: Path, pm: PluginManager) -> None:
     cfg = fake_cfg(tmp_path, generations=1)
     cfg.optimizer = PluginSection(name="fake", popsize=6, sigma0=20.0)

@@ -124,6 +124,7 @@ class FakeBackendOptions(BaseModel):
     hang_once: Path | None = None  # hang in prepare if this file does not exist yet; create it
     raise_once: Path | None = None  # raise in prepare if this file does not exist yet; create it
     sleep_s: float = 0.0  # wall time per rollout, to look like work
+    broken: bool = False  # every prepare raises (a backend that cannot run at all)
 
 
 class _Clock:
@@ -171,6 +172,8 @@ class FakeBackend:
             time.sleep(3600)
         if self._first_time(self.options.raise_once):
             raise RuntimeError("fake backend failed once")
+        if self.options.broken:
+            raise RuntimeError("fake backend cannot reach its hardware")
         if self.options.sleep_s:
             time.sleep(self.options.sleep_s)
         self._plan = plan

@@ -24,12 +24,19 @@ import numpy as np
 
 from hilrt.config import ConfigError, ExperimentConfig, PluginSection, dump_config, load_config
 from hilrt.learn.episode import Parts, make_tasks
-from hilrt.learn.evaluator import Evaluator, log
+from hilrt.learn.evaluator import Evaluator, EvaluatorError, log
 from hilrt.learn.progress import Progress
 from hilrt.learn.records import decoded_parameters, generation_record, rollout_record, to_jsonable
 from hilrt.learn.rundir import RunDir
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
+
+
+class RolloutsFailed(EvaluatorError):
+    """Every rollout of a generation that reached the backend failed in its worker: the backend cannot run
+    rollouts at all."""
+
+    exit_code = 1
 
 
 def _finest_groups(policy: Any) -> dict[str, Any]:
@@ -239,6 +246,15 @@ class Runner:
         self.progress.begin_generation(c.generation, len(tasks))
         assert self.evaluator is not None
         results = self.evaluator.evaluate(tasks, self._on_result)
+        failed = [r for r in results if any(f.kind == "worker_failed" for f in r.faults)]
+        ran = [r for r in results if r.valid]  # rejected plans never reach the backend
+        if failed and not ran:
+            # Nothing ran (no hardware on the port, a backend that cannot start): telling the optimiser a
+            # generation of penalties would be a run that reports success while measuring nothing.
+            raise RolloutsFailed(
+                f"every rollout of generation {c.generation + 1} failed, so the run stops: "
+                f"{failed[0].faults[0].message}. The run directory keeps the finished generations."
+            )
         costs = np.array([r.cost for r in results], dtype=float)
         self.optimizer.tell(x, costs)
         for r in sorted(results, key=lambda r: r.rollout_id):
@@ -349,6 +365,7 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "rollouts": c.rollouts,
         "successes": c.successes,
         "streak": c.streak,
+        "longest_streak": c.longest_streak,
         "first_success": c.first_success,
         "best": c.best,
         "elapsed": c.elapsed,

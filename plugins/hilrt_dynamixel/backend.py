@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from hilrt.config import ExperimentConfig
 from hilrt.motion import robot_model as rm
+from hilrt.plugins import NotBuiltError
 from hilrt.runtime import WallClock
 from hilrt.types import SIDES, BallTrail, WaypointPlan
 from hilrt_dynamixel import control_table as ct
@@ -62,6 +63,10 @@ class DynamixelOptions(BaseModel):
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
     emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+    without_ball: bool = Field(
+        False,
+        description="allow real servos with no ball tracking (driver and timing checks; rewards measure nothing)",
+    )
     emulator_process: bool = Field(
         False, description="run each emulator in its own process (no GIL shared with the control loop)"
     )
@@ -98,6 +103,17 @@ class DynamixelBackend:
         self.experiment = experiment
         self.clock = WallClock.from_config(experiment.runtime)
         self.period = 1.0 / experiment.runtime.rate_hz
+        real = [side for side in SIDES if not getattr(options, side).emulate]
+        if real and not options.without_ball:
+            # Moving the real robot through a whole experiment whose rewards measure nothing would waste the
+            # hardware and report a run that learnt from no data.
+            raise NotBuiltError(
+                "the real-robot task needs the ball's trail from the camera tracker, and the dynamixel backend "
+                "does not feed a camera into the tracker yet (real ports: "
+                + ", ".join(f"{s} {getattr(options, s).port}" for s in real)
+                + "). To exercise the servos and the control loop without a ball, set backend.without_ball: true; "
+                "configs/hil_hoop.yaml runs the same experiment on emulated servos."
+            )
         self.emulators: dict[str, ServoBusEmulator] = {}
         self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
