@@ -1,9 +1,12 @@
 # Hardware in the loop without hardware: the hoop task on the emulated Dynamixel PRO bus (servo emulator
 # on a pseudo-terminal), so the serial driver and the wall-clock runtime run exactly as on the robot.
+# There is no ball on the emulated bus and no tracker wired into the dynamixel backend yet, so every rollout
+# costs the no-release penalty: this experiment checks the driver, the 250 Hz loop, the barrier and the
+# learning loop on the wall clock (~0.8 s per rollout), it does not learn. Hence 3 generations.
 name: hil_hoop
-description: Hoop task on the emulated Dynamixel PRO bus (wall clock, pty)
+description: Hoop task on the emulated Dynamixel PRO bus (wall clock, pty; no ball, checks the loop)
 seed: 1
-generations: 48
+generations: 3
 task:
   kind: hoop
   hoop: {center: [1.5, 0.0, 1.7], radius: 0.25}
