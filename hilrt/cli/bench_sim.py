@@ -26,20 +26,19 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import math
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hilrt.cli import CLIError
+from hilrt.silence import silenced
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,25 +53,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--demo", type=Path, default=None, help="demonstration file for --plan demo")
     p.add_argument("--json", action="store_true", help="print only the JSON result")
-
-
-@contextlib.contextmanager
-def _quiet_fd1() -> Iterator[None]:
-    """PyBullet prints from C to fd 1 (import banner, URDF merge log); keep stdout for the JSON."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
 
 
 def _demo_path() -> Path:
@@ -170,7 +150,7 @@ def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, 
     with os.fdopen(fd, "w") as f:
         f.write(urdf_from_config(experiment.robot))
     try:
-        with _quiet_fd1():
+        with silenced(sys.stdout):
             robot = pb.loadURDF(
                 path,
                 useFixedBase=True,
@@ -264,7 +244,7 @@ def run(
     from hilrt.config import ExperimentConfig
     from hilrt.plugins import PluginManager
 
-    with _quiet_fd1():
+    with silenced(sys.stdout):
         import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
@@ -275,7 +255,7 @@ def run(
     else:
         plan = top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
-    with _quiet_fd1():
+    with silenced(sys.stdout):
         backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
     bare = _bare_world(pb, cfg, backend.options)
     effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()

@@ -7,35 +7,20 @@ Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`): b
 
 from __future__ import annotations
 
-import os
 import sys
 from typing import Any
 
 from hilrt.plugins import PluginSpec, hookimpl
+from hilrt.silence import silenced
 
 __version__ = "0.1.0"
 
 
 def _import_pybullet_quietly() -> None:
-    """Import pybullet with stderr silenced: its C module prints its build time there on import, which would
-    land in the middle of ``hilrt run``'s progress, once per worker."""
-    if "pybullet" in sys.modules:
-        return
-    try:
-        fd = sys.stderr.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stderr (pytest capture, embedded)
-        import pybullet
-
-        return
-    sys.stderr.flush()
-    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, fd)
-        import pybullet  # noqa: F401
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-        os.close(devnull)
+    """Import pybullet without its build-time banner on stderr (once per worker in ``hilrt run``)."""
+    if "pybullet" not in sys.modules:
+        with silenced(sys.stderr):
+            import pybullet  # noqa: F401
 
 
 def _make_backend(options: Any, **context: Any) -> Any:

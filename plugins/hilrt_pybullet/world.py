@@ -11,7 +11,6 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +19,7 @@ import pybullet as p
 from hilrt.config import ExperimentConfig
 from hilrt.motion import robot_model as rm
 from hilrt.motion.urdf import urdf_from_config
+from hilrt.silence import silenced
 from hilrt.types import SIDES
 from hilrt_pybullet.options import PyBulletOptions
 
@@ -54,25 +54,6 @@ def ring_capsules(
     # Tangent at angle a is (-sin a, cos a, 0): rotate z onto it = rotate about the radial axis by 90°.
     quats = np.array([p.getQuaternionFromEuler((0.0, math.pi / 2, float(ai) + math.pi / 2)) for ai in a])
     return pos, quats, 2 * rc * math.sin(math.pi / n)
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level prints to fd 1 (PyBullet's URDF merge log would corrupt JSON on stdout)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured stdout (pytest): nothing to protect
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
 
 
 @dataclass
@@ -165,7 +146,7 @@ class World:
         try:
             with os.fdopen(fd, "w") as f:
                 f.write(text)
-            with quiet_stdout():
+            with silenced(sys.stdout):
                 return p.loadURDF(
                     path,
                     useFixedBase=True,
