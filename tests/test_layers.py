@@ -12,6 +12,7 @@ LAYER = {
     "hilrt.types": 1,
     "hilrt.config": 1,
     "hilrt.plugins": 1,
+    "hilrt.silence": 1,
     "hilrt.motion": 2,
     "hilrt.runtime": 3,
     "hilrt.bus": 4,
