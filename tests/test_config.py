@@ -115,5 +115,7 @@ def test_configuration_reference_matches_the_schema() -> None:
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "tools/gen_config_docs.py", "--check"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "tools/gen_config_docs.py", "--check"], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr

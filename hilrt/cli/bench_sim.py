@@ -244,7 +244,7 @@ def run(
     from hilrt.config import ExperimentConfig
     from hilrt.plugins import PluginManager
 
-    with silenced(sys.stdout):
+    with silenced(sys.stderr):  # the build-time banner
         import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
