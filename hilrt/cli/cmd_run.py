@@ -102,6 +102,24 @@ def _publisher(cfg, run_id: str):  # type: ignore[no-untyped-def]
         return None
 
 
+def _say_how_to_watch(publisher: object) -> None:
+    """One line telling the user where the run is on the bus and how to watch it."""
+    bus = getattr(publisher, "bus", None)
+    if bus is None:
+        return
+    endpoints = [e for e in getattr(bus, "endpoints", []) if e.startswith("tcp/")]
+    if getattr(bus, "hub", False) and endpoints:
+        connect = "" if endpoints[0] == "tcp/127.0.0.1:7447" else f" --connect {endpoints[0]}"
+        print(
+            f"bus: listening on {', '.join(endpoints)}; watch with: hilrt monitor{connect}", file=sys.stderr
+        )
+    elif endpoints:
+        print(
+            f"bus: joined the hub at {endpoints[0]}; watch with: hilrt monitor --connect {endpoints[0]}",
+            file=sys.stderr,
+        )
+
+
 def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
     from hilrt.config import PluginSection
 
@@ -174,6 +192,7 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError(f"--listen/--connect: {errors[0]['msg'] if errors else exc}") from None
     runner.publisher = _publisher(runner.cfg, runner.run_dir.path.name)
     print(f"run directory: {runner.run_dir.path}", file=sys.stderr)
+    _say_how_to_watch(runner.publisher)
     try:
         summary = runner.run()
     except KeyboardInterrupt:
