@@ -12,6 +12,7 @@ import pytest
 from hilrt.bus import AsyncSubscriber, BusSession, LoopInbox, codec, keys
 from hilrt.bus.testing import test_bus_config
 from hilrt.types import JointState
+from tests.bus_helpers import until
 
 
 async def test_inbox_drops_oldest_and_batches_wakeups():
@@ -64,15 +65,6 @@ def buses():
     hub.close()
 
 
-async def _until(pred, timeout=3.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        await asyncio.sleep(0.01)
-    return False
-
-
 @pytest.mark.zenoh
 async def test_async_subscriber_receives_in_order(buses):
     hub, cl = buses
@@ -116,9 +108,9 @@ async def test_slow_subscriber_never_blocks_the_control_task(buses):
 
     task = asyncio.create_task(control_task())
     await asyncio.to_thread(flood)
-    await _until(lambda: sub.received >= 5000 or task.done(), 5.0)
+    await until(lambda: sub.received >= 5000 or task.done(), 5.0)
     await task
-    assert await _until(lambda: sub.received + sub.invalid >= 4000)
+    assert await until(lambda: sub.received + sub.invalid >= 4000)
     batch = sub.drain()
     assert 0 < len(batch) <= 64
     assert sub.dropped > 0

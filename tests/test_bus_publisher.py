@@ -11,17 +11,9 @@ import pytest
 from hilrt.bus import BusObserver, BusSession, RunPublisher, codec, keys, send_command
 from hilrt.bus.testing import test_bus_config
 from hilrt.types import BallObservation, Fault, JointState
+from tests.bus_helpers import wait_until
 
 pytestmark = pytest.mark.zenoh
-
-
-def wait_until(pred, timeout=3.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture

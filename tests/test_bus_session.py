@@ -14,17 +14,9 @@ from hilrt.bus import BusError, BusSession, codec, keys
 from hilrt.bus.session import zenoh_config_dict
 from hilrt.bus.testing import test_bus_config
 from hilrt.config.schema import BusConfig
+from tests.bus_helpers import wait_until
 
 pytestmark = pytest.mark.zenoh
-
-
-def wait_until(pred, timeout=3.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture
