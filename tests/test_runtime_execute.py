@@ -11,20 +11,8 @@ from hilrt.config.schema import RuntimeConfig
 from hilrt.runtime import IdealArm, Runtime, VirtualClock
 from hilrt.runtime.hermite import sample_cubic
 from hilrt.runtime.plans import swing_plan
-from hilrt.types import SIDES, WaypointPlan
-
-PERIOD = 1 / 250
-
-
-def setup(plan: WaypointPlan, **cfg: object) -> tuple[VirtualClock, dict[str, IdealArm], Runtime]:
-    clock = VirtualClock()
-    arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
-    return clock, arms, Runtime(arms, clock, RuntimeConfig(**cfg))
-
-
-async def at(clock: VirtualClock, t: float, fn) -> None:
-    await clock.sleep_until(t)
-    fn()
+from hilrt.types import SIDES
+from tests.runtime_helpers import PERIOD, at, setup
 
 
 async def test_follows_the_cubic_plan_within_tolerance() -> None:

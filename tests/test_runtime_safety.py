@@ -14,19 +14,7 @@ from hilrt.runtime import IdealArm, Runtime, VirtualClock
 from hilrt.runtime.plans import swing_plan, waypoint_velocities
 from hilrt.runtime.safety import clamp_command
 from hilrt.types import SIDES, Fault, JointLimits, WaypointPlan
-
-PERIOD = 1 / 250
-
-
-def setup(plan: WaypointPlan, **cfg: object) -> tuple[VirtualClock, dict[str, IdealArm], Runtime]:
-    clock = VirtualClock()
-    arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
-    return clock, arms, Runtime(arms, clock, RuntimeConfig(**cfg))
-
-
-async def at(clock: VirtualClock, t: float, fn) -> None:
-    await clock.sleep_until(t)
-    fn()
+from tests.runtime_helpers import PERIOD, at, setup
 
 
 def test_clamp_command_limits_step_and_position() -> None:
