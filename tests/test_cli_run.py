@@ -7,18 +7,14 @@ from pathlib import Path
 
 import pytest
 
-import hilrt.learn.fakes as fakes
 from hilrt.cli import cmd_run, main
-from hilrt.learn.episode import Parts
-from hilrt.plugins import PluginManager
+from tests.learn_helpers import PARTS, fake_manager
 
 
 @pytest.fixture(autouse=True)
 def fake_parts(monkeypatch) -> None:
-    PluginManager.default().register(fakes)
-    monkeypatch.setattr(
-        cmd_run, "PARTS", Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
-    )
+    fake_manager()
+    monkeypatch.setattr(cmd_run, "PARTS", PARTS)
 
 
 @pytest.fixture

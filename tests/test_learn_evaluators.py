@@ -11,18 +11,15 @@ import pytest
 
 import hilrt.learn.fakes as fakes
 from hilrt.config import ExperimentConfig, PluginSection
-from hilrt.learn.episode import Parts, make_tasks
+from hilrt.learn.episode import make_tasks
 from hilrt.learn.evaluator import EvaluatorError
 from hilrt.plugins import PluginManager
-
-PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+from tests.learn_helpers import PARTS, fake_manager
 
 
 @pytest.fixture
 def pm() -> PluginManager:
-    pm = PluginManager.default()
-    pm.register(fakes)
-    return pm
+    return fake_manager()
 
 
 def cfg_with(**backend: object) -> ExperimentConfig:

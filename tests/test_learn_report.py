@@ -6,20 +6,15 @@ from pathlib import Path
 
 import pytest
 
-import hilrt.learn.fakes as fakes
 from hilrt.cli import cmd_report, main
 from hilrt.config import ExperimentConfig, PluginSection
-from hilrt.learn.episode import Parts
 from hilrt.learn.runner import Runner, prepare_config
-from hilrt.plugins import PluginManager
-
-PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+from tests.learn_helpers import PARTS, fake_manager
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> list[Path]:
-    pm = PluginManager.default()
-    pm.register(fakes)
+    pm = fake_manager()
     base = tmp_path_factory.mktemp("runs")
     out = []
     for seed, opt in [(1, "groups"), (2, "groups"), (3, "fake")]:

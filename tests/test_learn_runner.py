@@ -13,21 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hilrt.learn.fakes as fakes
 from hilrt.config import ExperimentConfig, PluginSection, load_config
-from hilrt.learn.episode import Parts, rollout_seed
+from hilrt.learn.episode import rollout_seed
 from hilrt.learn.rundir import RunDir
 from hilrt.learn.runner import Runner, prepare_config
 from hilrt.plugins import PluginManager
-
-PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+from tests.learn_helpers import PARTS, fake_manager
 
 
 @pytest.fixture
 def pm() -> PluginManager:
-    pm = PluginManager.default()
-    pm.register(fakes)
-    return pm
+    return fake_manager()
 
 
 def fake_cfg(
