@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from hilrt.cli import CLIError
+from hilrt.cli.common import add_config_args
 
 PARTS = None
 """The :class:`hilrt.learn.episode.Parts` to run with; None for the real policy and runtime."""
@@ -25,21 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "The run directory (config.yaml, rollouts.jsonl, generations.jsonl, checkpoint, best.json) is printed "
         "at the start; `hilrt report DIR` draws its figures.",
     )
-    p.add_argument(
-        "config",
-        type=Path,
-        metavar="CONFIG",
-        nargs="?",
-        help="experiment file (YAML), e.g. configs/sim_hoop.yaml (not with --resume)",
-    )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a field, e.g. --set optimizer.sigma0=0.5 (repeatable; VALUE is YAML)",
-    )
+    add_config_args(p, optional="not with --resume")
     p.add_argument("--seed", type=int, help="random seed (overrides the config's)")
     p.add_argument("--out", type=Path, help="run directory (default: <output.dir>/<name>-<time>)")
     p.add_argument(

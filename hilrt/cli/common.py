@@ -9,11 +9,16 @@ from hilrt.config import ExperimentConfig, load_config, resolve_plugins
 from hilrt.plugins import PluginManager
 
 
-def add_config_args(p: argparse.ArgumentParser) -> None:
-    """CONFIG and repeated ``--set KEY=VALUE``."""
-    p.add_argument(
-        "config", type=Path, metavar="CONFIG", help="experiment file (YAML), e.g. configs/sim_hoop.yaml"
-    )
+def add_config_args(p: argparse.ArgumentParser, *, optional: str | None = None) -> None:
+    """CONFIG and repeated ``--set KEY=VALUE``.
+
+    ``optional``: CONFIG may be left out, and the help says when, e.g. ``"not with --resume"``.
+    """
+    what = "experiment file (YAML), e.g. configs/sim_hoop.yaml"
+    if optional is None:
+        p.add_argument("config", type=Path, metavar="CONFIG", help=what)
+    else:
+        p.add_argument("config", type=Path, metavar="CONFIG", nargs="?", help=f"{what} ({optional})")
     p.add_argument(
         "--set",
         dest="overrides",
