@@ -17,11 +17,11 @@ def wait_until(pred: Callable[[], object], timeout: float = 3.0) -> bool:
     return False
 
 
-async def until(pred: Callable[[], object], timeout: float = 3.0) -> bool:
-    """:func:`wait_until` without blocking the event loop."""
+async def until(pred: Callable[[], object], timeout: float = 3.0, poll: float = 0.01) -> bool:
+    """:func:`wait_until` without blocking the event loop, polling every ``poll`` seconds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if pred():
             return True
-        await asyncio.sleep(0.01)
+        await asyncio.sleep(poll)
     return False

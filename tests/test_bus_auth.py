@@ -17,6 +17,7 @@ from hilrt.bus import BusSession, RunPublisher, RuntimeLink, codec, send_command
 from hilrt.bus.auth import CertError, generate_certs
 from hilrt.bus.testing import test_bus_config
 from hilrt.cli import main as cli
+from tests.bus_helpers import until
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.realtime]
 
@@ -43,15 +44,6 @@ def test_tls_without_a_client_certificate_is_refused(certs, tmp_path):
             ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(tmp_path), "--once", "--timeout", "1"]
         )
         assert rc == 2  # the certificate directory is incomplete: a clear message, no session
-
-
-async def _until(pred, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        await asyncio.sleep(0.02)
-    return False
 
 
 async def test_only_the_authenticated_estop_stops_the_arms(certs):
@@ -82,7 +74,9 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         seen: list[int] = []
         intruder.subscribe("hilrt/bot/arm/left/state", lambda k, m: seen.append(m["seq"]), kind="joint_state")
         task = asyncio.create_task(runtime.execute(plan))
-        assert await _until(lambda: len(seen) > 10), "telemetry reaches an unauthenticated monitor"
+        assert await until(lambda: len(seen) > 10, timeout=5.0, poll=0.02), (
+            "telemetry reaches an unauthenticated monitor"
+        )
 
         # 1. an unauthenticated e-stop on the exact key: dropped by the hub's access rule, never delivered
         await asyncio.to_thread(
@@ -100,7 +94,9 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         reasons = {why for _, why in link.listener.refused}
         assert reasons and all("wildcard" in why for why in reasons), reasons
         n = len(seen)
-        assert await _until(lambda: len(seen) > n + 10), "telemetry still flows after the refused commands"
+        assert await until(lambda: len(seen) > n + 10, timeout=5.0, poll=0.02), (
+            "telemetry still flows after the refused commands"
+        )
 
         # 3. the operator, over mutual TLS, through the CLI
         argv = ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(certs), "--robot", "bot", "--run", "r1",
