@@ -1,10 +1,13 @@
-"""Shared helpers of the bus tests: polling for something a Zenoh callback thread makes true."""
+"""Shared helpers of the bus tests: a hub with a client, and polling for what a Zenoh callback makes true."""
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+
+from hilrt.bus import BusSession
+from hilrt.bus.testing import test_bus_config
 
 
 def wait_until(pred: Callable[[], object], timeout: float = 3.0) -> bool:
@@ -25,3 +28,14 @@ async def until(pred: Callable[[], object], timeout: float = 3.0, poll: float = 
             return True
         await asyncio.sleep(poll)
     return False
+
+
+def hub_and_client(role: str) -> Iterator[tuple[BusSession, BusSession]]:
+    """For a fixture (``yield from``): a hub (role runner) and a client with ``role`` on free loopback ports,
+    both closed afterwards."""
+    cfg = test_bus_config()
+    hub = BusSession.open(cfg, role="runner")
+    cl = BusSession.open(cfg, role=role)
+    yield hub, cl
+    cl.close()
+    hub.close()

@@ -9,10 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from hilrt.bus import AsyncSubscriber, BusSession, LoopInbox, codec, keys
-from hilrt.bus.testing import test_bus_config
+from hilrt.bus import AsyncSubscriber, LoopInbox, codec, keys
 from hilrt.types import JointState
-from tests.bus_helpers import until
+from tests.bus_helpers import hub_and_client, until
 
 
 async def test_inbox_drops_oldest_and_batches_wakeups():
@@ -57,12 +56,7 @@ async def test_inbox_get_waits_and_callbacks():
 
 @pytest.fixture
 def buses():
-    cfg = test_bus_config()
-    hub = BusSession.open(cfg, role="runner")
-    cl = BusSession.open(cfg, role="worker")
-    yield hub, cl
-    cl.close()
-    hub.close()
+    yield from hub_and_client("worker")
 
 
 @pytest.mark.zenoh

@@ -8,22 +8,16 @@ import time
 import numpy as np
 import pytest
 
-from hilrt.bus import BusObserver, BusSession, RunPublisher, codec, keys, send_command
-from hilrt.bus.testing import test_bus_config
+from hilrt.bus import BusObserver, RunPublisher, codec, keys, send_command
 from hilrt.types import BallObservation, Fault, JointState
-from tests.bus_helpers import wait_until
+from tests.bus_helpers import hub_and_client, wait_until
 
 pytestmark = pytest.mark.zenoh
 
 
 @pytest.fixture
 def buses():
-    cfg = test_bus_config()
-    hub = BusSession.open(cfg, role="runner")
-    cl = BusSession.open(cfg, role="monitor")
-    yield hub, cl
-    cl.close()
-    hub.close()
+    yield from hub_and_client("monitor")
 
 
 def test_observer_decimates_and_publishes_everything(buses):
