@@ -13,6 +13,7 @@ import asyncio
 import logging
 import os
 import traceback
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -90,6 +91,39 @@ def failure_result(
         faults=[Fault(kind="worker_failed", message=message)],
         worker=worker,
     )
+
+
+class Batch:
+    """The bookkeeping of one ``evaluate()`` call of a pool evaluator (process, ray): the tasks still to run,
+    the attempts of each rollout and the results so far, keyed by rollout id."""
+
+    def __init__(
+        self,
+        tasks: Sequence[RolloutTask],
+        retries: int,
+        experiment: ExperimentConfig,
+        on_result: OnResult | None,
+    ) -> None:
+        self.pending: deque[RolloutTask] = deque(tasks)
+        self.attempts: dict[int, int] = {t.rollout_id: 0 for t in tasks}
+        self.results: dict[int, RolloutResult] = {}
+        self._retries = retries
+        self._experiment = experiment
+        self._on_result = on_result
+
+    def failed(self, task: RolloutTask, worker: str, why: str) -> None:
+        """An attempt of ``task`` on ``worker`` failed: run it again next, or, after ``retries`` re-runs,
+        record it as failed (:func:`failure_result`, reported to ``on_result``)."""
+        attempts = self.attempts[task.rollout_id]
+        if attempts > self._retries:
+            log.error("rollout %d failed %d times, recorded as failed: %s", task.rollout_id, attempts, why)
+            res = failure_result(task, self._experiment, why, worker)
+            self.results[task.rollout_id] = res
+            if self._on_result is not None:
+                self._on_result(res, attempts)
+        else:
+            log.warning("rollout %d on %s: %s; retrying", task.rollout_id, worker, why)
+            self.pending.appendleft(task)
 
 
 def describe(exc: BaseException) -> str:

@@ -15,7 +15,6 @@ import multiprocessing as mp
 import os
 import signal
 import time
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
@@ -24,13 +23,12 @@ from typing import Any
 from hilrt.config import ExperimentConfig
 from hilrt.learn.episode import EpisodeSpec, Parts, RolloutTask
 from hilrt.learn.evaluator import (
+    Batch,
     EvaluatorError,
     EvaluatorOptions,
     OnResult,
     default_workers,
     describe,
-    failure_result,
-    log,
 )
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
@@ -175,25 +173,11 @@ class ProcessEvaluator:
         if not tasks:
             return []
         self._start(min(self.workers, len(tasks)) if not self._pool else len(self._pool))
-        pending: deque[RolloutTask] = deque(tasks)
-        attempts: dict[int, int] = {t.rollout_id: 0 for t in tasks}
-        results: dict[int, RolloutResult] = {}
+        batch = Batch(tasks, self.options.retries, self.spec.experiment, on_result)
+        pending, attempts, results = batch.pending, batch.attempts, batch.results
 
         def failed(task: RolloutTask, w: _Worker, why: str) -> None:
-            if attempts[task.rollout_id] > self.options.retries:
-                log.error(
-                    "rollout %d failed %d times, recorded as failed: %s",
-                    task.rollout_id,
-                    attempts[task.rollout_id],
-                    why,
-                )
-                res = failure_result(task, self.spec.experiment, why, w.name)
-                results[task.rollout_id] = res
-                if on_result is not None:
-                    on_result(res, attempts[task.rollout_id])
-            else:
-                log.warning("rollout %d on %s: %s; retrying", task.rollout_id, w.name, why)
-                pending.appendleft(task)
+            batch.failed(task, w.name, why)
 
         def replace(w: _Worker) -> None:
             self._kill(w)

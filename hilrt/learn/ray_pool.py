@@ -11,7 +11,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,12 +19,11 @@ from pydantic import Field
 from hilrt.config import ExperimentConfig
 from hilrt.learn.episode import EpisodeSpec, Parts, RolloutTask
 from hilrt.learn.evaluator import (
+    Batch,
     EvaluatorError,
     EvaluatorOptions,
     OnResult,
     default_workers,
-    failure_result,
-    log,
 )
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
@@ -125,27 +123,10 @@ class RayEvaluator:
         from ray.exceptions import GetTimeoutError, RayActorError
 
         self._start(max(len(self._actors), min(self.workers, len(tasks))))
-        pending: deque[RolloutTask] = deque(tasks)
-        attempts = {t.rollout_id: 0 for t in tasks}
-        results: dict[int, RolloutResult] = {}
+        batch = Batch(tasks, self.options.retries, self.spec.experiment, on_result)
+        pending, attempts, results, failed = batch.pending, batch.attempts, batch.results, batch.failed
         idle = list(range(len(self._actors)))
         running: dict[Any, tuple[int, RolloutTask, float]] = {}  # ref -> (actor index, task, deadline)
-
-        def failed(task: RolloutTask, who: str, why: str) -> None:
-            if attempts[task.rollout_id] > self.options.retries:
-                log.error(
-                    "rollout %d failed %d times, recorded as failed: %s",
-                    task.rollout_id,
-                    attempts[task.rollout_id],
-                    why,
-                )
-                res = failure_result(task, self.spec.experiment, why, who)
-                results[task.rollout_id] = res
-                if on_result is not None:
-                    on_result(res, attempts[task.rollout_id])
-            else:
-                log.warning("rollout %d on %s: %s; retrying", task.rollout_id, who, why)
-                pending.appendleft(task)
 
         def replace(i: int) -> None:
             with contextlib.suppress(Exception):
