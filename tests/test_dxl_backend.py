@@ -32,8 +32,8 @@ def _backend(**runtime: object) -> tuple[DynamixelBackend, object]:
 
 
 def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixture) -> None:
-    # A shared 2-core host stalls for tens of ms now and then: a lenient watchdog, loose tolerances.
-    backend, cfg = _backend(watchdog_missed_deadlines=100)
+    # A shared 2-core host stalls for tens of ms now and then: a lenient watchdog and barrier, loose tolerances.
+    backend, cfg = _backend(watchdog_missed_deadlines=100, barrier_timeout=1.0)
     plan = swing_plan(duration=1.0, amplitude=0.3)
     # Start away from the plan so prepare() has to move the arms there.
     for emu in backend.emulators.values():

@@ -106,9 +106,12 @@ def test_a_late_reply_is_discarded_not_taken_for_the_next() -> None:
         bus = DynamixelBus(emu.path, timeout=0.03, retries=0)
         await bus.open()
         emu.reply_delay = 0.08
+        sent = emu.replies
         with pytest.raises(BusError):
             await bus.sync_read(ct.PRESENT_POSITION[0], 4, [1])
-        await asyncio.sleep(0.15)  # the late reply (position 0) arrives now
+        while emu.replies == sent:  # the late reply (position 0) is written after the timeout...
+            await asyncio.sleep(0.01)
+        await asyncio.sleep(0.05)  # ...and read into the driver while its loop is idle
         emu.reply_delay = 0.0
         with emu.lock:
             emu.servos[1].q = 1234.0  # torque is off: it stays there
