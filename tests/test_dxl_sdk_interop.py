@@ -15,7 +15,13 @@ IDS = (1, 2, 3, 4, 5, 6)
 
 
 @pytest.fixture
-def sdk_bus() -> Iterator[tuple[ServoBusEmulator, sdk.PortHandler, sdk.Protocol2PacketHandler]]:
+def sdk_bus(
+    monkeypatch: pytest.MonkeyPatch,
+) -> Iterator[tuple[ServoBusEmulator, sdk.PortHandler, sdk.Protocol2PacketHandler]]:
+    # The SDK's reply timeout is bytes·10/baud + 2·LATENCY_TIMER ms (≈ 34 ms): a stall of the shared CI host
+    # longer than that fails a read that is correct on the wire. This test checks the protocol, not the SDK's
+    # timing, so give it the SDK's own knob (timing is compared in hilrt_dynamixel.bench).
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 250)
     with ServoBusEmulator() as emu:
         port = sdk.PortHandler(emu.path)
         assert port.openPort() and port.setBaudRate(3_000_000)
