@@ -38,7 +38,7 @@ def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixt
     # Start away from the plan so prepare() has to move the arms there.
     for emu in backend.emulators.values():
         for s in emu.servos.values():
-            s.q = float(s.model.rad_to_pulse(0.15))
+            s.motion.q = 0.15  # the default FirstOrderServo, rad
 
     async def main() -> None:
         await backend.prepare(plan)

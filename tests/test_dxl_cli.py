@@ -58,3 +58,39 @@ def test_emulate_prints_a_device_the_scan_finds() -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=5)
+
+
+def test_emulate_with_link_baud_and_faults(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    link = tmp_path / "ttyDXL"
+    cmd = [sys.executable, "-m", "hilrt", "dxl", "emulate", "--ids", "1-3", "--link", str(link)]
+    cmd += ["--baud", "1000000", "--fault", "silent:2", "--duration", "20"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == str(link) and link.is_symlink()
+        assert "silent:2" in proc.stdout.readline()
+
+        def scan(baud: str) -> list[int]:
+            out = subprocess.run(
+                [sys.executable, "-m", "hilrt", "dxl", "scan", "--port", str(link), "--ids", "1-3"]
+                + ["--baud", baud, "--json", "--timeout", "0.05"],
+                capture_output=True,
+                text=True,
+                timeout=20,
+            )
+            assert "Traceback" not in out.stderr
+            return [s["id"] for s in json.loads(out.stdout)["servos"]]
+
+        assert scan("1000000") == [1, 3]  # 2 is silent
+        assert scan("57600") == []  # the wrong baud finds nobody
+    finally:
+        proc.terminate()
+        proc.wait(timeout=5)
+    assert not link.exists()  # the link goes with the emulator
+
+
+def test_emulate_refuses_bad_faults_and_baud(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["dxl", "emulate", "--fault", "late:3"]) == 2
+    assert "late takes 2 argument(s)" in capsys.readouterr().err
+    assert main(["dxl", "emulate", "--baud", "300000"]) == 2
+    assert "not a Dynamixel PRO rate" in capsys.readouterr().err

@@ -114,8 +114,7 @@ def test_a_late_reply_is_discarded_not_taken_for_the_next() -> None:
         await asyncio.sleep(0.05)  # ...and read into the driver while its loop is idle
         emu.reply_delay = 0.0
         with emu.lock:
-            emu.servos[1].q = 1234.0  # torque is off: it stays there
-            emu.servos[1]._publish()
+            emu.servos[1].motion.q = float(emu.servos[1].model.pulse_to_rad(1234))  # torque off: it stays
         replies = await bus.sync_read(ct.PRESENT_POSITION[0], 4, [1])
         assert int.from_bytes(replies[1].data, "little", signed=True) == 1234
         assert bus.stats.discarded == 1

@@ -12,13 +12,13 @@ import pytest
 
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
-from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.emulator import ServoBusEmulator, open_raw
 
 
 @pytest.fixture
 def bus() -> Iterator[tuple[ServoBusEmulator, int]]:
     with ServoBusEmulator() as emu:
-        fd = os.open(emu.path, os.O_RDWR | os.O_NOCTTY)
+        fd = open_raw(emu.path, 3_000_000)
         try:
             yield emu, fd
         finally:

@@ -27,9 +27,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)"
     )
+    e.add_argument("--link", default=None, help="also make PATH a symlink to the pty (removed at exit)")
+    e.add_argument("--baud", type=int, default=3_000_000, help="the servos' baud rate (default 3000000)")
+    e.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="inject a fault (repeatable): drop:P crc:P short:P late:ID:MS silent:ID hwerror:ID:BIT "
+        "noise:BYTES_PER_S, optionally @SECONDS after start",
+    )
+    e.add_argument("--seed", type=int, default=0, help="seed of the faults' random draws")
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
     s.add_argument("--port", required=True, help="serial device or emulator pty, e.g. /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000; a pty ignores it)")
+    s.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000; the emulator answers only at its own rate)")
     s.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-6 (default 0-252)")
     s.add_argument("--timeout", type=float, default=0.02, help="per-ping timeout, s")
     s.add_argument("--json", action="store_true", help="machine-readable output")

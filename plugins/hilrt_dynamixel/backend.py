@@ -24,7 +24,7 @@ import subprocess
 import sys
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hilrt.config import ExperimentConfig
 from hilrt.motion import robot_model as rm
@@ -36,6 +36,7 @@ from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.arm import DynamixelArm
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.faults import parse_faults
 
 log = logging.getLogger("hilrt.dynamixel")
 
@@ -46,6 +47,23 @@ class SideOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     port: str | None = None
     emulate: bool = False
+    faults: list[str] = Field(
+        default_factory=list,
+        description="faults of the emulated bus (hilrt_dynamixel.faults): drop:P crc:P short:P late:ID:MS "
+        "silent:ID hwerror:ID:BIT noise:BYTES_PER_S, each optionally @SECONDS after start",
+    )
+
+    @field_validator("faults")
+    @classmethod
+    def _faults(cls, v: list[str]) -> list[str]:
+        parse_faults(v)  # FaultSpecError is a ValueError: pydantic reports it with the key's path
+        return v
+
+    @model_validator(mode="after")
+    def _faults_need_emulator(self) -> SideOptions:
+        if self.faults and not self.emulate:
+            raise ValueError("faults are injected by the emulator: set emulate: true (a real bus has its own)")
+        return self
 
 
 class DynamixelOptions(BaseModel):
@@ -54,7 +72,7 @@ class DynamixelOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     left: SideOptions = Field(default_factory=lambda: SideOptions(port="/dev/ttyUSB0"))
     right: SideOptions = Field(default_factory=lambda: SideOptions(port="/dev/ttyUSB1"))
-    baud: int = Field(3_000_000, description="bus bit rate (one of the servos' rates); a pty ignores it")
+    baud: int = Field(3_000_000, description="bus bit rate (one of the servos' rates; emulators run at it)")
     ids: list[int] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6], description="ids of joints 1..6")
     return_delay: int = Field(0, ge=0, le=254, description="Return Delay Time to program, 2 µs units")
     timeout: float = Field(0.01, gt=0.0, le=1.0, description="wait for the replies of one request, s")
@@ -121,9 +139,16 @@ class DynamixelBackend:
         for side in SIDES:
             so: SideOptions = getattr(options, side)
             if so.emulate and options.emulator_process:
-                port = self._spawn_emulator()
+                port = self._spawn_emulator(so.faults)
             elif so.emulate:
-                emu = ServoBusEmulator(options.ids, tau=options.emulator_tau, return_delay=250).start()
+                emu = ServoBusEmulator(
+                    options.ids,
+                    tau=options.emulator_tau,
+                    return_delay=250,
+                    baud=options.baud,
+                    faults=so.faults,
+                    seed=seed,
+                ).start()
                 self.emulators[side] = emu
                 port = emu.path
             elif so.port:
@@ -136,10 +161,12 @@ class DynamixelBackend:
         self._warned_no_tracker = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
-    def _spawn_emulator(self) -> str:
+    def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options
         cmd = [sys.executable, "-m", "hilrt_dynamixel.emulator", "--ids", ",".join(map(str, o.ids))]
-        cmd += ["--tau", str(o.emulator_tau), "--return-delay", "250"]
+        cmd += ["--tau", str(o.emulator_tau), "--return-delay", "250", "--baud", str(o.baud)]
+        for f in faults:
+            cmd += ["--fault", f]
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         self.emulator_procs.append(proc)
         assert proc.stdout is not None

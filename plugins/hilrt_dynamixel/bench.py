@@ -21,7 +21,7 @@ import numpy as np
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.driver import DynamixelBus
-from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.emulator import ServoBusEmulator, open_raw
 
 IDS = [1, 2, 3, 4, 5, 6]
 SDK_FAILURES = [0]
@@ -33,7 +33,7 @@ def _goals(k: int) -> dict[int, int]:
 
 def bench_raw(path: str, n: int) -> np.ndarray:
     """Blocking os.write + select/os.read of the same bytes: the floor (no client overhead)."""
-    fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+    fd = open_raw(path, 3_000_000)
     out = np.empty(n)
     try:
         for k in range(n):

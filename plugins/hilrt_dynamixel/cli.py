@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import signal
 import threading
 
@@ -12,16 +13,52 @@ from hilrt.cli import CLIError
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel.driver import BusError, DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.faults import FaultSpecError, parse_faults
+
+
+def _check_baud(baud: int) -> None:
+    if baud not in ct.BAUD_RATES.values():
+        rates = ", ".join(str(r) for r in ct.BAUD_RATES.values())
+        raise CLIError(f"--baud {baud} is not a Dynamixel PRO rate; use one of {rates}")
+
+
+def _make_link(link: str, target: str) -> None:
+    if os.path.lexists(link):
+        if not os.path.islink(link):
+            raise CLIError(f"--link {link}: exists and is not a symlink; not replacing it")
+        os.unlink(link)  # a stale link of an emulator that is gone
+    try:
+        os.symlink(target, link)
+    except OSError as exc:
+        raise CLIError(f"--link {link}: {exc.strerror}") from None
 
 
 def emulate(args: argparse.Namespace) -> int:
     ids = args.ids_list
+    _check_baud(args.baud)
+    try:
+        faults = parse_faults(args.fault)
+    except FaultSpecError as exc:
+        raise CLIError(str(exc)) from None
     models = [ct.MANIPULATOR_H_MODELS[(i - 1) % 6] if i >= 1 else ct.MANIPULATOR_H_MODELS[0] for i in ids]
     done = threading.Event()
-    with ServoBusEmulator(ids, models, return_delay=args.return_delay) as emu:
-        print(emu.path, flush=True)
+    emu = ServoBusEmulator(
+        ids, models, return_delay=args.return_delay, baud=args.baud, faults=faults, seed=args.seed
+    )
+    with emu:
+        if args.link:
+            try:
+                _make_link(args.link, emu.path)
+            except CLIError:
+                emu.stop()
+                raise
+        print(args.link or emu.path, flush=True)
         names = ", ".join(f"{i}:{ct.model_info(m).name}" for i, m in zip(ids, models, strict=True))
-        print(f"# emulating {len(ids)} servo(s) ({names}); Ctrl-C to stop", flush=True)
+        extra = f"; faults {', '.join(map(str, faults))}" if faults else ""
+        print(
+            f"# emulating {len(ids)} servo(s) ({names}) at {args.baud} bps on {emu.path}{extra}; Ctrl-C to stop",
+            flush=True,
+        )
         old = signal.signal(signal.SIGTERM, lambda *_: done.set())
         try:
             done.wait(args.duration)
@@ -29,7 +66,13 @@ def emulate(args: argparse.Namespace) -> int:
             pass
         finally:
             signal.signal(signal.SIGTERM, old)
-        print(f"# {emu.packets} packets, {emu.replies} replies, {emu.crc_errors} bad CRC", flush=True)
+            if args.link and os.path.islink(args.link) and os.readlink(args.link) == emu.path:
+                os.unlink(args.link)
+        print(
+            f"# {emu.packets} packets, {emu.replies} replies, {emu.crc_errors} bad CRC, "
+            f"{emu.unstuffed} unstuffed, {emu.baud_mismatches} at a wrong baud, {emu.collisions} collisions",
+            flush=True,
+        )
     return 0
 
 
@@ -56,9 +99,7 @@ async def _scan(args: argparse.Namespace) -> list[dict[str, object]]:
 
 
 def scan(args: argparse.Namespace) -> int:
-    if args.baud not in ct.BAUD_RATES.values():
-        rates = ", ".join(str(r) for r in ct.BAUD_RATES.values())
-        raise CLIError(f"--baud {args.baud} is not a Dynamixel PRO rate; use one of {rates}")
+    _check_baud(args.baud)
     found = asyncio.run(_scan(args))
     if args.json:
         print(json.dumps({"port": args.port, "servos": found}))

@@ -29,6 +29,8 @@ REBOOT = 0x08
 STATUS = 0x55
 SYNC_READ = 0x82
 SYNC_WRITE = 0x83
+BULK_READ = 0x92
+BULK_WRITE = 0x93
 
 MAX_LENGTH = 1024
 """Longest LEN the parser accepts; a longer one is taken as noise and the parser resynchronises."""
@@ -112,6 +114,32 @@ def sync_write(address: int, length: int, data: Mapping[int, bytes]) -> bytes:
     return packet(BROADCAST, SYNC_WRITE, bytes(params))
 
 
+def bulk_read(items: Iterable[tuple[int, int, int]]) -> bytes:
+    """BULK_READ (broadcast): ``items`` are ``(id, address, length)``; one status per id, in list order."""
+    params = b"".join(struct.pack("<BHH", i, a, n) for i, a, n in items)
+    return packet(BROADCAST, BULK_READ, params)
+
+
+def bulk_write(items: Iterable[tuple[int, int, bytes]]) -> bytes:
+    """BULK_WRITE (broadcast, no reply): ``items`` are ``(id, address, data)``."""
+    params = b"".join(struct.pack("<BHH", i, a, len(d)) + bytes(d) for i, a, d in items)
+    return packet(BROADCAST, BULK_WRITE, params)
+
+
+def properly_stuffed(body: bytes) -> bool:
+    """Whether every ``FF FF FD`` in a received (still stuffed) INST..params ``body`` is followed by ``FD``.
+
+    >>> properly_stuffed(stuff(b"\\x03\\xff\\xff\\xfd\\x00")), properly_stuffed(b"\\x03\\xff\\xff\\xfd\\x00")
+    (True, False)
+    """
+    i = body.find(b"\xff\xff\xfd")
+    while i >= 0:
+        if i + 3 >= len(body) or body[i + 3] != 0xFD:
+            return False
+        i = body.find(b"\xff\xff\xfd", i + 4)
+    return True
+
+
 def status(dxl_id: int, error: int, data: bytes = b"") -> bytes:
     """A status packet (what a servo replies)."""
     return packet(dxl_id, STATUS, bytes([error & 0xFF]) + bytes(data))
@@ -148,10 +176,13 @@ class Packet:
 
 @dataclass(frozen=True)
 class CorruptPacket:
-    """A complete packet whose CRC did not match (the parser dropped it and resynchronised after it)."""
+    """A complete packet the parser dropped: ``reason`` ``"crc"`` (the CRC did not match) or ``"stuffing"``
+    (an ``FF FF FD`` inside the body without the stuffing ``FD``: a real servo's receiver takes that for a new
+    header and loses the packet)."""
 
     id: int
     raw: bytes
+    reason: str = "crc"
 
 
 class PacketParser:
@@ -210,6 +241,9 @@ class PacketParser:
             if crc16(raw[:-2]) != crc:
                 out.append(CorruptPacket(raw[4], raw))
                 continue
+            if not properly_stuffed(raw[7:-2]):
+                out.append(CorruptPacket(raw[4], raw, "stuffing"))
+                continue
             body = unstuff(raw[7:-2])
             out.append(Packet(raw[4], body[0], body[1:]))
 
@@ -260,11 +294,14 @@ __all__ = [
     "CorruptPacket",
     "Packet",
     "PacketParser",
+    "bulk_read",
+    "bulk_write",
     "crc16",
     "describe_error",
     "describe_hardware_error",
     "packet",
     "ping",
+    "properly_stuffed",
     "read",
     "reboot",
     "status",
