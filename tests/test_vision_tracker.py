@@ -171,12 +171,12 @@ def test_a_ball_partly_out_of_frame_keeps_its_true_centre(tracker):
     assert obs.confidence < 1.0
 
 
-def test_a_depth_image_of_another_size_is_scaled():
-    c = (0.2, 0.0, 2.0)
-    f = sphere_frame([c])
+def test_a_depth_image_of_another_size_needs_a_camera_model():
+    f = sphere_frame([(0.2, 0.0, 2.0)])
     half = f.depth[::2, ::2].copy()
-    obs = HsvTracker(HsvOptions()).observe(Frame(f.t, f.color, half, f.intrinsics, f.camera_to_robot))
-    assert np.linalg.norm(obs.xyz - np.array(c)) < 0.02
+    # No silent same-field-of-view assumption: without the depth camera's model the frame is refused.
+    with pytest.raises(ValueError, match="RGBDCamera"):
+        Frame(f.t, f.color, half, f.intrinsics, f.camera_to_robot)
 
 
 def test_a_hue_band_through_red_wraps():

@@ -18,6 +18,7 @@ import numpy as np
 import pybullet as p
 
 from hilrt.config import ExperimentConfig
+from hilrt.runtime.rgbd import RGBDCamera
 from hilrt.runtime.sensors import Frame, Intrinsics
 from hilrt_pybullet.camera_options import KINECT_V2_COLOR, SimCameraOptions
 
@@ -127,6 +128,8 @@ class SimRGBDCamera:
         self.camera_to_robot = camera_pose(
             np.array(options.eye), np.array(options.target), np.array(options.up)
         )
+        # Depth is rendered from the colour camera's own viewpoint: registered to colour.
+        self.model = RGBDCamera.registered(self.intrinsics, self.camera_to_robot, fps=options.fps)
         self._next_t: float | None = None
         self.frames = 0
 
@@ -146,13 +149,7 @@ class SimRGBDCamera:
         o = self.options
         color, depth = render_rgbd(self.world.cid, self.intrinsics, o.eye, o.target, o.up, o.near, o.far)
         self.frames += 1
-        return Frame(
-            t=self._now(),
-            color=color,
-            depth=depth,
-            intrinsics=self.intrinsics,
-            camera_to_robot=self.camera_to_robot,
-        )
+        return Frame.of(self.model, self._now(), color, depth)
 
     async def read(self) -> Frame:
         """The next frame: on a backend's virtual clock, waits for the next frame time (1/fps)."""
