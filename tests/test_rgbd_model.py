@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 
 import cv2
 import numpy as np
@@ -70,13 +71,13 @@ def _broken(path: str, value: object) -> dict:
 def test_a_bad_camera_json_names_the_file_and_field(tmp_path, path, value, message):
     f = tmp_path / "camera.json"
     f.write_text(json.dumps(_broken(path, value)))
-    with pytest.raises(CameraFileError, match=f"{f}: {message}"):
+    with pytest.raises(CameraFileError, match=f"{re.escape(str(f))}: {message}"):
         RGBDCamera.load(f)
 
 
 def test_unreadable_camera_json(tmp_path):
     (tmp_path / "camera.json").write_text("{not json")
-    with pytest.raises(CameraFileError, match="camera.json: not JSON"):
+    with pytest.raises(CameraFileError, match=r"camera\.json: not JSON"):
         RGBDCamera.load(tmp_path / "camera.json")
     with pytest.raises(CameraFileError, match="cannot read"):
         RGBDCamera.load(tmp_path / "nothing.json")
