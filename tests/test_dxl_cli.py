@@ -71,9 +71,9 @@ def test_emulate_with_link_baud_and_faults(tmp_path) -> None:  # type: ignore[no
         assert "silent:2" in proc.stdout.readline()
 
         def scan(baud: str) -> list[int]:
+            args = ["dxl", "scan", "--port", str(link), "--ids", "1-3", "--baud", baud, "--json"]
             out = subprocess.run(
-                [sys.executable, "-m", "hilrt", "dxl", "scan", "--port", str(link), "--ids", "1-3"]
-                + ["--baud", baud, "--json", "--timeout", "0.05"],
+                [sys.executable, "-m", "hilrt", *args, "--timeout", "0.05"],
                 capture_output=True,
                 text=True,
                 timeout=20,

@@ -40,7 +40,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--seed", type=int, default=0, help="seed of the faults' random draws")
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
     s.add_argument("--port", required=True, help="serial device or emulator pty, e.g. /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000; the emulator answers only at its own rate)")
+    s.add_argument(
+        "--baud",
+        type=int,
+        default=3_000_000,
+        help="bit rate (default 3000000; the emulator answers only at its own rate)",
+    )
     s.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-6 (default 0-252)")
     s.add_argument("--timeout", type=float, default=0.02, help="per-ping timeout, s")
     s.add_argument("--json", action="store_true", help="machine-readable output")

@@ -62,7 +62,9 @@ class SideOptions(BaseModel):
     @model_validator(mode="after")
     def _faults_need_emulator(self) -> SideOptions:
         if self.faults and not self.emulate:
-            raise ValueError("faults are injected by the emulator: set emulate: true (a real bus has its own)")
+            raise ValueError(
+                "faults are injected by the emulator: set emulate: true (a real bus has its own)"
+            )
         return self
 
 

@@ -621,7 +621,9 @@ def main(argv: list[str] | None = None) -> int:
     ids = [int(x) for x in args.ids.split(",")]
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
-    emu = ServoBusEmulator(ids, tau=args.tau, return_delay=args.return_delay, baud=args.baud, faults=args.fault)
+    emu = ServoBusEmulator(
+        ids, tau=args.tau, return_delay=args.return_delay, baud=args.baud, faults=args.fault
+    )
     with emu:
         print(emu.path, flush=True)
         threading.Thread(target=lambda: (sys.stdin.read(), done.set()), daemon=True).start()

@@ -60,7 +60,9 @@ class FaultSpec:
         return f"{self.kind}:{body}" + (f"@{self.after:g}" if self.after else "")
 
 
-_USAGE = "drop:P, crc:P, short:P, late:ID:MS, silent:ID, hwerror:ID:BIT, noise:BYTES_PER_S (optionally @SECONDS)"
+_USAGE = (
+    "drop:P, crc:P, short:P, late:ID:MS, silent:ID, hwerror:ID:BIT, noise:BYTES_PER_S (optionally @SECONDS)"
+)
 
 
 def _num(text: str, what: str, spec: str) -> float:
