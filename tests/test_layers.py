@@ -17,6 +17,7 @@ LAYER = {
     "hilrt.runtime": 3,
     "hilrt.bus": 4,
     "hilrt.learn": 5,
+    "hilrt.bench": 6,
     "hilrt.cli": 6,
 }
 PLUGINS = ("hilrt_cmaes", "hilrt_groups", "hilrt_pybullet", "hilrt_dynamixel", "hilrt_vision")
@@ -79,7 +80,7 @@ def test_only_the_bus_imports_zenoh() -> None:
         mod
         for mod, path in _modules()
         # Benchmarks measure raw Zenoh as their baseline, so they may import it.
-        if not mod.startswith(("hilrt.bus", "hilrt.cli.bench_"))
+        if not mod.startswith(("hilrt.bus", "hilrt.bench"))
         and any(i.split(".")[0] == "zenoh" for i in _imports(path))
     ]
     assert not bad, bad

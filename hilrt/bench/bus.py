@@ -209,7 +209,7 @@ def run_bench(duration: float = 5.0, pings: int = 2000, rate: float = 250.0) -> 
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     env = dict(os.environ)
-    code = f"from hilrt.cli.bench_bus import _child; _child({cfg.listen[0]!r}, {srv.getsockname()[1]})"
+    code = f"from hilrt.bench.bus import _child; _child({cfg.listen[0]!r}, {srv.getsockname()[1]})"
     child = subprocess.Popen(
         [sys.executable, "-c", code],
         stdin=subprocess.PIPE,
