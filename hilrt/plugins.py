@@ -23,6 +23,8 @@ Factories are called as ``factory(options, **context)`` where ``options`` is an 
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import importlib.metadata as md
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -81,6 +83,47 @@ class PluginSpec:
     description: str = ""
     available: bool = True
     status: str = ""
+
+
+@dataclass(frozen=True)
+class BenchSpec:
+    """One benchmark, run as ``hilrt bench NAME`` (returned by the ``hilrt_benchmarks`` hook).
+
+    Attributes:
+        name: the subcommand (``hilrt bench NAME``).
+        description: one line for the listing of ``hilrt bench``.
+        add_arguments: ``add_arguments(parser)`` adds the benchmark's options to its own parser.
+        main: ``main(args) -> int`` runs it with the parsed options and returns the exit code.
+
+    Use :func:`lazy_benchmark` so that listing benchmarks does not import what each one measures.
+    """
+
+    name: str
+    description: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    main: Callable[[argparse.Namespace], int]
+
+
+def lazy_benchmark(name: str, description: str, module: str) -> BenchSpec:
+    """A :class:`BenchSpec` whose ``add_arguments``/``main`` are those of ``module``, imported on first use."""
+
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        importlib.import_module(module).add_arguments(parser)
+
+    def main(args: argparse.Namespace) -> int:
+        return int(importlib.import_module(module).main(args) or 0)
+
+    add_arguments.__module__ = main.__module__ = module
+    return BenchSpec(name, description, add_arguments, main)
+
+
+@dataclass(frozen=True)
+class BenchInfo:
+    """A :class:`BenchSpec` with the plugin that provides it, for ``hilrt bench``."""
+
+    spec: BenchSpec
+    plugin: str
+    version: str
 
 
 @dataclass(frozen=True)
@@ -198,6 +241,17 @@ class PluginManager:
                     out[kind][spec.name] = PluginInfo(spec, plugin, module, version)
         self._cache = out
         return out
+
+    def benchmarks(self) -> dict[str, BenchInfo]:
+        """Every installed benchmark by name, sorted (a later registration shadows an earlier one)."""
+        out: dict[str, BenchInfo] = {}
+        for impl in self._pm.hook.hilrt_benchmarks.get_hookimpls():
+            plugin, _module, version = self._origin.get(id(impl.plugin), (impl.plugin_name, "?", "?"))
+            for spec in impl.function() or []:
+                if not isinstance(spec, BenchSpec):
+                    raise TypeError(f"plugin {plugin!r} returned {spec!r} from hilrt_benchmarks")
+                out[spec.name] = BenchInfo(spec, plugin, version)
+        return dict(sorted(out.items()))
 
     def names(self, kind: Kind) -> list[str]:
         """Names of the installed plugins of one kind, sorted."""

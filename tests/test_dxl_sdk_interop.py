@@ -66,8 +66,8 @@ def test_sdk_ping_read_write_sync(sdk_bus) -> None:  # type: ignore[no-untyped-d
 
 
 def test_transaction_bench_runs_all_three_clients(capsys) -> None:  # type: ignore[no-untyped-def]
-    from hilrt_dynamixel.bench import main
+    from hilrt_dynamixel.bench import measure
 
-    res = main(["--ticks", "20", "--rounds", "1"])
+    res = measure(ticks=20, rounds=1)
     assert {"raw", "driver", "sdk"} <= set(res)
     assert all(res[k]["p50_ms"] > 0 for k in ("raw", "driver", "sdk"))

@@ -28,18 +28,6 @@ def test_bench_loop_json(capsys: pytest.CaptureFixture[str]) -> None:
     }
 
 
-def test_bench_dispatcher_reports_unbuilt_and_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
+def test_bench_loop_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "loop", "--duration", "0"]) == 2
     assert "must be > 0" in capsys.readouterr().err
-    assert main(["bench"]) == 2  # no benchmark named: help
-
-
-def test_a_benchmark_not_built_yet_says_so(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    from hilrt.cli import cmd_bench
-
-    real = cmd_bench._load
-    monkeypatch.setattr(cmd_bench, "_load", lambda name: (None, None) if name == "motion" else real(name))
-    assert main(["bench", "motion", "--anything"]) == 3
-    assert "`hilrt bench motion` is not built yet" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """Evaluator scaling: rollouts/s of inline vs process pool vs Ray local on the same batch of rollouts.
 
-    python tools/bench_evaluators.py configs/sim_hoop.yaml --rollouts 48 --workers 2 --json out.json
-    python tools/bench_evaluators.py --fake --sleep 0.02 --rollouts 48     # evaluator overhead alone
+    hilrt bench evaluators configs/sim_hoop.yaml --rollouts 48 --workers 2 --json out.json
+    hilrt bench evaluators --fake --sleep 0.02 --rollouts 48     # evaluator overhead alone
 
 Every evaluator runs the same tasks (x0 plus seeded noise, the same rollout seeds), so the costs must agree;
 the script checks that and reports, per evaluator, the start-up time (workers building their backend,
@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from hilrt.cli import CLIError
 from hilrt.config import ExperimentConfig, PluginSection, load_config
 from hilrt.learn.episode import Parts, make_tasks
 from hilrt.learn.runner import prepare_config
@@ -119,8 +120,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", nargs="?", type=Path, help="experiment file (not with --fake)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument(
@@ -132,16 +132,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sigma", type=float, default=0.3, help="noise around x0 of the benchmark's vectors")
     p.add_argument("--evaluators", nargs="+", default=["inline", "process", "ray"])
     p.add_argument("--json", type=Path, help="write the results here")
-    args = p.parse_args(argv)
+
+
+def main(args: argparse.Namespace) -> int:
     if not args.fake and args.config is None:
-        p.error("give an experiment file or --fake")
+        raise CLIError("give an experiment file or --fake")
     out = bench(args)
     text = json.dumps(out, indent=2)
     print(text)
     if args.json:
         args.json.write_text(text + "\n")
     return 0 if out["same_costs"] is not False else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,8 +9,7 @@
    three joints over the same duration at the same 4 ms step (its default Cython RK4 step when built).
    Validation (limits, hold, collisions) is timed separately.
 
-Run: ``python tools/bench_motion.py [--repeat N] [--json FILE]`` (the CLI's ``hilrt bench motion`` can call
-:func:`add_arguments`/:func:`main` here). Needs the ``bench`` extra (``pip install -e .[bench]``:
+Run: ``hilrt bench motion [--repeat N] [--json FILE] [--demo FILE]``. Needs the ``bench`` extra (``pip install -e .[bench]``:
 movement-primitives, pytransform3d, pydmps) for the baselines; a missing baseline is reported as such, not
 skipped silently. Times are the median (and the best) of ``--repeat`` rounds; on a loaded machine compare
 the ratios, which are measured in the same run.
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hilrt.bench.demo import SHIPPED, demonstration
 from hilrt.config.schema import PolicyConfig
 from hilrt.motion import robot_model as rm
 from hilrt.motion.demonstration import load_demonstration
@@ -34,8 +34,6 @@ from hilrt.motion.policy import ThrowPolicy, onset_index, smooth
 from hilrt.motion.validation import validate
 from hilrt.motion.waypoints import plan_waypoints
 
-ROOT = Path(__file__).resolve().parents[2]
-DEMO = ROOT / "data" / "demo_throw.csv"
 N_BASIS = 15
 
 
@@ -175,11 +173,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=15, help="timing rounds (median and best reported)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     parser.add_argument(
-        "--demo", type=Path, default=DEMO, help="demonstration to fit (default: the shipped one)"
+        "--demo", type=Path, default=None, help=f"demonstration to fit (default: ./{SHIPPED})"
     )
 
 
-def run(demo_path: Path = DEMO, repeat: int = 15) -> dict:
+def run(demo_path: Path, repeat: int = 15) -> dict:
     """Run both parts, print the tables, return the figures."""
     demo = load_demonstration(demo_path)
     segs = segments(demo)
@@ -226,7 +224,7 @@ def run(demo_path: Path = DEMO, repeat: int = 15) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    figures = run(args.demo, args.repeat)
+    figures = run(demonstration(args.demo), args.repeat)
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2))
     return 0

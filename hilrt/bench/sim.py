@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from hilrt.bench.demo import demonstration
 from hilrt.cli import CLIError
 from hilrt.silence import silenced
 
@@ -56,12 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _demo_path() -> Path:
-    here = Path(__file__).resolve()
-    for root in (Path.cwd(), *here.parents):
-        cand = root / "data" / "demo_throw.csv"
-        if cand.exists():
-            return cand
-    raise CLIError("cannot find data/demo_throw.csv; pass --demo FILE", exit_code=2)
+    return demonstration(None)
 
 
 def top_speed_plan(demo_file: Path) -> Any:

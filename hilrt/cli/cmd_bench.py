@@ -1,80 +1,64 @@
-"""``hilrt bench``: benchmarks (``loop``, ``sim``, ``bus``, ``motion``, ``learn``), each against a baseline.
+"""``hilrt bench [NAME [OPTIONS]]``: run one benchmark, or list every installed one.
 
-Each benchmark lives in ``hilrt/cli/bench_<name>.py`` with ``add_arguments(parser)`` and ``main(args) -> int``;
-this module only dispatches. A benchmark whose module is not there yet says so (exit code 3).
+Benchmarks come from the plugin hook ``hilrt_benchmarks`` (the core's own in :mod:`hilrt.bench`, a plugin's
+beside its code); this module only parses arguments and dispatches. The plugin manager and a benchmark's
+module are loaded only when ``hilrt bench`` runs, so the rest of the CLI does not pay for them.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
-from types import ModuleType
 
 from hilrt.cli import CLIError
 
-BENCHMARKS: dict[str, str] = {
-    "loop": "control loop timing on the wall clock and virtual-clock throughput (vs asyncio.sleep, a thread)",
-    "sim": "simulated rollouts per second (vs bare PyBullet)",
-    "bus": "joint-state latency and cost on the Zenoh bus (vs raw Zenoh)",
-    "motion": "DMP fitting/rollout and waypoint planning speed (vs movement_primitives)",
-    "learn": "optimiser convergence and overhead",
-}
-
-
-def _load(name: str) -> tuple[ModuleType | None, str | None]:
-    modname = f"hilrt.cli.bench_{name}"
-    try:
-        return importlib.import_module(modname), None
-    except ModuleNotFoundError as exc:
-        if exc.name == modname:
-            return None, None
-        return None, f"cannot load {modname}: {exc}"
-    except Exception as exc:  # a broken benchmark must not break the rest of the CLI
-        return None, f"cannot load {modname}: {type(exc).__name__}: {exc}"
+_NO_PREFIX = "\x01"  # a prefix character nobody types: every word after `bench` reaches main() untouched
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
-        help="benchmarks: " + ", ".join(BENCHMARKS),
-        description="Benchmarks, each measured against a baseline in the same run (not tests: the figures "
-        "depend on the machine and its load).",
+        help="benchmarks, each against a baseline (`hilrt bench` lists them)",
+        description="Benchmarks, each measured against a baseline in the same run.",
+        prefix_chars=_NO_PREFIX,
+        add_help=False,
     )
-    p.set_defaults(func=_no_benchmark, bench_parser=p)
-    bsub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
-    for name, what in BENCHMARKS.items():
-        module, error = _load(name)
-        if module is not None:
-            bp = bsub.add_parser(
-                name, help=what, description=(module.__doc__ or what).strip().splitlines()[0]
-            )
-            module.add_arguments(bp)
-            bp.set_defaults(func=module.main)
-        else:
-            label = "[not built yet]" if error is None else "[broken]"
-            # No option parsing at all (any prefix char is unusual), so whatever follows reaches main() and the
-            # user reads "not built yet" rather than an argparse complaint about unknown options.
-            bp = bsub.add_parser(
-                name, help=f"{what} {label}", description=what, prefix_chars="\x01", add_help=False
-            )
-            bp.add_argument("rest", nargs="*", help=argparse.SUPPRESS)
-            bp.set_defaults(func=_missing(name, error))
+    p.add_argument("argv", nargs="*", help=argparse.SUPPRESS)
+    p.set_defaults(func=main)
 
 
-def _missing(name: str, error: str | None):
-    def main(args: argparse.Namespace) -> int:
-        if error is not None:
-            raise CLIError(error, exit_code=3)
-        raise CLIError(f"`hilrt bench {name}` is not built yet", exit_code=3)
-
-    return main
-
-
-def _no_benchmark(args: argparse.Namespace) -> int:
-    args.bench_parser.print_help()
-    return 2
+def _listing(benchmarks: dict) -> str:
+    width = max((len(n) for n in benchmarks), default=0)
+    lines = [
+        "usage: hilrt bench NAME [OPTIONS]   (hilrt bench NAME --help for its options)",
+        "",
+        "benchmarks:",
+    ]
+    for name, info in benchmarks.items():
+        lines.append(f"  {name:{width}s}  {info.spec.description}  [{info.plugin}]")
+    lines += ["", "Not tests: the figures depend on the machine and its load; compare the ratios."]
+    return "\n".join(lines)
 
 
 def main(args: argparse.Namespace) -> int:
-    """Unused: each benchmark sets its own ``func``; kept for the subcommand convention."""
-    return int(args.func(args) or 0)
+    from hilrt.plugins import PluginManager
+
+    benchmarks = PluginManager.default().benchmarks()
+    argv: list[str] = list(args.argv)
+    if not argv:
+        print(_listing(benchmarks))
+        return 0
+    if argv[0] in ("-h", "--help"):
+        print(_listing(benchmarks))
+        raise SystemExit(0)  # as argparse's --help does
+    name, rest = argv[0], argv[1:]
+    info = benchmarks.get(name)
+    if info is None:
+        raise CLIError(f"unknown benchmark {name!r}; installed: {', '.join(benchmarks) or 'none'}")
+    parser = argparse.ArgumentParser(prog=f"hilrt bench {name}", description=info.spec.description)
+    try:
+        info.spec.add_arguments(parser)
+    except Exception as exc:  # a broken benchmark must not look like a bug in the CLI
+        raise CLIError(
+            f"cannot load benchmark {name!r} ({info.plugin}): {type(exc).__name__}: {exc}", 3
+        ) from exc
+    return int(info.spec.main(parser.parse_args(rest)) or 0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from hilrt.plugins import PluginSpec, hookimpl
+from hilrt.plugins import BenchSpec, PluginSpec, hookimpl, lazy_benchmark
 
 __version__ = "0.1.0"
 
@@ -32,5 +32,16 @@ def hilrt_backends() -> list[PluginSpec]:
             factory=_make_backend,
             config_model=DynamixelOptions,
             description="Dynamixel PRO Protocol 2.0 arms over pyserial-asyncio, and a servo emulator on a pty.",
+        )
+    ]
+
+
+@hookimpl
+def hilrt_benchmarks() -> list[BenchSpec]:
+    return [
+        lazy_benchmark(
+            "serial",
+            "per-tick bus transaction time on the emulator (vs the official SDK and raw pty I/O)",
+            "hilrt_dynamixel.bench",
         )
     ]

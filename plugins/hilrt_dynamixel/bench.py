@@ -4,7 +4,7 @@ One "tick" is what one arm needs per 250 Hz cycle: SYNC_WRITE of six goals + SYN
 position+velocity (8 bytes) from six servos. All three clients talk to the same :class:`ServoBusEmulator`
 in the same process, interleaved in rounds so host noise hits them alike::
 
-    python -m hilrt_dynamixel.bench --ticks 2000 --rounds 3
+    hilrt bench serial --ticks 2000 --rounds 3
 """
 
 from __future__ import annotations
@@ -95,19 +95,26 @@ def bench_sdk(path: str, n: int) -> np.ndarray:
     return out
 
 
-def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--ticks", type=int, default=2000)
-    ap.add_argument("--rounds", type=int, default=3)
-    args = ap.parse_args(argv)
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--ticks", type=int, default=2000, help="ticks per client and round (2000)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (3)")
+
+
+def main(args: argparse.Namespace) -> int:
+    print(json.dumps(measure(args.ticks, args.rounds), indent=2))
+    return 0
+
+
+def measure(ticks: int, rounds: int) -> dict[str, dict[str, float]]:
+    """Per-tick figures of the raw, driver and SDK clients, and the ratios of their medians."""
     samples: dict[str, list[np.ndarray]] = {"raw": [], "driver": [], "sdk": []}
     cpu: dict[str, float] = dict.fromkeys(samples, 0.0)
     fns = {"raw": bench_raw, "driver": bench_driver, "sdk": bench_sdk}
     with ServoBusEmulator(IDS) as emu:
-        for _ in range(args.rounds):
+        for _ in range(rounds):
             for name, fn in fns.items():
                 c0 = time.thread_time()  # the client's thread only (the emulator runs in its own)
-                samples[name].append(fn(emu.path, args.ticks))
+                samples[name].append(fn(emu.path, ticks))
                 cpu[name] += time.thread_time() - c0
         assert emu.crc_errors == 0
     res = {}
@@ -126,9 +133,4 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         "driver/raw": res["driver"]["p50_ms"] / res["raw"]["p50_ms"],
         "sdk/driver": res["sdk"]["p50_ms"] / res["driver"]["p50_ms"],
     }
-    print(json.dumps(res, indent=2))
     return res
-
-
-if __name__ == "__main__":
-    main()

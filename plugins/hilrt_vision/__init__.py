@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from hilrt.plugins import PluginSpec, hookimpl
+from hilrt.plugins import BenchSpec, PluginSpec, hookimpl, lazy_benchmark
 
 __version__ = "0.1.0"
 
@@ -52,5 +52,16 @@ def hilrt_cameras() -> list[PluginSpec]:
             factory=_make_replay,
             config_model=ReplayOptions,
             description="replays recorded RGB-D frames from an .npz (hilrt_vision.replay format)",
+        )
+    ]
+
+
+@hookimpl
+def hilrt_benchmarks() -> list[BenchSpec]:
+    return [
+        lazy_benchmark(
+            "vision",
+            "ball tracking error vs distance and per-frame cost (vs plain cv2 HSV thresholding)",
+            "hilrt_vision.bench",
         )
     ]

@@ -1,4 +1,4 @@
-"""Measurements for docs/vision.md: ``python -m hilrt_vision.bench [--quick]``.
+"""Measurements for docs/vision.md: ``hilrt bench vision [--quick]``.
 
 1. Tracking error against the simulator's ground truth versus distance from the camera (the simulated Kinect
    ``pybullet_rgbd`` at a given image scale; ball on and off the optical axis).
@@ -114,11 +114,12 @@ def frame_costs(repeat: int) -> list[dict[str, float]]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer distances and repetitions")
     ap.add_argument("--scale", type=float, nargs="+", default=[0.25, 0.5], help="camera image scales")
-    args = ap.parse_args(argv)
+
+
+def main(args: argparse.Namespace) -> int:
     distances = [1.0, 2.0, 3.0] if args.quick else [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
     print(f"cv2 {cv2.__version__}, threads {cv2.getNumThreads()}")
     for s in args.scale:
@@ -133,7 +134,3 @@ def main(argv: list[str] | None = None) -> int:
     for r in frame_costs(10 if args.quick else 50):
         print(f"{r['frame']:>10} {r['tracker_ms']:>11.2f} {r['baseline_ms']:>12.2f} {r['ratio']:>6.2f}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

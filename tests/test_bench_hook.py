@@ -1,0 +1,74 @@
+"""`hilrt bench` lists every benchmark the plugin hook provides and dispatches to it; plugins register theirs."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import types
+
+import pytest
+
+from hilrt.cli import main
+from hilrt.plugins import BenchSpec, PluginManager, hookimpl, lazy_benchmark
+
+
+def _manager_with(monkeypatch: pytest.MonkeyPatch, *specs: BenchSpec) -> PluginManager:
+    """The installed plugins plus a throwaway one providing ``specs``, as the CLI's manager for this test."""
+    mod = types.ModuleType("third_party_bench")
+    mod.hilrt_benchmarks = hookimpl(lambda: list(specs))  # type: ignore[attr-defined]
+    pm = PluginManager()
+    pm.register(mod, name="thirdparty")
+    monkeypatch.setattr(PluginManager, "default", classmethod(lambda cls: pm))
+    return pm
+
+
+def test_bench_lists_the_cores_and_the_plugins_benchmarks(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line for line in out.splitlines() if line.startswith("  ")}
+    assert {"loop", "sim", "bus", "motion", "learn", "evaluators", "serial", "vision"} <= set(rows)
+    assert rows["serial"].endswith("[dynamixel]") and rows["vision"].endswith("[vision]")
+    assert rows["loop"].endswith("[bench]")
+
+
+def test_listing_imports_no_benchmark_module() -> None:
+    # In a fresh interpreter: other tests of this process may have imported benchmark modules already.
+    code = (
+        "import sys; from hilrt.plugins import PluginManager; PluginManager().benchmarks(); "
+        "print([m for m in sys.modules if m.startswith('hilrt.bench.') or m.endswith('_dynamixel.bench') "
+        "or m.endswith('_vision.bench')])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_a_plugins_benchmark_gets_its_own_options(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seen: list[argparse.Namespace] = []
+
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--n", type=int, default=1)
+
+    def run(args: argparse.Namespace) -> int:
+        seen.append(args)
+        return 7
+
+    _manager_with(monkeypatch, BenchSpec("toy", "a toy benchmark", add_arguments, run))
+    assert main(["bench", "toy", "--n", "5"]) == 7
+    assert seen[0].n == 5
+    assert main(["bench"]) == 0 and "toy" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:  # its own parser rejects what it does not know, as argparse does
+        main(["bench", "toy", "--m", "1"])
+    assert e.value.code == 2
+
+
+def test_unknown_and_broken_benchmarks_say_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _manager_with(monkeypatch, lazy_benchmark("broken", "cannot import", "no_such_module_anywhere"))
+    assert main(["bench", "nope"]) == 2
+    assert "unknown benchmark 'nope'" in capsys.readouterr().err
+    assert main(["bench", "broken"]) == 3
+    assert "cannot load benchmark 'broken' (thirdparty)" in capsys.readouterr().err
