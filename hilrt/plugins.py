@@ -191,6 +191,7 @@ class PluginManager:
         self._pm.add_hookspecs(HilrtSpec)
         self._origin: dict[int, tuple[str, str, str]] = {}
         self._cache: dict[Kind, dict[str, PluginInfo]] | None = None
+        self._shared = False
         self.load_errors: list[str] = []
         if load_entry_points:
             self._load_entry_points()
@@ -199,10 +200,25 @@ class PluginManager:
 
     @classmethod
     def default(cls) -> PluginManager:
-        """The process-wide manager with every installed plugin loaded (created on first use)."""
+        """The process-wide manager with every installed plugin loaded (created on first use).
+
+        It is shared, so it is read-only: :meth:`register` on it raises, and code that adds plugins by hand
+        makes its own ``PluginManager()`` (or uses :meth:`including`) and passes it on as ``manager=``.
+        """
         if cls._default is None:
             cls._default = cls()
+            cls._default._shared = True
         return cls._default
+
+    def including(self, plugins: Iterable[object]) -> PluginManager:
+        """This manager with ``plugins`` registered as well; for the shared default, a new manager instead."""
+        missing = [p for p in plugins if not self._pm.is_registered(p)]
+        if not missing:
+            return self
+        pm = PluginManager() if self._shared else self
+        for plugin in missing:
+            pm.register(plugin)
+        return pm
 
     def _load_entry_points(self) -> None:
         for ep in md.entry_points(group=ENTRY_POINT_GROUP):
@@ -220,6 +236,11 @@ class PluginManager:
         name = name or getattr(plugin, "__name__", repr(plugin))
         if self._pm.is_registered(plugin):
             return
+        if self._shared:
+            raise TypeError(
+                "PluginManager.default() is shared by the whole process and read-only; register plugins on "
+                "your own PluginManager() and pass it as manager="
+            )
         self._pm.register(plugin, name=name)
         module = getattr(plugin, "__name__", type(plugin).__module__)
         self._origin[id(plugin)] = (name, module, version)

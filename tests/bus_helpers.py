@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 
 from hilrt.bus import BusSession
-from hilrt.bus.testing import test_bus_config
+from hilrt.testing import loopback_bus_config
 
 
 def wait_until(pred: Callable[[], object], timeout: float = 3.0) -> bool:
@@ -33,7 +33,7 @@ async def until(pred: Callable[[], object], timeout: float = 3.0, poll: float = 
 def hub_and_client(role: str) -> Iterator[tuple[BusSession, BusSession]]:
     """For a fixture (``yield from``): a hub (role runner) and a client with ``role`` on free loopback ports,
     both closed afterwards."""
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     hub = BusSession.open(cfg, role="runner")
     cl = BusSession.open(cfg, role=role)
     yield hub, cl

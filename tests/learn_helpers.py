@@ -1,17 +1,19 @@
-"""Shared helpers of the learning tests: the fake parts and plugins of :mod:`hilrt.learn.fakes`."""
+"""Shared helpers of the learning tests: the fake parts and plugins of :mod:`hilrt.testing.fakes` and the
+faulty backend of :mod:`tests.fakes`."""
 
 from __future__ import annotations
 
-import hilrt.learn.fakes as fakes
-from hilrt.learn.episode import Parts
+import hilrt.testing.fakes as fakes
+import tests.fakes as test_fakes
 from hilrt.plugins import PluginManager
 
-PARTS = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+PARTS = fakes.PARTS
 """The fake policy and runtime, for runners and evaluators (picklable by reference)."""
 
 
 def fake_manager() -> PluginManager:
-    """The default plugin manager with the fake plugins registered."""
-    pm = PluginManager.default()
+    """A plugin manager of its own (never the shared default) with the installed and the fake plugins."""
+    pm = PluginManager()
     pm.register(fakes)
+    pm.register(test_fakes)
     return pm

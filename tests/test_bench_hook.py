@@ -13,13 +13,12 @@ from hilrt.cli import main
 from hilrt.plugins import BenchSpec, PluginManager, hookimpl, lazy_benchmark
 
 
-def _manager_with(monkeypatch: pytest.MonkeyPatch, *specs: BenchSpec) -> PluginManager:
-    """The installed plugins plus a throwaway one providing ``specs``, as the CLI's manager for this test."""
+def _manager_with(*specs: BenchSpec) -> PluginManager:
+    """The installed plugins plus a throwaway one providing ``specs``."""
     mod = types.ModuleType("third_party_bench")
     mod.hilrt_benchmarks = hookimpl(lambda: list(specs))  # type: ignore[attr-defined]
     pm = PluginManager()
     pm.register(mod, name="thirdparty")
-    monkeypatch.setattr(PluginManager, "default", classmethod(lambda cls: pm))
     return pm
 
 
@@ -43,9 +42,7 @@ def test_listing_imports_no_benchmark_module() -> None:
     assert out.strip() == "[]"
 
 
-def test_a_plugins_benchmark_gets_its_own_options(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_plugins_benchmark_gets_its_own_options(capsys: pytest.CaptureFixture[str]) -> None:
     seen: list[argparse.Namespace] = []
 
     def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -55,20 +52,19 @@ def test_a_plugins_benchmark_gets_its_own_options(
         seen.append(args)
         return 7
 
-    _manager_with(monkeypatch, BenchSpec("toy", "a toy benchmark", add_arguments, run))
-    assert main(["bench", "toy", "--n", "5"]) == 7
+    pm = _manager_with(BenchSpec("toy", "a toy benchmark", add_arguments, run))
+    assert main(["bench", "toy", "--n", "5"], manager=pm) == 7
     assert seen[0].n == 5
-    assert main(["bench"]) == 0 and "toy" in capsys.readouterr().out
+    assert main(["bench"], manager=pm) == 0 and "toy" in capsys.readouterr().out
+    assert main(["bench"]) == 0 and "toy" not in capsys.readouterr().out  # nothing leaked into the default
     with pytest.raises(SystemExit) as e:  # its own parser rejects what it does not know, as argparse does
-        main(["bench", "toy", "--m", "1"])
+        main(["bench", "toy", "--m", "1"], manager=pm)
     assert e.value.code == 2
 
 
-def test_unknown_and_broken_benchmarks_say_so(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    _manager_with(monkeypatch, lazy_benchmark("broken", "cannot import", "no_such_module_anywhere"))
-    assert main(["bench", "nope"]) == 2
+def test_unknown_and_broken_benchmarks_say_so(capsys: pytest.CaptureFixture[str]) -> None:
+    pm = _manager_with(lazy_benchmark("broken", "cannot import", "no_such_module_anywhere"))
+    assert main(["bench", "nope"], manager=pm) == 2
     assert "unknown benchmark 'nope'" in capsys.readouterr().err
-    assert main(["bench", "broken"]) == 3
+    assert main(["bench", "broken"], manager=pm) == 3
     assert "cannot load benchmark 'broken' (thirdparty)" in capsys.readouterr().err

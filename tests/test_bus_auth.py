@@ -15,8 +15,8 @@ import pytest
 
 from hilrt.bus import BusSession, RunPublisher, RuntimeLink, codec, send_command
 from hilrt.bus.auth import CertError, generate_certs
-from hilrt.bus.testing import test_bus_config
 from hilrt.cli import main as cli
+from hilrt.testing import loopback_bus_config
 from tests.bus_helpers import until
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.realtime]
@@ -36,7 +36,7 @@ def test_generate_certs_refuses_to_overwrite(certs):
 
 
 def test_tls_without_a_client_certificate_is_refused(certs, tmp_path):
-    cfg = test_bus_config(certs=certs)
+    cfg = loopback_bus_config(certs=certs)
     with BusSession.open(cfg, role="runner"):
         # a monitor that has the CA (so it trusts the hub) but no operator certificate of its own
         (tmp_path / "ca.pem").write_bytes((certs / "ca.pem").read_bytes())
@@ -52,7 +52,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
     from hilrt.runtime.plans import swing_plan
     from hilrt.types import SIDES
 
-    cfg = test_bus_config(certs=certs)
+    cfg = loopback_bus_config(certs=certs)
     hub = BusSession.open(cfg, role="runner")
     worker = BusSession.open(cfg, role="worker")
     intruder = BusSession.open(cfg, role="monitor")  # plain TCP, no credentials
@@ -139,9 +139,9 @@ def test_live_dashboard_keys_send_commands(certs):
     import subprocess
     import sys
 
-    from hilrt.bus.testing import FakeRun
+    from hilrt.testing import FakeRun
 
-    cfg = test_bus_config(certs=certs)
+    cfg = loopback_bus_config(certs=certs)
     run = FakeRun(cfg, robot="bot", run_id="r-keys")
     master, slave = pty.openpty()
     proc = None

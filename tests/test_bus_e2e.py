@@ -16,7 +16,7 @@ import pytest
 
 from hilrt.bus import BusSession, keys
 from hilrt.bus.auth import generate_certs
-from hilrt.bus.testing import test_bus_config
+from hilrt.testing import loopback_bus_config
 from tests.test_bus_docs import doc_examples
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.physics, pytest.mark.slow]
@@ -112,7 +112,7 @@ def _template(key: str) -> str:
 def test_hilrt_run_on_the_bus_end_to_end(tmp_path):
     certs = tmp_path / "certs"
     generate_certs(certs)
-    cfg = test_bus_config(certs=certs)
+    cfg = loopback_bus_config(certs=certs)
     plain, tls = cfg.listen[0], cfg.tls_listen[0]
     run_dir = tmp_path / "run"
     sub = subprocess.Popen(
@@ -138,7 +138,7 @@ def test_hilrt_run_on_the_bus_end_to_end(tmp_path):
         watcher = None
         while watcher is None:
             try:
-                watcher = BusSession.open(test_bus_config(), role="monitor", connect=[plain])
+                watcher = BusSession.open(loopback_bus_config(), role="monitor", connect=[plain])
             except Exception:
                 assert run.poll() is None, run.communicate()
                 assert time.monotonic() < deadline, "the run's hub never came up"

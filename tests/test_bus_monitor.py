@@ -11,8 +11,8 @@ import pytest
 from hilrt.bus import codec
 from hilrt.bus.monitor import MonitorState, arm_loop_summary, sparkline
 from hilrt.bus.session import BusSession
-from hilrt.bus.testing import FakeRun, test_bus_config
 from hilrt.cli import main as cli
+from hilrt.testing import FakeRun, loopback_bus_config
 from hilrt.types import JointState
 
 
@@ -49,7 +49,7 @@ def test_state_folds_messages():
 
 @pytest.mark.zenoh
 def test_monitor_without_a_hub_exits_nonzero(capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     rc = cli(["monitor", "--connect", cfg.listen[0], "--once", "--json", "--timeout", "1"])
     assert rc == 1
     assert "no hub at" in capsys.readouterr().err
@@ -57,7 +57,7 @@ def test_monitor_without_a_hub_exits_nonzero(capsys):
 
 @pytest.mark.zenoh
 def test_monitor_with_no_run_says_so_and_times_out(capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     with BusSession.open(cfg, role="robot"):
         rc = cli(["monitor", "--connect", cfg.listen[0], "--once", "--timeout", "1.5"])
     err = capsys.readouterr().err
@@ -67,7 +67,7 @@ def test_monitor_with_no_run_says_so_and_times_out(capsys):
 
 @pytest.mark.zenoh
 def test_monitor_once_json_shows_the_run(capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     run = FakeRun(cfg, robot="bot", run_id="r-42")
     stop = threading.Event()
 
@@ -115,7 +115,7 @@ def test_monitor_once_json_shows_the_run(capsys):
 
 @pytest.mark.zenoh
 def test_monitor_is_read_only_without_credentials(capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     run = FakeRun(cfg, robot="bot", run_id="r-1")
     try:
         rc = cli(["monitor", "--connect", cfg.listen[0], "--send", "estop", "--timeout", "3"])
@@ -134,7 +134,7 @@ def test_monitor_bad_arguments(capsys):
 
 @pytest.mark.zenoh
 def test_monitor_once_renders_the_dashboard(capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     run = FakeRun(cfg, robot="bot", run_id="r-9")
     try:
         run.step()

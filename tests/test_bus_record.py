@@ -11,8 +11,8 @@ import pytest
 
 from hilrt.bus import BusSession, send_command
 from hilrt.bus.record import Recorder, RecordError, Replayer, read_recording
-from hilrt.bus.testing import FakeRun, test_bus_config
 from hilrt.cli import main as cli
+from hilrt.testing import FakeRun, loopback_bus_config
 
 
 def test_read_recording_rejects_bad_files(tmp_path):
@@ -32,7 +32,7 @@ def test_read_recording_rejects_bad_files(tmp_path):
 
 @pytest.mark.zenoh
 def test_record_then_replay_to_the_monitor(tmp_path, capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     out = tmp_path / "run.jsonl"
     run = FakeRun(cfg, robot="bot", run_id="r-7")
     rec_bus = BusSession.open(cfg, role="recorder")
@@ -60,7 +60,7 @@ def test_record_then_replay_to_the_monitor(tmp_path, capsys):
     n_samples = sum(1 for r in records if "payload" in r and not r.get("reply"))
 
     # replay it on a fresh hub and watch with the monitor
-    cfg2 = test_bus_config()
+    cfg2 = loopback_bus_config()
     got: list[dict] = []
     bus = BusSession.open(cfg2, role="replay")
     watcher = BusSession.open(cfg2, role="monitor")
@@ -97,7 +97,7 @@ def test_record_then_replay_to_the_monitor(tmp_path, capsys):
 
 @pytest.mark.zenoh
 def test_cli_record_and_replay(tmp_path, capsys):
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     out = tmp_path / "cli.jsonl"
     run = FakeRun(cfg, robot="bot", run_id="r-8")
     stop = threading.Event()
@@ -121,7 +121,7 @@ def test_cli_record_and_replay(tmp_path, capsys):
     )  # exists
     lines = out.read_bytes().splitlines()
     assert orjson.loads(lines[0])["hilrt_bus_record"] == 1 and len(lines) > 20
-    cfg2 = test_bus_config()
+    cfg2 = loopback_bus_config()
     rc = cli(["bus", "replay", str(out), "--speed", "50", "--listen", cfg2.listen[0]])
     assert rc == 0
     assert "replayed" in capsys.readouterr().out
@@ -131,7 +131,7 @@ def test_cli_record_and_replay(tmp_path, capsys):
 def test_export_turns_a_recording_back_into_a_run_directory(tmp_path, capsys):
     from hilrt.bus import RunPublisher
 
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     out = tmp_path / "rec.jsonl"
     hub = BusSession.open(cfg, role="runner")
     rec_bus = BusSession.open(cfg, role="recorder")

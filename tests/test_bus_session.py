@@ -12,8 +12,8 @@ import pytest
 
 from hilrt.bus import BusError, BusSession, codec, keys
 from hilrt.bus.session import zenoh_config_dict
-from hilrt.bus.testing import test_bus_config
 from hilrt.config.schema import BusConfig
+from hilrt.testing import loopback_bus_config
 from tests.bus_helpers import wait_until
 
 pytestmark = pytest.mark.zenoh
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.zenoh
 
 @pytest.fixture
 def cfg():
-    return test_bus_config()
+    return loopback_bus_config()
 
 
 @pytest.fixture
@@ -88,7 +88,7 @@ def test_second_hub_joins_first_as_client(hub, cfg):
 
 
 def test_client_without_hub_fails_clearly():
-    c = test_bus_config()
+    c = loopback_bus_config()
     c.connect_timeout = 0.2
     with pytest.raises(BusError, match="cannot connect"):
         BusSession.open(c, role="monitor")
@@ -146,7 +146,7 @@ def test_close_from_other_thread_while_callbacks_run(hub, cfg):
 
 
 def test_namespaces_isolate_rigs():
-    a = test_bus_config(namespace="rig-a")
+    a = loopback_bus_config(namespace="rig-a")
     b = BusConfig(listen=a.listen, namespace="rig-b", connect_timeout=2.0)
     got_a, got_b = [], []
     with BusSession.open(a, role="runner") as hub:

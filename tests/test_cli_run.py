@@ -1,4 +1,4 @@
-"""`hilrt run` end to end on the fake parts (hilrt.learn.fakes), and its errors."""
+"""`hilrt run` end to end on the fake parts (hilrt.testing.fakes), and its errors."""
 
 from __future__ import annotations
 
@@ -7,14 +7,15 @@ from pathlib import Path
 
 import pytest
 
-from hilrt.cli import cmd_run, main
+from hilrt.cli import main as cli_main
 from tests.learn_helpers import PARTS, fake_manager
 
+_PM = fake_manager()
 
-@pytest.fixture(autouse=True)
-def fake_parts(monkeypatch) -> None:
-    fake_manager()
-    monkeypatch.setattr(cmd_run, "PARTS", PARTS)
+
+def main(argv: list[str]) -> int:
+    """`hilrt ARGV` with the fake policy, runtime and plugins injected."""
+    return cli_main(argv, manager=_PM, parts=PARTS)
 
 
 @pytest.fixture

@@ -17,6 +17,7 @@ LAYER = {
     "hilrt.runtime": 3,
     "hilrt.bus": 4,
     "hilrt.learn": 5,
+    "hilrt.testing": 6,
     "hilrt.bench": 6,
     "hilrt.cli": 6,
 }

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hilrt.learn.fakes as fakes
+import hilrt.testing.fakes as fakes
 from hilrt.config import ExperimentConfig, PluginSection
 from hilrt.learn.episode import make_tasks
 from hilrt.learn.evaluator import EvaluatorError
@@ -25,7 +25,7 @@ def pm() -> PluginManager:
 def cfg_with(**backend: object) -> ExperimentConfig:
     cfg = ExperimentConfig(name="fake", seed=11)
     cfg.task.reward = "fake"
-    cfg.backend = PluginSection(name="fake", **backend)
+    cfg.backend = PluginSection(name="faulty", **backend)
     cfg.bus.enabled = False
     return cfg
 

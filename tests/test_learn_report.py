@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hilrt.cli import cmd_report, main
+from hilrt.cli import main
 from hilrt.config import ExperimentConfig, PluginSection
 from hilrt.learn.runner import Runner, prepare_config
 from tests.learn_helpers import PARTS, fake_manager
@@ -32,8 +32,7 @@ def runs(tmp_path_factory) -> list[Path]:
 
 
 def test_report_draws_every_figure(runs: list[Path], monkeypatch, capsys) -> None:
-    monkeypatch.setattr(cmd_report, "PARTS", PARTS)
-    assert main(["report", str(runs[0])]) == 0
+    assert main(["report", str(runs[0])], parts=PARTS) == 0
     rep = runs[0] / "report"
     names = {
         "fitness.png",

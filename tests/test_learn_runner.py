@@ -1,4 +1,4 @@
-"""The runner, the run directory and resume, on the fake policy/backend/optimiser (hilrt.learn.fakes)."""
+"""The runner, the run directory and resume, on the fake policy/backend/optimiser (hilrt.testing.fakes)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def fake_cfg(
     cfg.task.reward = "fake"
     cfg.optimizer = PluginSection(name="fake", popsize=6)
     cfg.evaluator = PluginSection(name=evaluator)
-    cfg.backend = PluginSection(name="fake", **backend)
+    cfg.backend = PluginSection(name="faulty", **backend)
     cfg.bus.enabled = False
     cfg.output.dir = tmp_path
     return cfg
@@ -154,14 +154,12 @@ def test_resume_continues_from_the_last_generation(tmp_path: Path, pm: PluginMan
 
 _SCRIPT = """
 import sys
-import hilrt.learn.fakes as fakes
-from hilrt.cli import build_parser
-from hilrt.learn.episode import Parts
+import hilrt.testing.fakes as fakes
+from hilrt.cli import main
 from hilrt.plugins import PluginManager
-PluginManager.default().register(fakes)
-args = build_parser().parse_args(sys.argv[1:])
-args.parts = Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
-sys.exit(args.func(args))
+pm = PluginManager()
+pm.register(fakes)
+sys.exit(main(sys.argv[1:], manager=pm, parts=fakes.PARTS))
 """
 
 

@@ -89,3 +89,16 @@ def test_a_plugin_returning_the_wrong_kind_is_an_error() -> None:
     pm.register(mod)
     with pytest.raises(TypeError, match="confused"):
         pm.names("camera")
+
+
+def test_the_shared_default_manager_is_read_only() -> None:
+    """A test (or library code) that registered on the process-wide manager leaked into every later user."""
+    mod = types.ModuleType("leaky")
+    mod.hilrt_trackers = hookimpl(lambda: [PluginSpec("tracker", "leaky", None)])  # type: ignore[attr-defined]
+    default = PluginManager.default()
+    with pytest.raises(TypeError, match="read-only"):
+        default.register(mod)
+    assert "leaky" not in default.names("tracker")
+    own = default.including([mod])
+    assert own is not default and "leaky" in own.names("tracker") and "leaky" not in default.names("tracker")
+    assert own.including([mod]) is own  # already there: the same manager

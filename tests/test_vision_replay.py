@@ -210,9 +210,9 @@ def test_cli_track_publishes_the_observations_on_the_bus(tmp_path, capsys):
     import yaml
 
     from hilrt.bus import BusSession, keys
-    from hilrt.bus.testing import test_bus_config
+    from hilrt.testing import loopback_bus_config
 
-    bus_cfg = test_bus_config()
+    bus_cfg = loopback_bus_config()
     config = tmp_path / "exp.yaml"
     config.write_text(
         yaml.safe_dump({"name": "pub", "robot": {"name": "visbot"}, "bus": bus_cfg.model_dump(mode="json")})

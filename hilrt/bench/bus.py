@@ -201,9 +201,9 @@ def run_bench(duration: float = 5.0, pings: int = 2000, rate: float = 250.0) -> 
     import zenoh
 
     from hilrt.bus import BusObserver, BusSession
-    from hilrt.bus.testing import test_bus_config
+    from hilrt.testing import loopback_bus_config
 
-    cfg = test_bus_config()
+    cfg = loopback_bus_config()
     hub = BusSession.open(cfg, role="hub")
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))

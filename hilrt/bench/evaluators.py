@@ -31,14 +31,15 @@ from hilrt.plugins import PluginManager
 def _setup(args: argparse.Namespace) -> tuple[ExperimentConfig, PluginManager, Parts]:
     pm = PluginManager.default()
     if args.fake:
-        import hilrt.learn.fakes as fakes
+        import hilrt.testing.fakes as fakes
 
+        pm = PluginManager()
         pm.register(fakes)
         cfg = ExperimentConfig(name="bench_fake", seed=1)
         cfg.task.reward = "fake"
         cfg.backend = PluginSection(name="fake", sleep_s=args.sleep)
         cfg.bus.enabled = False
-        return cfg, pm, Parts(policy=fakes.FakePolicy.from_config, runtime=fakes.fake_runtime)
+        return cfg, pm, fakes.PARTS
     cfg = prepare_config(load_config(args.config, args.set))
     cfg.bus.enabled = False
     return cfg, pm, Parts()
@@ -124,7 +125,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", nargs="?", type=Path, help="experiment file (not with --fake)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument(
-        "--fake", action="store_true", help="the fake backend of hilrt.learn.fakes (overhead only)"
+        "--fake", action="store_true", help="the fake backend of hilrt.testing.fakes (overhead only)"
     )
     p.add_argument("--sleep", type=float, default=0.02, help="wall time of a fake rollout, s")
     p.add_argument("--rollouts", type=int, default=48)

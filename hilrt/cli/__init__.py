@@ -11,8 +11,13 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from hilrt import __version__
+
+if TYPE_CHECKING:
+    from hilrt.learn.episode import Parts
+    from hilrt.plugins import PluginManager
 
 # Order = order in `hilrt --help`.
 COMMANDS: tuple[str, ...] = (
@@ -52,13 +57,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hilrt`` script; returns the exit code."""
+def main(
+    argv: Sequence[str] | None = None, *, manager: PluginManager | None = None, parts: Parts | None = None
+) -> int:
+    """Entry point of the ``hilrt`` script; returns the exit code.
+
+    Programs that embed the CLI (tests, notebooks) inject what it runs with: ``manager`` (plugins registered
+    by hand; default :meth:`PluginManager.default`) and ``parts`` (policy and runtime, e.g.
+    ``hilrt.testing.fakes.PARTS``; default the real ones).
+    """
     from hilrt.config import ConfigError
     from hilrt.plugins import NotBuiltError, UnknownPluginError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.manager, args.parts = manager, parts
     if args.command is None:
         parser.print_help()
         return 2

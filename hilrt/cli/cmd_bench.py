@@ -40,9 +40,9 @@ def _listing(benchmarks: dict) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hilrt.plugins import PluginManager
+    from hilrt.cli.common import plugin_manager
 
-    benchmarks = PluginManager.default().benchmarks()
+    benchmarks = plugin_manager(args).benchmarks()
     argv: list[str] = list(args.argv)
     if not argv:
         print(_listing(benchmarks))

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from hilrt.plugins import KINDS, PluginManager
+from hilrt.cli.common import plugin_manager
+from hilrt.plugins import KINDS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    pm = PluginManager.default()
+    pm = plugin_manager(args)
     infos = pm.infos([args.kind] if args.kind else KINDS)
     rows = [
         {

@@ -8,9 +8,6 @@ from pathlib import Path
 
 from hilrt.cli import CLIError
 
-PARTS = None
-"""The :class:`hilrt.learn.episode.Parts` whose policy draws the DMP trajectories; None for the real one."""
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -28,12 +25,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def _policy(run_dir: Path):  # type: ignore[no-untyped-def]
-    """The run's policy, for the DMP figure; None (with the reason on stderr) when it cannot be built."""
+def _policy(run_dir: Path, parts):  # type: ignore[no-untyped-def]
+    """The run's policy, for the DMP figure; None (with the reason on stderr) when it cannot be built.
+    ``parts``: injected by ``hilrt.cli.main(..., parts=)``; None for the real policy."""
     from hilrt.config import load_config
     from hilrt.learn.episode import Parts
 
-    parts = PARTS or Parts()
+    parts = parts or Parts()
     try:
         return parts.policy(load_config(run_dir / "config.yaml"))
     except Exception as exc:
@@ -54,7 +52,9 @@ def main(args: argparse.Namespace) -> int:
     else:
         if len(args.dirs) != 1:
             raise CLIError("give one run directory, or --compare DIR DIR ...")
-        index, figures, notes = report.report(args.dirs[0], args.out, policy=_policy(args.dirs[0]))
+        index, figures, notes = report.report(
+            args.dirs[0], args.out, policy=_policy(args.dirs[0], getattr(args, "parts", None))
+        )
         for n in notes:
             print(f"hilrt report: {n}", file=sys.stderr)
     for f in figures:

@@ -14,9 +14,6 @@ from pathlib import Path
 from hilrt.cli import CLIError
 from hilrt.cli.common import add_config_args
 
-PARTS = None
-"""The :class:`hilrt.learn.episode.Parts` to run with; None for the real policy and runtime."""
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -119,12 +116,11 @@ def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
 
 
 def main(args: argparse.Namespace) -> int:
-    from hilrt.cli.common import load_experiment
+    from hilrt.cli.common import load_experiment, plugin_manager
     from hilrt.learn.evaluator import EvaluatorError
     from hilrt.learn.progress import Progress
     from hilrt.learn.rundir import RunDirBusy
     from hilrt.learn.runner import Runner, prepare_config
-    from hilrt.plugins import PluginManager
 
     _setup_logging(args.quiet)
     for flag in ("generations", "workers", "seed"):
@@ -136,8 +132,7 @@ def main(args: argparse.Namespace) -> int:
             if "/" not in e:
                 raise CLIError(f"--{flag} {e!r}: an endpoint looks like tcp/HOST:PORT")
     progress = Progress(quiet=args.quiet)
-    # Programs that embed the CLI with their own policy/runtime (tests) set args.parts or PARTS.
-    parts = getattr(args, "parts", None) or PARTS
+    parts = getattr(args, "parts", None)  # injected by hilrt.cli.main(..., parts=); None: the real ones
     if args.resume is not None:
         if args.config is not None or args.overrides or args.seed is not None or args.out is not None:
             raise CLIError(
@@ -146,7 +141,7 @@ def main(args: argparse.Namespace) -> int:
             )
         if not (args.resume / "config.yaml").exists():
             raise CLIError(f"--resume {args.resume}: not a run directory (no config.yaml)")
-        pm = PluginManager.default()
+        pm = plugin_manager(args)
         try:
             runner = Runner.resume(
                 args.resume,

@@ -29,9 +29,14 @@ def add_config_args(p: argparse.ArgumentParser, *, optional: str | None = None) 
     )
 
 
+def plugin_manager(args: argparse.Namespace) -> PluginManager:
+    """The manager given to :func:`hilrt.cli.main`, else the process-wide default."""
+    return getattr(args, "manager", None) or PluginManager.default()
+
+
 def load_experiment(args: argparse.Namespace) -> tuple[ExperimentConfig, PluginManager]:
     """Load the experiment and check every plugin it names; errors are ConfigError (exit 2)."""
     cfg = load_config(args.config, args.overrides)
-    pm = PluginManager.default()
+    pm = plugin_manager(args)
     resolve_plugins(cfg, pm)
     return cfg, pm

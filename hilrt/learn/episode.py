@@ -307,11 +307,12 @@ class EpisodeSpec:
         """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and
         loop statistics on the bus, through a Zenoh session this worker opens itself (sessions do not
         survive a fork); every worker's runtime obeys an authenticated bus e-stop."""
-        pm = manager or PluginManager.default()
+        modules = []
         for name in self.plugin_modules:
             # An object registered by hand is not a module: then entry points must provide it.
             with contextlib.suppress(ImportError):
-                pm.register(importlib.import_module(name))
+                modules.append(importlib.import_module(name))
+        pm = (manager or PluginManager.default()).including(modules)
         episode = Episode.from_config(self.experiment, pm, self.parts, worker=worker)
         if self.experiment.bus.enabled:
             episode.attach_bus(telemetry=telemetry)

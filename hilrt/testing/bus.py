@@ -1,4 +1,5 @@
-"""Helpers for tests that open Zenoh sessions: free loopback ports, never the default 7447."""
+"""Bus configurations for tests that open Zenoh sessions (free loopback ports, never the default 7447), and a
+published stand-in for a run."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ from hilrt.config.schema import BusConfig
 
 
 def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-def test_bus_config(certs: Path | None = None, **kw: object) -> BusConfig:
+def loopback_bus_config(certs: Path | None = None, **kw: object) -> BusConfig:
     """A BusConfig on free loopback ports (plain TCP and, with ``certs``, mutual TLS)."""
     return BusConfig(
         listen=[f"tcp/127.0.0.1:{free_port()}"],
@@ -23,9 +25,6 @@ def test_bus_config(certs: Path | None = None, **kw: object) -> BusConfig:
         connect_timeout=2.0,
         **kw,
     )
-
-
-test_bus_config.__test__ = False  # type: ignore[attr-defined]  # not a pytest test
 
 
 class FakeRun:

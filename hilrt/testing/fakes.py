@@ -1,13 +1,12 @@
-"""Small, fast stand-ins for the policy, runtime, backend, reward and optimiser, for tests and dry runs.
+"""Small, fast stand-ins for the policy, runtime, backend, reward and optimiser.
 
-They exercise the runner, the evaluators and the run directory without PyBullet: the "throw" lands where
-a quadratic of the parameters says, plus seeded noise, so the same rollout seed gives the same cost on any
-worker. Register the plugins with ``PluginManager.register(hilrt.learn.fakes)``; they are named ``fake``
-(backend, reward, optimizer). Options of the fake backend can make a worker crash or hang once, to test
-retries.
+They exercise the runner, the evaluators and the run directory without PyBullet, e.g. to try an optimiser
+plugin on a whole run in seconds: the "throw" lands where a quadratic of the parameters says, plus seeded
+noise, so the same rollout seed gives the same cost on any worker. Register the plugins on your own manager
+(they are named ``fake``: backend, reward, optimizer) and run with :data:`PARTS`:
 
 >>> from hilrt.plugins import PluginManager
->>> import hilrt.learn.fakes as fakes
+>>> import hilrt.testing.fakes as fakes
 >>> pm = PluginManager(load_entry_points=False); pm.register(fakes)
 >>> pm.names("backend")
 ['fake']
@@ -15,15 +14,14 @@ retries.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from hilrt.learn.episode import Parts
 from hilrt.plugins import PluginSpec, hookimpl
 from hilrt.types import SIDES, BallTrail, Trajectory, WaypointPlan
 
@@ -120,11 +118,7 @@ class FakeBackendOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     noise: float = 0.01
-    crash_once: Path | None = None  # crash (os._exit) in prepare if this file does not exist yet; create it
-    hang_once: Path | None = None  # hang in prepare if this file does not exist yet; create it
-    raise_once: Path | None = None  # raise in prepare if this file does not exist yet; create it
     sleep_s: float = 0.0  # wall time per rollout, to look like work
-    broken: bool = False  # every prepare raises (a backend that cannot run at all)
 
 
 class _Clock:
@@ -154,26 +148,7 @@ class FakeBackend:
     def reseed(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
 
-    @staticmethod
-    def _first_time(path: Path | None) -> bool:
-        """True for the first caller across processes (the file is created atomically)."""
-        if path is None:
-            return False
-        try:
-            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        except FileExistsError:
-            return False
-        return True
-
     async def prepare(self, plan: WaypointPlan) -> None:
-        if self._first_time(self.options.crash_once):
-            os._exit(17)
-        if self._first_time(self.options.hang_once):
-            time.sleep(3600)
-        if self._first_time(self.options.raise_once):
-            raise RuntimeError("fake backend failed once")
-        if self.options.broken:
-            raise RuntimeError("fake backend cannot reach its hardware")
         if self.options.sleep_s:
             time.sleep(self.options.sleep_s)
         self._plan = plan
@@ -269,16 +244,22 @@ class FakeOptimizer:
         return {"sigma": self.sigma}
 
 
+PARTS = Parts(policy=FakePolicy.from_config, runtime=fake_runtime)
+"""The fake policy and runtime, for ``Runner``/evaluators/``hilrt.cli.main(..., parts=PARTS)``."""
+
+
 @hookimpl
 def hilrt_backends() -> list[PluginSpec]:
-    return [PluginSpec("backend", "fake", FakeBackend, FakeBackendOptions, "fast fake backend (tests)")]
+    return [
+        PluginSpec("backend", "fake", FakeBackend, FakeBackendOptions, "fast fake backend (hilrt.testing)")
+    ]
 
 
 @hookimpl
 def hilrt_rewards() -> list[PluginSpec]:
-    return [PluginSpec("reward", "fake", fake_reward, description="fake reward (tests)")]
+    return [PluginSpec("reward", "fake", fake_reward, description="fake reward (hilrt.testing)")]
 
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
-    return [PluginSpec("optimizer", "fake", FakeOptimizer, FakeOptimizerOptions, "fake ES (tests)")]
+    return [PluginSpec("optimizer", "fake", FakeOptimizer, FakeOptimizerOptions, "fake ES (hilrt.testing)")]
