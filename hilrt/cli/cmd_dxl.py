@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+from pathlib import Path
 
 from hilrt.cli import CLIError
 
@@ -28,7 +29,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)"
     )
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
-    s.add_argument("--port", required=True, help="serial device or emulator pty, e.g. /dev/ttyUSB0")
+    s.add_argument("--port", help="serial device or emulator pty, e.g. /dev/ttyUSB0 (default: the config's)")
+    s.add_argument(
+        "--config",
+        type=Path,
+        metavar="CONFIG",
+        help="experiment file: show its joint directions, homing offsets and home pose for --side beside "
+        "each servo's present position",
+    )
+    s.add_argument("--side", choices=("left", "right"), default="left", help="arm of --config (default left)")
     s.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000; a pty ignores it)")
     s.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-6 (default 0-252)")
     s.add_argument("--timeout", type=float, default=0.02, help="per-ping timeout, s")

@@ -37,6 +37,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="move nothing: plan and validate the first rollouts, connect, check the present pose against "
+        "home (names a joint whose direction or offset looks wrong); with --gui show the plans on the robot "
+        "model in PyBullet; exit 1 if anything is wrong",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display, only the summary")
     p.add_argument(
         "--listen",
@@ -118,6 +125,39 @@ def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
     return cfg
 
 
+def _dry_run(cfg, pm, args: argparse.Namespace, parts) -> int:  # type: ignore[no-untyped-def]
+    from hilrt.learn.dry_run import dry_run
+    from hilrt.learn.episode import Parts
+
+    report = dry_run(cfg, pm, parts or Parts())
+    print(f"{cfg.name}: dry run (nothing moves)")
+    for line in report.lines():
+        print(line)
+    if args.gui:
+        _show_plans(cfg, pm, report, parts)
+    print("dry run: ok" if report.ok else "dry run: problems found (see FAIL above)")
+    return 0 if report.ok else 1
+
+
+def _show_plans(cfg, pm, report, parts) -> None:  # type: ignore[no-untyped-def]
+    """The dry run's valid plans executed on the robot model in PyBullet's window (the pybullet backend)."""
+    from hilrt.config import PluginSection
+    from hilrt.learn.episode import Episode, Parts, RolloutTask
+
+    sim = cfg.model_copy(deep=True)
+    sim.backend = PluginSection(name="pybullet", gui=True)
+    try:
+        episode = Episode.from_config(sim, pm, parts or Parts())
+    except Exception as exc:
+        raise CLIError(f"--gui: cannot open the robot model in PyBullet: {exc}") from None
+    try:
+        for i, (label, x) in enumerate(report.plan_objects):
+            print(f"showing {label} on the robot model", file=sys.stderr)
+            episode.run_sync(RolloutTask(i, 0, x, cfg.seed))
+    finally:
+        episode.close()
+
+
 def main(args: argparse.Namespace) -> int:
     from hilrt.cli.common import load_experiment
     from hilrt.learn.evaluator import EvaluatorError
@@ -163,6 +203,8 @@ def main(args: argparse.Namespace) -> int:
             raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
         cfg, pm = load_experiment(args)
         cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
+        if getattr(args, "dry_run", False):
+            return _dry_run(cfg, pm, args, parts)
         if args.gui:
             cfg = _with_gui(cfg, pm)
         try:

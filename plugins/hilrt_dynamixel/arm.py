@@ -21,6 +21,7 @@ from hilrt.runtime import manipulator_h_limits
 from hilrt.runtime.clock import Clock
 from hilrt.types import Fault, JointCommand, JointLimits, JointState
 from hilrt_dynamixel import control_table as ct
+from hilrt_dynamixel.calibration import Calibration
 from hilrt_dynamixel.driver import BusError, DynamixelBus, StatusError
 
 log = logging.getLogger("hilrt.dynamixel")
@@ -36,6 +37,10 @@ class DynamixelArm:
         side: "left" or "right". bus: its :class:`~hilrt_dynamixel.driver.DynamixelBus`.
         ids: servo ids of joints 1..6. clock: the runtime's clock (stamps readings).
         return_delay: Return Delay Time to program (2 µs units) at :meth:`connect`.
+        calibration: joint directions and homing offsets (:mod:`~hilrt_dynamixel.calibration`); applied
+            here, in :meth:`to_pulses` and :meth:`_decode`, and nowhere else.
+        write_limits: at :meth:`connect`, program Velocity Limit and Min/Max Position Limit from the robot
+            model (so a servo refuses a goal outside the model's range even if the software had a bug).
 
     Attributes:
         models: per joint, the :class:`~hilrt_dynamixel.control_table.ModelInfo` found at :meth:`connect`.
@@ -43,13 +48,22 @@ class DynamixelArm:
     """
 
     def __init__(
-        self, side: str, bus: DynamixelBus, ids: Sequence[int], clock: Clock, return_delay: int = 0
+        self,
+        side: str,
+        bus: DynamixelBus,
+        ids: Sequence[int],
+        clock: Clock,
+        return_delay: int = 0,
+        calibration: Calibration | None = None,
+        write_limits: bool = True,
     ) -> None:
         self.side = side
         self.bus = bus
         self.ids = tuple(ids)
         self.clock = clock
         self.return_delay = return_delay
+        self.calibration = calibration if calibration is not None else Calibration.of()
+        self.write_limits = write_limits
         self.joint_names = rm.joint_names(side)
         self.limits: JointLimits = manipulator_h_limits()
         if len(self.ids) != len(self.joint_names):
@@ -74,24 +88,60 @@ class DynamixelArm:
         self.models = models
         self._ppr = np.array([m.pulses_per_rad for m in models])
         self._vpr = np.array([m.velocity_raw_per_rad_s for m in models])
+        eeprom = {i: {} for i in self.ids}
         for i in self.ids:
             if await self.bus.read(i, ct.RETURN_DELAY_TIME) != self.return_delay:
-                await self.bus.write(i, ct.TORQUE_ENABLE, 0)  # EEPROM: only with torque off
-                await self.bus.write(i, ct.RETURN_DELAY_TIME, self.return_delay)
+                eeprom[i][ct.RETURN_DELAY_TIME] = self.return_delay
+        if self.write_limits:
+            for i, (item, value) in self._limit_registers():
+                if await self.bus.read(i, item, signed=True) != value:
+                    eeprom[i][item] = value
+        for i, items in eeprom.items():
+            if items and await self.bus.read(i, ct.TORQUE_ENABLE):
+                # EEPROM is writable only with torque off, and torque off drops a holding arm: leave it.
+                log.warning(
+                    "%s arm: servo %d holds (torque on); not programming %s (EEPROM needs torque off)",
+                    self.side,
+                    i,
+                    ", ".join(str(a) for a, _ in items),
+                )
+                continue
+            if items:
+                for item, value in items.items():
+                    await self.bus.write(i, item, value)
         self.last = None
         await self.read()
 
+    def _limit_registers(self) -> list[tuple[int, tuple[tuple[int, int], int]]]:
+        """(id, (register, value)) for Velocity Limit and Min/Max Position Limit from the robot model, in the
+        servo frame (calibration applied) and within what each model allows."""
+        lo, hi = self.calibration.servo_limits(self.limits.lower, self.limits.upper)
+        out = []
+        for k, (i, m) in enumerate(zip(self.ids, self.models, strict=True)):
+            cap = m.position_limit
+            pmin = int(max(-cap, np.floor(lo[k] * m.pulses_per_rad)))
+            pmax = int(min(cap, np.ceil(hi[k] * m.pulses_per_rad)))
+            vel = int(min(m.velocity_limit, round(float(self.limits.velocity[k]) * m.velocity_raw_per_rad_s)))
+            out += [(i, (ct.VELOCITY_LIMIT, vel)), (i, (ct.MIN_POSITION_LIMIT, pmin)), (i, (ct.MAX_POSITION_LIMIT, pmax))]
+        return out
+
     # -- conversions ----------------------------------------------------------------------------------------
+    # The only place servo values and model-frame angles meet (calibration applied here).
     def to_pulses(self, q: np.ndarray) -> dict[int, int]:
-        p = np.rint(np.asarray(q, dtype=float) * self._ppr).astype(np.int64)
+        """Model-frame angles, shape (6,) → Goal Position pulses per id."""
+        p = np.rint(self.calibration.to_servo(q) * self._ppr).astype(np.int64)
         return dict(zip(self.ids, p.tolist(), strict=True))
+
+    def from_pulses(self, pulses: Sequence[float]) -> np.ndarray:
+        """Present Position pulses (joint order) → model-frame angles, shape (6,)."""
+        return self.calibration.from_servo(np.asarray(pulses, dtype=float) / self._ppr)
 
     def _decode(self, replies: dict) -> tuple[np.ndarray, np.ndarray, int]:
         raw = np.array([struct.unpack("<ii", replies[i].data[:8]) for i in self.ids], dtype=float)
         alert = 0
         for i in self.ids:
             alert |= replies[i].error
-        return raw[:, 0] / self._ppr, raw[:, 1] / self._vpr, alert
+        return self.from_pulses(raw[:, 0]), self.calibration.velocity_from_servo(raw[:, 1] / self._vpr), alert
 
     def _fault(self, kind: str, message: str) -> None:
         self._faults.append(Fault(kind, message, t=self.clock.now(), side=self.side))

@@ -34,6 +34,7 @@ from hilrt.types import SIDES, BallTrail, WaypointPlan
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.arm import DynamixelArm
+from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 
@@ -41,11 +42,40 @@ log = logging.getLogger("hilrt.dynamixel")
 
 
 class SideOptions(BaseModel):
-    """One arm's bus: a serial ``port``, or ``emulate: true`` for an emulator on a pty."""
+    """One arm's bus (a serial ``port``, or ``emulate: true`` for an emulator on a pty) and its calibration."""
 
     model_config = ConfigDict(extra="forbid")
     port: str | None = None
     emulate: bool = False
+    directions: list[int] = Field(
+        default_factory=lambda: [1] * rm.N_JOINTS,
+        description="per joint 1 or -1: servo angle = direction · model angle + offset",
+    )
+    offsets: list[float] = Field(
+        default_factory=lambda: [0.0] * rm.N_JOINTS, description="per joint, rad: the servo angle at model zero"
+    )
+    home: list[float] | None = Field(
+        None,
+        description="model-frame pose (rad, joint1..6) the arm rests in before a run; `--dry-run` checks "
+        "the present pose against it; default: backend.home (left) mirrored for the right arm",
+    )
+
+    @field_validator("directions")
+    @classmethod
+    def _directions(cls, v: list[int]) -> list[int]:
+        if len(v) != rm.N_JOINTS or any(d not in (1, -1) for d in v):
+            raise ValueError(f"directions: {rm.N_JOINTS} values, each 1 or -1")
+        return v
+
+    @field_validator("offsets", "home")
+    @classmethod
+    def _six(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != rm.N_JOINTS:
+            raise ValueError(f"{rm.N_JOINTS} values (joint1..6), rad")
+        return v
+
+    def calibration(self) -> Calibration:
+        return Calibration.of(self.directions, self.offsets)
 
 
 class DynamixelOptions(BaseModel):
@@ -59,6 +89,21 @@ class DynamixelOptions(BaseModel):
     return_delay: int = Field(0, ge=0, le=254, description="Return Delay Time to program, 2 µs units")
     timeout: float = Field(0.01, gt=0.0, le=1.0, description="wait for the replies of one request, s")
     retries: int = Field(1, ge=0, le=5, description="extra attempts after a timeout or a bad CRC")
+    home: list[float] = Field(
+        default_factory=lambda: [0.0] * rm.N_JOINTS,
+        description="left arm's rest pose, rad (mirrored for the right unless backend.right.home is set)",
+    )
+    home_tolerance: float = Field(0.1, gt=0.0, description="rad: `--dry-run` flags joints further from home")
+    write_limits: bool = Field(
+        True, description="program Velocity Limit and Min/Max Position Limit from the robot model at connect"
+    )
+    first_throw_speed: float = Field(
+        1.0,
+        gt=0.0,
+        le=1.0,
+        description="time scale of the first throw (0.5: at half speed, a trial swing that is not told to the "
+        "optimiser as a throw); 1: no trial swing",
+    )
     prepare_speed: float = Field(0.5, gt=0.0, le=2.0, description="rad/s of the move to the start pose")
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
@@ -78,6 +123,21 @@ class DynamixelOptions(BaseModel):
             rates = ", ".join(str(r) for r in ct.BAUD_RATES.values())
             raise ValueError(f"{v} bps is not a Dynamixel PRO rate; use one of {rates}")
         return v
+
+    @field_validator("home")
+    @classmethod
+    def _home(cls, v: list[float]) -> list[float]:
+        if len(v) != rm.N_JOINTS:
+            raise ValueError(f"{rm.N_JOINTS} values (joint1..6), rad")
+        return v
+
+    def home_pose(self, side: str) -> np.ndarray:
+        """The model-frame rest pose of one arm, shape (6,)."""
+        own = getattr(self, side).home
+        if own is not None:
+            return np.asarray(own, dtype=float)
+        left = np.asarray(self.home, dtype=float)
+        return left if side == "left" else rm.mirror(left)
 
     @field_validator("ids")
     @classmethod
@@ -123,7 +183,14 @@ class DynamixelBackend:
             if so.emulate and options.emulator_process:
                 port = self._spawn_emulator()
             elif so.emulate:
-                emu = ServoBusEmulator(options.ids, tau=options.emulator_tau, return_delay=250).start()
+                # The emulated arm rests at home with servos mounted as the model says (identity
+                # calibration): a config whose directions/offsets disagree reads a pose away from home.
+                emu = ServoBusEmulator(
+                    options.ids,
+                    positions=options.home_pose(side),
+                    tau=options.emulator_tau,
+                    return_delay=250,
+                ).start()
                 self.emulators[side] = emu
                 port = emu.path
             elif so.port:
@@ -132,7 +199,15 @@ class DynamixelBackend:
                 raise ValueError(f"backend.{side}: set port or emulate: true")
             bus = DynamixelBus(port, options.baud, options.timeout, options.retries)
             self.buses[side] = bus
-            self.arms[side] = DynamixelArm(side, bus, options.ids, self.clock, options.return_delay)
+            self.arms[side] = DynamixelArm(
+                side,
+                bus,
+                options.ids,
+                self.clock,
+                options.return_delay,
+                calibration=so.calibration(),
+                write_limits=options.write_limits,
+            )
         self._warned_no_tracker = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
@@ -156,6 +231,51 @@ class DynamixelBackend:
             return
         await asyncio.gather(*(a.connect() for a in self.arms.values()))
         self._connected_loop = loop
+
+    async def preflight(self) -> list[tuple[bool, str]]:
+        """``hilrt run --dry-run``: connect, read both arms and compare with home; moves nothing.
+
+        Returns (ok, message) lines: the servos found, the limits programmed, and per joint further than
+        ``home_tolerance`` from home, which joint, by how much, and whether a flipped direction explains it.
+        """
+        await self.connect()
+        out: list[tuple[bool, str]] = []
+        for side, arm in self.arms.items():
+            state = await arm.exchange(None)
+            faults = arm.faults()
+            if faults:
+                out.append((False, f"{side} arm: {faults[0].message}"))
+                continue
+            names = ", ".join(f"{i}:{m.name}" for i, m in zip(arm.ids, arm.models, strict=True))
+            cal = arm.calibration
+            out.append(
+                (
+                    True,
+                    f"{side} arm on {arm.bus.port}: servos {names}; directions {cal.directions.astype(int).tolist()}, "
+                    f"offsets {np.round(cal.offsets, 4).tolist()} rad"
+                    + ("; velocity and position limits programmed from the robot model" if arm.write_limits else ""),
+                )
+            )
+            home = self.options.home_pose(side)
+            errors = home_check(side, state.position, home, self.options.home_tolerance)
+            for e in errors:
+                out.append((False, e.message(cal)))
+            if not errors:
+                out.append(
+                    (
+                        True,
+                        f"{side} arm at home within {self.options.home_tolerance} rad "
+                        f"(largest error {float(np.max(np.abs(state.position - home))):.3f} rad)",
+                    )
+                )
+        return out
+
+    def release(self) -> None:
+        """Close the buses without commanding the servos (after a dry run: they stay as they were)."""
+        for a in self.arms.values():
+            a.bus._drop()
+        self._stop_emulators()
+        self.clock.close()
 
     async def prepare(self, plan: WaypointPlan) -> None:
         """Torque on and move both arms in a straight joint-space line to ``plan``'s start pose."""
@@ -228,6 +348,10 @@ class DynamixelBackend:
                 except Exception as exc:  # closing must not raise on a dead bus
                     log.error("%s arm: shutdown command failed: %s", a.side, exc)
             a.bus._drop()
+        self._stop_emulators()
+        self.clock.close()
+
+    def _stop_emulators(self) -> None:
         for emu in self.emulators.values():
             emu.stop()
         self.emulators.clear()
@@ -236,7 +360,6 @@ class DynamixelBackend:
                 proc.terminate()
                 proc.wait(timeout=5)
         self.emulator_procs.clear()
-        self.clock.close()
 
 
 def make_backend(

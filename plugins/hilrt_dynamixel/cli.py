@@ -33,7 +33,32 @@ def emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _side_options(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """(backend options, this side's options) of ``--config``, or (None, None)."""
+    if getattr(args, "config", None) is None:
+        return None, None
+    from pydantic import ValidationError
+
+    from hilrt.config import load_config
+    from hilrt_dynamixel.backend import DynamixelOptions
+
+    cfg = load_config(args.config)
+    if cfg.backend.name != "dynamixel":
+        raise CLIError(f"--config {args.config}: backend is {cfg.backend.name!r}, not dynamixel")
+    try:
+        opts = DynamixelOptions.model_validate(cfg.backend.options)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        raise CLIError(f"--config {args.config}: backend.{'.'.join(map(str, e['loc']))}: {e['msg']}") from None
+    return opts, getattr(opts, args.side)
+
+
 async def _scan(args: argparse.Namespace) -> list[dict[str, object]]:
+    opts, side = _side_options(args)
+    if args.port is None:
+        if side is None or side.port is None:
+            raise CLIError("give --port DEV, or --config CONFIG whose backend names a port for --side")
+        args.port = side.port
     bus = DynamixelBus(args.port, args.baud, timeout=args.timeout, retries=0)
     try:
         await bus.open()
@@ -50,9 +75,44 @@ async def _scan(args: argparse.Namespace) -> list[dict[str, object]]:
                 except ct.UnknownModelError:
                     name = "unsupported"
                 found.append({"id": i, "model": model, "firmware": fw, "name": name})
+        if side is not None:
+            await _calibration_columns(bus, found, opts, side, args)
     finally:
         await bus.close()
     return found
+
+
+async def _calibration_columns(bus, found, opts, side, args) -> None:  # type: ignore[no-untyped-def]
+    """Per found joint id: present position (servo frame), direction, offset, model-frame angle, home."""
+    import numpy as np
+
+    from hilrt.motion import robot_model as rm
+
+    cal = side.calibration()
+    home = opts.home_pose(args.side)
+    servo = np.zeros(rm.N_JOINTS)
+    rows = {}
+    for s in found:
+        if s["id"] not in opts.ids or s["name"] == "unsupported":
+            continue
+        k = opts.ids.index(s["id"])
+        try:
+            pulses = await bus.read(int(s["id"]), ct.PRESENT_POSITION, signed=True)
+        except Exception as exc:  # a servo that pings but does not read: shown, not fatal
+            s["error"] = str(exc)
+            continue
+        servo[k] = float(ct.model_info(int(s["model"])).pulse_to_rad(pulses))
+        rows[k] = s
+    q = cal.from_servo(servo)  # the same conversion the arm applies
+    for k, s in rows.items():
+        s.update(
+            joint=f"{args.side}_{rm.JOINTS[k]}",
+            servo_rad=round(float(servo[k]), 5),
+            direction=int(cal.directions[k]),
+            offset=float(cal.offsets[k]),
+            position=round(float(q[k]), 5),
+            home=float(home[k]),
+        )
 
 
 def scan(args: argparse.Namespace) -> int:
@@ -64,7 +124,13 @@ def scan(args: argparse.Namespace) -> int:
         print(json.dumps({"port": args.port, "servos": found}))
     else:
         for s in found:
-            print(f"id {s['id']:3d}  model {s['model']:5d}  firmware {s['firmware']:3d}  {s['name']}")
+            line = f"id {s['id']:3d}  model {s['model']:5d}  firmware {s['firmware']:3d}  {s['name']}"
+            if "joint" in s:
+                line += (
+                    f"  {s['joint']}: servo {s['servo_rad']:+.4f} rad, direction {s['direction']:+d}, "
+                    f"offset {s['offset']:+.4f} -> {s['position']:+.4f} rad (home {s['home']:+.4f})"
+                )
+            print(line)
         print(f"{len(found)} servo(s) on {args.port}")
     return 0 if found else 1
 
