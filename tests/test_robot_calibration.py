@@ -129,4 +129,6 @@ def test_scan_shows_the_calibration(
     servos = json.loads(capsys.readouterr().out)["servos"]
     j4 = servos[3]
     assert j4["joint"] == "left_joint4" and j4["offset"] == 0.1 and j4["home"] == HOME[3]
-    assert np.isclose(j4["servo_rad"], HOME[3], atol=1e-4) and np.isclose(j4["position"], HOME[3] - 0.1, atol=1e-4)
+    assert np.isclose(j4["servo_rad"], HOME[3], atol=1e-4) and np.isclose(
+        j4["position"], HOME[3] - 0.1, atol=1e-4
+    )

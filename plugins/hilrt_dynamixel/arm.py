@@ -122,7 +122,11 @@ class DynamixelArm:
             pmin = int(max(-cap, np.floor(lo[k] * m.pulses_per_rad)))
             pmax = int(min(cap, np.ceil(hi[k] * m.pulses_per_rad)))
             vel = int(min(m.velocity_limit, round(float(self.limits.velocity[k]) * m.velocity_raw_per_rad_s)))
-            out += [(i, (ct.VELOCITY_LIMIT, vel)), (i, (ct.MIN_POSITION_LIMIT, pmin)), (i, (ct.MAX_POSITION_LIMIT, pmax))]
+            out += [
+                (i, (ct.VELOCITY_LIMIT, vel)),
+                (i, (ct.MIN_POSITION_LIMIT, pmin)),
+                (i, (ct.MAX_POSITION_LIMIT, pmax)),
+            ]
         return out
 
     # -- conversions ----------------------------------------------------------------------------------------

@@ -52,7 +52,8 @@ class SideOptions(BaseModel):
         description="per joint 1 or -1: servo angle = direction · model angle + offset",
     )
     offsets: list[float] = Field(
-        default_factory=lambda: [0.0] * rm.N_JOINTS, description="per joint, rad: the servo angle at model zero"
+        default_factory=lambda: [0.0] * rm.N_JOINTS,
+        description="per joint, rad: the servo angle at model zero",
     )
     home: list[float] | None = Field(
         None,
@@ -253,7 +254,11 @@ class DynamixelBackend:
                     True,
                     f"{side} arm on {arm.bus.port}: servos {names}; directions {cal.directions.astype(int).tolist()}, "
                     f"offsets {np.round(cal.offsets, 4).tolist()} rad"
-                    + ("; velocity and position limits programmed from the robot model" if arm.write_limits else ""),
+                    + (
+                        "; velocity and position limits programmed from the robot model"
+                        if arm.write_limits
+                        else ""
+                    ),
                 )
             )
             home = self.options.home_pose(side)

@@ -37,7 +37,9 @@ class Calibration:
     offsets: np.ndarray
 
     @classmethod
-    def of(cls, directions: Sequence[int] | None = None, offsets: Sequence[float] | None = None) -> Calibration:
+    def of(
+        cls, directions: Sequence[int] | None = None, offsets: Sequence[float] | None = None
+    ) -> Calibration:
         d = np.ones(rm.N_JOINTS) if directions is None else np.asarray(directions, dtype=float)
         o = np.zeros(rm.N_JOINTS) if offsets is None else np.asarray(offsets, dtype=float)
         if d.shape != (rm.N_JOINTS,) or not np.all(np.abs(d) == 1.0):
@@ -99,7 +101,9 @@ class HomeError:
         if cal is not None:
             # q = d·(s − o): the offset that makes this reading read home is o + d·error.
             new = float(cal.offsets[k] + cal.directions[k] * self.error)
-            return head + f": homing offset wrong? backend.{self.side}.offsets[{k}] = {new:.4f} would read home"
+            return (
+                head + f": homing offset wrong? backend.{self.side}.offsets[{k}] = {new:.4f} would read home"
+            )
         return head
 
 

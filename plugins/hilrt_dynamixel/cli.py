@@ -49,7 +49,9 @@ def _side_options(args: argparse.Namespace):  # type: ignore[no-untyped-def]
         opts = DynamixelOptions.model_validate(cfg.backend.options)
     except ValidationError as exc:
         e = exc.errors()[0]
-        raise CLIError(f"--config {args.config}: backend.{'.'.join(map(str, e['loc']))}: {e['msg']}") from None
+        raise CLIError(
+            f"--config {args.config}: backend.{'.'.join(map(str, e['loc']))}: {e['msg']}"
+        ) from None
     return opts, getattr(opts, args.side)
 
 
