@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+from pathlib import Path
 
 from hilrt.cli import CLIError
 
@@ -39,7 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     e.add_argument("--seed", type=int, default=0, help="seed of the faults' random draws")
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
-    s.add_argument("--port", required=True, help="serial device or emulator pty, e.g. /dev/ttyUSB0")
+    s.add_argument("--port", help="serial device or emulator pty, e.g. /dev/ttyUSB0 (default: the config's)")
+    s.add_argument(
+        "--config",
+        type=Path,
+        metavar="CONFIG",
+        help="experiment file: show its joint directions, homing offsets and home pose for --side beside "
+        "each servo's present position",
+    )
+    s.add_argument("--side", choices=("left", "right"), default="left", help="arm of --config (default left)")
     s.add_argument(
         "--baud",
         type=int,
