@@ -161,6 +161,40 @@ class Fault:
     side: str | None = None
 
 
+@dataclass(frozen=True)
+class Perturbation:
+    """One rollout's draw of what varies between real throws (``perturb:`` of an experiment).
+
+    A backend applies what it models (``backend.perturb(p)`` before ``prepare``) and names the rest in its
+    ``perturb_ignored(p)``; identity values (offset 0, factors 1, latency 0) mean "as configured".
+
+    Attributes:
+        ball_offset: array, shape (3,), m: the ball's place between the grippers moved by this (robot frame).
+        servo_gain: factor on the servos' position gain.
+        latency: extra command latency, s.
+        contact_stiffness, contact_damping, friction: factors on the ball's contact parameters.
+        camera_noise: std of extra noise on each camera-measured ball position, per axis, m.
+    """
+
+    ball_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    servo_gain: float = 1.0
+    latency: float = 0.0
+    contact_stiffness: float = 1.0
+    contact_damping: float = 1.0
+    friction: float = 1.0
+    camera_noise: float = 0.0
+
+    @property
+    def is_identity(self) -> bool:
+        return (
+            not np.any(self.ball_offset)
+            and self.servo_gain == 1.0
+            and self.latency == 0.0
+            and self.contact_stiffness == self.contact_damping == self.friction == 1.0
+            and self.camera_noise == 0.0
+        )
+
+
 @dataclass
 class RolloutResult:
     """Everything one rollout produced; what evaluators return and ``rollouts.jsonl`` records.
@@ -172,8 +206,13 @@ class RolloutResult:
         cost: the value told to the optimiser (minimised; penalties for rejected plans included).
         reward_parts: named components of the reward (e.g. ``min_hoop_distance``, ``throw_distance``).
         success: True only if the task succeeded (the ball went down through the ring).
-        valid: False if validation rejected the plan before anything moved.
+        valid: False if validation rejected the plan before anything moved (or the rollout failed).
         violation: the first validation failure, human-readable, when not valid.
+        executed: True only when the plan ran as a throw; False for a rejected plan and a failed rollout.
+        failure: why an attempted execution failed (e-stop, watchdog, fault, camera saw no flight, failed pick,
+            worker crash), naming what failed; None for an executed throw and for a rejected plan (whose reason
+            is ``violation``). A failed rollout is never told to the optimiser as a throw (docs/learning.md).
+        perturbation: what the backend varied for this rollout (``perturb:``), or None.
         trail: the ball's trail, or None when nothing was thrown.
         joint_trajectories: side -> measured trajectory, when kept.
         timing: loop statistics (per arm p50/p99/max period, jitter, overruns, skew).
@@ -196,3 +235,11 @@ class RolloutResult:
     faults: list[Fault] = field(default_factory=list)
     worker: str = ""
     wall_time: float = 0.0
+    executed: bool = True
+    failure: str | None = None
+    perturbation: Perturbation | None = None
+
+    @property
+    def failed(self) -> bool:
+        """True for a failed rollout: the execution was attempted and did not give a throw."""
+        return self.failure is not None

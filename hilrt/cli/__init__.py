@@ -17,6 +17,7 @@ from hilrt import __version__
 # Order = order in `hilrt --help`.
 COMMANDS: tuple[str, ...] = (
     "run",
+    "evaluate",
     "validate",
     "plugins",
     "report",

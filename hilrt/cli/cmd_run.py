@@ -208,6 +208,13 @@ def main(args: argparse.Namespace) -> int:
             if first
             else "; no success"
         )
-        + f"; {c.successes} successes\n{summary.path}"
+        + f"; {c.successes} successes"
+        + (
+            f"; learned (the mean hits) at generation {c.learned['generation'] + 1} "
+            f"(after {c.learned['rollouts']} rollouts)"
+            if c.learned
+            else ("; the mean never hit" if c.mean_rollouts else "")
+        )
+        + f"\n{summary.path}"
     )
     return 0

@@ -176,6 +176,73 @@ class StopConfig(Section):
         description="stop after the generation in which this many rollouts in a row succeeded (1: the first success)",
     )
     target_cost: float | None = Field(None, description="stop once the best cost is at or below this")
+    mean_success_streak: int | None = Field(
+        None,
+        ge=1,
+        description="stop after this many generations in a row whose mean rollout (the deployed policy) succeeded",
+    )
+
+
+class FailuresConfig(Section):
+    """What the runner does with a failed rollout (docs/learning.md, "Failed rollouts"): an execution that was
+    attempted and gave no throw (e-stop, watchdog, fault, camera saw no flight, failed pick, worker crash)."""
+
+    retries: int = Field(
+        1,
+        ge=0,
+        description="re-runs of a failed rollout (same parameters, a new seed) before it is told ranked last",
+    )
+    max_in_a_row: int = Field(
+        5, ge=1, description="failed rollouts in a row (rollout-id order, after retries) that stop the run"
+    )
+    stop_on: list[str] = Field(
+        default_factory=lambda: ["estop", "hardware_error"],
+        description="fault kinds that stop the run at once (never retried): an operator's stop, a servo in "
+        "hardware error",
+    )
+
+
+PERTURB_KEYS = ("ball_offset", "servo_gain", "latency", "contact", "camera_noise")
+"""The perturbation amounts of :class:`PerturbConfig`, in the order they are drawn."""
+
+
+class PerturbConfig(Section):
+    """What varies between real throws, drawn per rollout from its seed (docs/learning.md, "Perturbations").
+
+    Amounts are one standard deviation unless said otherwise; 0 switches a perturbation off. ``train`` applies
+    them to the training rollouts (and the mean rollouts); ``hilrt evaluate --perturb`` applies them to replays.
+    A backend applies the keys it models and says which it ignores.
+    """
+
+    train: bool = Field(
+        False, description="perturb the training rollouts too (else only `hilrt evaluate --perturb`)"
+    )
+    ball_offset: float = Field(
+        0.0,
+        ge=0.0,
+        description="std of the ball's place between the grippers on release of the pick, per axis, m",
+    )
+    servo_gain: float = Field(
+        0.0, ge=0.0, description="relative std of the servos' position gain (log-normal factor)"
+    )
+    latency: float = Field(
+        0.0,
+        ge=0.0,
+        description="extra command latency, uniform in [0, latency], s (rounded to control ticks)",
+    )
+    contact: float = Field(
+        0.0,
+        ge=0.0,
+        description="relative std of the ball's contact stiffness, damping and friction (independent log-normal factors)",
+    )
+    camera_noise: float = Field(
+        0.0, ge=0.0, description="std of extra noise on each camera-measured ball position, per axis, m"
+    )
+
+    @property
+    def active(self) -> bool:
+        """True when any amount is non-zero."""
+        return any(getattr(self, k) > 0 for k in PERTURB_KEYS)
 
 
 class SensorsConfig(Section):
@@ -251,6 +318,13 @@ class ExperimentConfig(Section):
         default_factory=lambda: PluginSection(name="pybullet"),
         description="where rollouts run (pybullet, dynamixel)",
     )
+    mean_rollout: bool = Field(
+        True,
+        description="each generation also runs the optimiser's mean (the policy it would deploy) as a flagged "
+        "rollout that is recorded in means.jsonl and never told to the optimiser",
+    )
+    failures: FailuresConfig = Field(default_factory=FailuresConfig)
+    perturb: PerturbConfig = Field(default_factory=PerturbConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     bus: BusConfig = Field(default_factory=BusConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)

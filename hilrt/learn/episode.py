@@ -30,8 +30,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from hilrt.config import ExperimentConfig
+from hilrt.learn.perturb import draw
 from hilrt.plugins import NotBuiltError, PluginManager
-from hilrt.types import Fault, RolloutResult, Trajectory, WaypointPlan
+from hilrt.types import Fault, Perturbation, RolloutResult, Trajectory, WaypointPlan
 
 
 class PlanResultLike(Protocol):
@@ -103,22 +104,31 @@ class RolloutTask:
     generation: int
     x: np.ndarray
     seed: int
+    perturb: bool = False  # draw a perturbation (experiment's ``perturb:``) from ``seed`` for this rollout
 
 
-def rollout_seed(run_seed: int, rollout_id: int) -> int:
-    """The seed of one rollout, a pure function of the run seed and the rollout id.
+def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
+    """The seed of one rollout, a pure function of the run seed, the rollout id and a stream: 0 for the
+    optimiser's samples, others for re-runs of a failed rollout and extra rollouts (means, replays).
 
-    >>> rollout_seed(1, 0) == rollout_seed(1, 0) != rollout_seed(1, 1)
+    >>> rollout_seed(1, 0) == rollout_seed(1, 0) != rollout_seed(1, 1) != rollout_seed(1, 1, 1)
     True
     """
-    return int(np.random.SeedSequence([int(run_seed), int(rollout_id)]).generate_state(1, np.uint32)[0])
+    key = [int(run_seed), int(rollout_id)] + ([int(stream)] if stream else [])
+    return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
 
 
-def make_tasks(run_seed: int, generation: int, first_id: int, x: np.ndarray) -> list[RolloutTask]:
+def make_tasks(
+    run_seed: int, generation: int, first_id: int, x: np.ndarray, perturb: bool = False
+) -> list[RolloutTask]:
     """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``."""
     return [
         RolloutTask(
-            first_id + i, generation, np.asarray(row, dtype=float), rollout_seed(run_seed, first_id + i)
+            first_id + i,
+            generation,
+            np.asarray(row, dtype=float),
+            rollout_seed(run_seed, first_id + i),
+            perturb,
         )
         for i, row in enumerate(np.atleast_2d(x))
     ]
@@ -190,10 +200,12 @@ class Episode:
                 violation=str(getattr(planned.violation, "message", None) or planned.violation),
                 worker=self.worker,
                 wall_time=time.perf_counter() - t0,
+                executed=False,
             )
         reseed = getattr(self.backend, "reseed", None)
         if callable(reseed):
             reseed(task.seed)
+        perturbation = self._perturb(task)
         await self.backend.prepare(planned.plan)
         runtime = self.runtime_factory(
             self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
@@ -212,6 +224,7 @@ class Episode:
                     on_trail(trail, task.rollout_id)
         value = self.reward(trail, self.experiment.task)
         faults = _faults(getattr(executed, "faults", ()))
+        failure = self._backend_failure(faults)
         trajectories: dict[str, Trajectory] | None = None
         if self.experiment.output.keep_joint_trajectories:
             trajectories = getattr(executed, "trajectories", None)
@@ -229,7 +242,53 @@ class Episode:
             faults=faults,
             worker=self.worker,
             wall_time=time.perf_counter() - t0,
+            perturbation=perturbation,
+            executed=failure is None,
+            failure=failure,
         )
+
+    def _backend_failure(self, faults: list[Fault]) -> str | None:
+        """Why the backend says the last execution gave no throw (``backend.rollout_failure()`` → a
+        :class:`Fault`, a message or None; e.g. the camera saw no flight), appended to ``faults``."""
+        check = getattr(self.backend, "rollout_failure", None)
+        if not callable(check):
+            return None
+        f = check()
+        if f is None:
+            return None
+        if not isinstance(f, Fault):
+            f = Fault(kind="backend", message=str(f))
+        faults.append(f)
+        return f"{f.kind}: {f.message}"
+
+    _warned_ignored: bool = False
+
+    def _perturb(self, task: RolloutTask) -> Perturbation | None:
+        """Draw and hand the backend this rollout's perturbation (None: the backend as configured)."""
+        cfg = self.experiment.perturb
+        p = draw(cfg, task.seed) if task.perturb and cfg.active else None
+        apply = getattr(self.backend, "perturb", None)
+        if not callable(apply):
+            if p is not None:
+                raise NotBuiltError(
+                    f"backend {getattr(self.backend, 'name', type(self.backend).__name__)!r} cannot apply "
+                    "perturbations (`perturb:`): not built for it"
+                )
+            return None
+        apply(p)
+        ignored = getattr(self.backend, "perturb_ignored", None)
+        if p is not None and callable(ignored) and not self._warned_ignored:
+            self._warned_ignored = True
+            names = list(ignored(cfg))
+            if names:
+                import logging
+
+                logging.getLogger("hilrt.learn").warning(
+                    "backend %s does not model perturbation(s) %s: ignored",
+                    getattr(self.backend, "name", "?"),
+                    ", ".join(names),
+                )
+        return p
 
     def run_sync(self, task: RolloutTask, loop: asyncio.AbstractEventLoop | None = None) -> RolloutResult:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""

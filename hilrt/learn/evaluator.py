@@ -90,6 +90,8 @@ def failure_result(
         violation=f"worker failed: {message}",
         faults=[Fault(kind="worker_failed", message=message)],
         worker=worker,
+        executed=False,
+        failure=f"worker failed: {message}",
     )
 
 

@@ -125,6 +125,10 @@ class FakeBackendOptions(BaseModel):
     raise_once: Path | None = None  # raise in prepare if this file does not exist yet; create it
     sleep_s: float = 0.0  # wall time per rollout, to look like work
     broken: bool = False  # every prepare raises (a backend that cannot run at all)
+    fail_probability: float = (
+        0.0  # a rollout fails (rollout_failure) with this probability, drawn from its seed
+    )
+    fail_kind: str = "fake_no_flight"  # the fault kind of such a failure
 
 
 class _Clock:
@@ -153,6 +157,25 @@ class FakeBackend:
 
     def reseed(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
+        self._fails = bool(np.random.default_rng([seed, 99]).uniform() < self.options.fail_probability)
+
+    _fails = False
+    perturbations: list[Any] = []  # noqa: RUF012 - what perturb() was given, per instance after the first call
+
+    def perturb(self, p: Any) -> None:
+        """Record the perturbation; a perturbed fake lands off by the ball offset (x, y, z → first 3 params)."""
+        self.perturbations = [*self.perturbations, p]
+        self._offset = np.zeros(3) if p is None else np.asarray(p.ball_offset, dtype=float)
+
+    def perturb_ignored(self, cfg: Any) -> list[str]:
+        return [k for k in ("servo_gain", "latency", "contact", "camera_noise") if getattr(cfg, k) > 0]
+
+    _offset = np.zeros(3)
+
+    def rollout_failure(self) -> Any:
+        from hilrt.types import Fault
+
+        return Fault(self.options.fail_kind, "the fake camera saw no flight") if self._fails else None
 
     @staticmethod
     def _first_time(path: Path | None) -> bool:
@@ -182,6 +205,7 @@ class FakeBackend:
         assert self._plan is not None
         x = self._plan.q["left"][-1]
         end = x + self.options.noise * self._rng.standard_normal(x.shape)
+        end[:3] += self._offset
         t = np.linspace(0.0, 1.0, 3)
         xyz = np.stack([np.zeros(3), np.ones(3), np.ones(3) * 2])
         # The fake "landing point" is the whole noisy parameter vector, not a point in space.

@@ -85,6 +85,11 @@ class RandomSearch:
         self._last_costs = costs.tolist()
 
     @property
+    def mean(self) -> np.ndarray:
+        """The centre of the samples, x0 (nothing is learnt), shape (d,)."""
+        return self.problem.x0.copy()
+
+    @property
     def best(self) -> tuple[np.ndarray, float]:
         return self._best.get(self.problem.x0)
 

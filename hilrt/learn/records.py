@@ -83,6 +83,9 @@ def rollout_record(result: RolloutResult, seed: int, params: dict[str, Any], att
         "timing": to_jsonable(result.timing),
         "faults": [to_jsonable(f) for f in result.faults],
         "wall_time": round(float(result.wall_time), 6),
+        "executed": bool(result.executed),
+        "failure": result.failure,
+        "perturbation": to_jsonable(result.perturbation),
     }
 
 

@@ -6,7 +6,10 @@ Layout (fields in docs/learning.md)::
     rollouts.jsonl      one line per finished rollout, appended and flushed as it arrives
     generations.jsonl   one line per finished generation, after its rollouts
     checkpoint.pkl      optimiser state + counters after the last finished generation (temp file + rename)
-    best.json           the best rollout so far
+    best.json           the best executed rollout so far
+    means.jsonl         one line per mean rollout (the optimiser's mean each generation, never told)
+    policy.json         the run's policy: the optimiser's mean after the last finished generation (+ its rollout)
+    failed_attempts.jsonl  failed rollouts that were run again (the attempt that counted is in rollouts.jsonl)
     status.json         running | finished | interrupted | failed, with the reason
     report/             figures written by ``hilrt report``
 
@@ -111,6 +114,18 @@ class RunDir:
         return self.path / "best.json"
 
     @property
+    def means_path(self) -> Path:
+        return self.path / "means.jsonl"
+
+    @property
+    def policy_path(self) -> Path:
+        return self.path / "policy.json"
+
+    @property
+    def failed_attempts_path(self) -> Path:
+        return self.path / "failed_attempts.jsonl"
+
+    @property
     def status_path(self) -> Path:
         return self.path / "status.json"
 
@@ -130,6 +145,15 @@ class RunDir:
 
     def append_generation(self, record: dict[str, Any]) -> None:
         self._append(self.generations_path, record)
+
+    def append_mean(self, record: dict[str, Any]) -> None:
+        self._append(self.means_path, record)
+
+    def append_failed_attempt(self, record: dict[str, Any]) -> None:
+        self._append(self.failed_attempts_path, record)
+
+    def write_policy(self, policy: dict[str, Any]) -> None:
+        _atomic_write(self.policy_path, (json.dumps(policy, indent=2) + "\n").encode())
 
     def save_checkpoint(self, state: dict[str, Any]) -> None:
         """Atomically replace the checkpoint (temp file, fsync, rename)."""
@@ -184,6 +208,14 @@ class RunDir:
     def rollouts(self) -> list[dict[str, Any]]:
         return list(read_jsonl(self.rollouts_path))
 
+    def means(self) -> list[dict[str, Any]]:
+        return list(read_jsonl(self.means_path))
+
+    def policy(self) -> dict[str, Any] | None:
+        if not self.policy_path.exists():
+            return None
+        return json.loads(self.policy_path.read_text())
+
     def generations(self) -> list[dict[str, Any]]:
         return list(read_jsonl(self.generations_path))
 
@@ -195,7 +227,7 @@ class RunDir:
     def truncate(self, generations_done: int) -> None:
         """Keep only records of generations ``< generations_done`` (rewritten atomically)."""
         self.close()
-        for path in (self.rollouts_path, self.generations_path):
+        for path in (self.rollouts_path, self.generations_path, self.means_path, self.failed_attempts_path):
             if not path.exists():
                 continue
             kept = [r for r in read_jsonl(path) if int(r.get("generation", -1)) < generations_done]

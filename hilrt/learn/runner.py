@@ -6,8 +6,19 @@
 >>> summary = runner.run()  # doctest: +SKIP
 
 A run stops after ``generations`` generations, before a generation that would exceed ``max_rollouts``,
-after ``stop.success_streak`` successful rollouts in a row, or once the best cost is at or below
-``stop.target_cost``. After every generation it appends the generation's records, then replaces the
+after ``stop.success_streak`` successful rollouts in a row, after ``stop.mean_success_streak`` generations
+whose mean rollout succeeded, or once the best cost is at or below ``stop.target_cost``.
+
+The deployed policy. Each generation also runs the optimiser's mean (the distribution the generation was
+sampled from: :func:`optimizer_mean`) as a flagged rollout (``means.jsonl``, negative rollout id) that is never
+told to the optimiser; "learned at generation g" is the first generation whose mean succeeded. After the last
+generation the final mean is run once more and kept in ``policy.json`` as the run's policy.
+
+Failed rollouts (an execution that gave no throw: ``RolloutResult.failure``) are re-run with a new seed
+``failures.retries`` times (the failed attempts go to ``failed_attempts.jsonl``), then told to the optimiser
+ranked just after the generation's worst executed throw (:func:`told_costs`), never as a throw of their own;
+a fault kind in ``failures.stop_on`` or ``failures.max_in_a_row`` failures in a row stop the run with the
+reason. After every generation it appends the generation's records, then replaces the
 checkpoint atomically; :meth:`Runner.resume` continues from the last checkpoint and, because the
 optimiser's state includes its random state and each rollout's seed depends only on the run seed and the
 rollout id, ends where an uninterrupted run would have.
@@ -23,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from hilrt.config import ConfigError, ExperimentConfig, PluginSection, dump_config, load_config
-from hilrt.learn.episode import Parts, make_tasks
+from hilrt.learn.episode import Parts, RolloutTask, make_tasks, rollout_seed
 from hilrt.learn.evaluator import Evaluator, EvaluatorError, log
 from hilrt.learn.progress import Progress
 from hilrt.learn.records import decoded_parameters, generation_record, rollout_record, to_jsonable
@@ -33,10 +44,64 @@ from hilrt.types import RolloutResult
 
 
 class RolloutsFailed(EvaluatorError):
-    """Every rollout of a generation that reached the backend failed in its worker: the backend cannot run
-    rollouts at all."""
+    """The run keeps failing (every rollout of a generation, ``failures.max_in_a_row`` in a row, or a fault
+    that stops the run at once): the message names what failed."""
 
     exit_code = 1
+
+
+MEAN_STREAM = 1
+"""Seed stream of the mean rollouts: ``rollout_seed(run_seed, generation, MEAN_STREAM)``."""
+RETRY_STREAM = 2
+"""Seed stream of re-runs: attempt a of rollout i uses ``rollout_seed(run_seed, i, RETRY_STREAM + a)``."""
+
+
+def mean_rollout_id(generation: int) -> int:
+    """The (negative) rollout id of generation ``generation``'s mean rollout: -1, -2, …; the final mean after
+    n generations is ``mean_rollout_id(n)``."""
+    return -(int(generation) + 1)
+
+
+def optimizer_mean(optimizer: Any, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
+    """The policy the optimiser would deploy now: its ``mean`` (pycma's mean mapped through its bounds, GrouPS's
+    M), clipped into the bounds; None when the optimiser has no mean."""
+    m = getattr(optimizer, "mean", None)
+    if callable(m):
+        m = m()
+    if m is None:
+        return None
+    m = np.asarray(m, dtype=float).reshape(-1)
+    if m.shape != np.shape(lower) or not np.all(np.isfinite(m)):
+        return None
+    return np.clip(m, lower, upper)
+
+
+def told_costs(results: list[RolloutResult]) -> np.ndarray:
+    """The costs told to the optimiser, shape (n,), in the order of ``results``.
+
+    An executed throw is told its cost. A failed rollout is told the worst executed throw's cost (nudged up,
+    so it ranks after it; the invalid penalty when nothing executed): never cheaper than a throw, never a
+    throw of its own. A rejected plan keeps its penalty, shifted up if needed so it stays above the worst
+    executed throw (the penalties' order, which grows with the violation, is kept).
+    """
+    costs = np.array([r.cost for r in results], dtype=float)
+    executed = np.array([r.executed for r in results], dtype=bool)
+    failed = np.array([r.failed for r in results], dtype=bool)
+    rejected = ~executed & ~failed
+    finite = np.isfinite(costs)
+    ok = executed & finite
+    if ok.any():
+        floor = float(costs[ok].max())
+    else:
+        finite_rej = rejected & finite
+        floor = float(costs[finite_rej].min()) if finite_rej.any() else 0.0
+    out = costs.copy()
+    out[failed] = np.nextafter(floor, np.inf)
+    rej = rejected & finite
+    if rej.any() and ok.any():
+        shift = max(0.0, floor - float(costs[rej].min()) + 1e-6)
+        out[rej] = costs[rej] + shift
+    return out
 
 
 def _finest_groups(policy: Any) -> dict[str, Any]:
@@ -56,6 +121,11 @@ class Counters:
     first_success: dict[str, int] | None = None  # {"generation", "rollout_id"} of the first success
     best: dict[str, Any] | None = None  # {"rollout_id", "generation", "cost", "x", "params", "success"}
     elapsed: float = 0.0  # wall time of finished generations, s (over all sessions of the run)
+    failed: int = 0  # failed rollouts (after retries) told ranked last
+    fail_streak: int = 0  # failed rollouts in a row, rollout-id order
+    mean_streak: int = 0  # generations in a row whose mean rollout succeeded
+    learned: dict[str, Any] | None = None  # {"generation", "rollouts", "cost"}: the first mean that succeeded
+    mean_rollouts: int = 0  # mean rollouts run (not told to the optimiser)
 
 
 @dataclass
@@ -117,6 +187,7 @@ class Runner:
         self.optimizer: Any = None
         self.evaluator: Evaluator | None = None
         self._seeds: dict[int, int] = {}
+        self._retries: dict[int, int] = {}
 
     # construction
     @classmethod
@@ -205,6 +276,8 @@ class Runner:
             return "success_streak"
         if cfg.stop.target_cost is not None and c.best is not None and c.best["cost"] <= cfg.stop.target_cost:
             return "target_cost"
+        if cfg.stop.mean_success_streak is not None and c.mean_streak >= cfg.stop.mean_success_streak:
+            return "mean_success_streak"
         return None
 
     def _bus_control(self) -> str | None:
@@ -221,12 +294,76 @@ class Runner:
             return f"bus {control.stop_requested}"
         return None
 
+    def _will_retry(self, result: RolloutResult) -> bool:
+        """A failed rollout that gets another attempt (not past ``failures.retries``, no stopping fault)."""
+        if result.rollout_id < 0 or not result.failed or self._stopping_fault(result) is not None:
+            return False
+        return self._retries.get(result.rollout_id, 0) < self.cfg.failures.retries
+
+    def _stopping_fault(self, result: RolloutResult) -> str | None:
+        """``kind: message`` of a failed rollout's fault that stops the run (``failures.stop_on``), else None."""
+        if not result.failed:
+            return None
+        stop_on = set(self.cfg.failures.stop_on)
+        for f in result.faults:
+            if f.kind in stop_on:
+                return f"{f.kind}: {f.message}"
+        return None
+
     def _on_result(self, result: RolloutResult, attempts: int) -> None:
         params = decoded_parameters(self.policy, result.x)
         rec = rollout_record(result, self._seeds.get(result.rollout_id, 0), params, attempts)
+        if result.rollout_id < 0:  # a mean rollout: the deployed policy, never told to the optimiser
+            self.run_dir.append_mean(rec)
+            return
+        if self._will_retry(result):
+            rec["attempt"] = self._retries.get(result.rollout_id, 0)
+            self.run_dir.append_failed_attempt(rec)
+            log.warning("rollout %d failed (%s); running it again", result.rollout_id, result.failure)
+            return
         self.run_dir.append_rollout(rec)
         self.progress.rollout(result)
         self._publish("rollout", rec)
+
+    def _evaluate(self, tasks: list[RolloutTask]) -> list[RolloutResult]:
+        """Evaluate ``tasks``, re-running failed rollouts (``failures.retries``, new seed each attempt)."""
+        assert self.evaluator is not None
+        self._retries = {}
+        results = self.evaluator.evaluate(tasks, self._on_result)
+        while True:
+            again = [i for i, r in enumerate(results) if self._will_retry(r)]
+            if not again:
+                return results
+            retry_tasks = []
+            for i in again:
+                r, t = results[i], tasks[i]
+                a = self._retries[r.rollout_id] = self._retries.get(r.rollout_id, 0) + 1
+                seed = rollout_seed(self.cfg.seed, r.rollout_id, RETRY_STREAM + a)
+                self._seeds[r.rollout_id] = seed
+                retry_tasks.append(RolloutTask(t.rollout_id, t.generation, t.x, seed, t.perturb))
+            for i, r in zip(again, self.evaluator.evaluate(retry_tasks, self._on_result), strict=True):
+                results[i] = r
+
+    def _check_failures(self, generation: int, results: list[RolloutResult]) -> None:
+        """Stop the run (RolloutsFailed, naming what failed) when it keeps failing."""
+        c = self.counters
+        failed = [r for r in results if r.failed]
+        if failed and not any(r.executed for r in results):
+            # Nothing ran (no hardware on the port, a backend that cannot start): telling the optimiser a
+            # generation of penalties would be a run that reports success while measuring nothing.
+            raise RolloutsFailed(
+                f"every rollout of generation {generation + 1} failed, so the run stops: "
+                f"{failed[0].failure}. The run directory keeps the finished generations."
+            )
+        streak = c.fail_streak
+        for r in sorted(results, key=lambda r: r.rollout_id):
+            streak = streak + 1 if r.failed else 0
+            if streak >= self.cfg.failures.max_in_a_row:
+                raise RolloutsFailed(
+                    f"{streak} rollouts in a row failed (the last, rollout {r.rollout_id}: {r.failure}), so "
+                    "the run stops (failures.max_in_a_row). The run directory keeps the finished generations."
+                )
+        c.fail_streak = streak
 
     def _publish(self, what: str, payload: dict[str, Any]) -> None:
         if self.publisher is None:
@@ -237,26 +374,57 @@ class Runner:
             log.warning("bus: could not publish %s (%s); publishing off", what, exc)
             self.publisher = None
 
-    def _generation(self) -> dict[str, Any]:
+    def _mean_task(self, generation: int) -> RolloutTask | None:
+        """The mean rollout of ``generation`` (the optimiser's current mean), or None (off / no mean)."""
+        if not self.cfg.mean_rollout:
+            return None
+        m = optimizer_mean(self.optimizer, self.policy.lower, self.policy.upper)
+        if m is None:
+            return None
+        rid = mean_rollout_id(generation)
+        seed = rollout_seed(self.cfg.seed, generation, MEAN_STREAM)
+        self._seeds[rid] = seed
+        return RolloutTask(rid, generation, m, seed, self.cfg.perturb.train)
+
+    _halt: str | None = None
+
+    def _generation(self) -> dict[str, Any] | None:
         c, cfg = self.counters, self.cfg
         t0 = time.perf_counter()
         x = np.asarray(self.optimizer.ask(), dtype=float)
-        tasks = make_tasks(cfg.seed, c.generation, c.rollouts, x)
+        tasks = make_tasks(cfg.seed, c.generation, c.rollouts, x, perturb=cfg.perturb.train)
         self._seeds = {t.rollout_id: t.seed for t in tasks}
+        mean_task = self._mean_task(c.generation)
         self.progress.begin_generation(c.generation, len(tasks))
-        assert self.evaluator is not None
-        results = self.evaluator.evaluate(tasks, self._on_result)
-        failed = [r for r in results if any(f.kind == "worker_failed" for f in r.faults)]
-        ran = [r for r in results if r.valid]  # rejected plans never reach the backend
-        if failed and not ran:
-            # Nothing ran (no hardware on the port, a backend that cannot start): telling the optimiser a
-            # generation of penalties would be a run that reports success while measuring nothing.
-            raise RolloutsFailed(
-                f"every rollout of generation {c.generation + 1} failed, so the run stops: "
-                f"{failed[0].faults[0].message}. The run directory keeps the finished generations."
-            )
-        costs = np.array([r.cost for r in results], dtype=float)
+        # The mean runs in the same batch as the samples (it is the distribution they were drawn from), so a
+        # pool of workers stays busy; it is recorded apart and never told.
+        everything = self._evaluate(tasks + ([mean_task] if mean_task is not None else []))
+        results = [r for r in everything if r.rollout_id >= 0]
+        mean_result = next((r for r in everything if r.rollout_id < 0), None)
+        for r in results:
+            why = self._stopping_fault(r)
+            if why is not None:
+                # An operator's stop or a servo in hardware error: nothing of this generation is told; the run
+                # ends here (its finished generations are kept; the records of this one go on resume).
+                log.warning(
+                    "rollout %d (generation %d): %s; the run stops", r.rollout_id, c.generation + 1, why
+                )
+                self._halt = f"rollout {r.rollout_id} failed ({why})"
+                return None
+        self._check_failures(c.generation, results)
+        costs = told_costs(results)
         self.optimizer.tell(x, costs)
+        c.failed += sum(r.failed for r in results)
+        if mean_result is not None:
+            c.mean_rollouts += 1
+            hit = bool(mean_result.success)
+            c.mean_streak = c.mean_streak + 1 if hit else 0
+            if hit and c.learned is None:
+                c.learned = {
+                    "generation": c.generation,
+                    "rollouts": c.rollouts,  # samples told before this generation: what the mean was learnt from
+                    "cost": float(mean_result.cost),
+                }
         for r in sorted(results, key=lambda r: r.rollout_id):
             c.streak = c.streak + 1 if r.success else 0
             c.longest_streak = max(c.longest_streak, c.streak)
@@ -264,7 +432,7 @@ class Runner:
                 c.successes += 1
                 if c.first_success is None:
                     c.first_success = {"generation": r.generation, "rollout_id": r.rollout_id}
-            if c.best is None or r.cost < c.best["cost"]:
+            if r.executed and (c.best is None or r.cost < c.best["cost"]):
                 c.best = {
                     "rollout_id": r.rollout_id,
                     "generation": r.generation,
@@ -297,6 +465,13 @@ class Runner:
             wall_time=wall,
             elapsed=c.elapsed,
         )
+        rec["told_costs"] = to_jsonable(costs)
+        rec["failed"] = int(sum(r.failed for r in results))
+        rec["mean_cost"] = to_jsonable(float(mean_result.cost)) if mean_result is not None else None
+        rec["mean_success"] = bool(mean_result.success) if mean_result is not None else None
+        rec["mean_executed"] = bool(mean_result.executed) if mean_result is not None else None
+        rec["x_mean_policy"] = to_jsonable(mean_task.x) if mean_task is not None else None
+        rec["learned"] = c.learned
         c.generation += 1
         self.run_dir.append_generation(rec)
         self.run_dir.save_checkpoint(
@@ -310,9 +485,50 @@ class Runner:
             self.run_dir.write_best(
                 {**c.best, "first_success": c.first_success, "run": str(self.run_dir.path)}
             )
+        self._write_policy(None)
         self.progress.generation(rec)
         self._publish("generation", rec)
         return rec
+
+    def _write_policy(self, result: RolloutResult | None) -> None:
+        """``policy.json``: the optimiser's current mean (the run's policy), with its rollout when run."""
+        m = optimizer_mean(self.optimizer, self.policy.lower, self.policy.upper)
+        if m is None:
+            return
+        c = self.counters
+        rec: dict[str, Any] = {
+            "what": "the optimiser's mean after the last finished generation (the deployed policy)",
+            "after_generations": c.generation,
+            "rollouts": c.rollouts,
+            "optimizer": self.cfg.optimizer.name,
+            "x": to_jsonable(m),
+            "params": decoded_parameters(self.policy, m),
+            "learned": c.learned,
+            "first_success": c.first_success,
+            "run": str(self.run_dir.path),
+        }
+        if result is not None:
+            rec.update(
+                cost=to_jsonable(float(result.cost)),
+                success=bool(result.success),
+                executed=bool(result.executed),
+                failure=result.failure,
+                reward_parts=to_jsonable(result.reward_parts),
+            )
+        self.run_dir.write_policy(rec)
+
+    def _final_mean(self) -> None:
+        """Run the final mean once (recorded in means.jsonl and policy.json); a failure is logged, not raised."""
+        task = self._mean_task(self.counters.generation)
+        if task is None or self.evaluator is None:
+            return
+        try:
+            (result,) = self._evaluate([task])
+        except Exception as exc:  # the run itself is done; its policy stays in policy.json without a cost
+            log.warning("the final mean rollout failed: %s", exc)
+            return
+        self.counters.mean_rollouts += 1
+        self._write_policy(result)
 
     def run(self) -> RunSummary:
         """Run to the end (or until Ctrl-C, which stops after the last finished generation's checkpoint)."""
@@ -329,7 +545,12 @@ class Runner:
             self._publish("status", {"status": "running", "generation": self.counters.generation})
             while (reason := self.stop_reason() or self._bus_control()) is None:
                 rec = self._generation()
+                if rec is None:  # a stopping fault (failures.stop_on): a bus stop, if one came, says why
+                    reason = self._bus_control() or self._halt or "halted"
+                    break
                 history.append(rec["cost_best"])
+            if self.counters.generation > 0 and self._halt is None:
+                self._final_mean()
             c = self.counters
             self.run_dir.write_status(
                 "finished",
@@ -338,6 +559,7 @@ class Runner:
                 rollouts=c.rollouts,
                 best_cost=c.best["cost"] if c.best else None,
                 first_success=c.first_success,
+                learned=c.learned,
                 elapsed=round(c.elapsed, 3),
             )
             self._publish("status", {"status": "finished", "reason": reason, "generation": c.generation})
@@ -369,4 +591,9 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "first_success": c.first_success,
         "best": c.best,
         "elapsed": c.elapsed,
+        "failed": c.failed,
+        "fail_streak": c.fail_streak,
+        "mean_streak": c.mean_streak,
+        "learned": c.learned,
+        "mean_rollouts": c.mean_rollouts,
     }

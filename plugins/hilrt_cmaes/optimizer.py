@@ -157,6 +157,13 @@ class CMAES:
     def best(self) -> tuple[np.ndarray, float]:
         return self._best.get(self.problem.x0)
 
+    @property
+    def mean(self) -> np.ndarray:
+        """The distribution's mean in parameter space, shape (d,): pycma's internal mean mapped through its
+        bounds (as pycma's ``result.xfavorite``), so it is inside the bounds and is what a sample at σ → 0 is."""
+        es = self.es
+        return np.asarray(es.gp.pheno(es.mean[:], into_bounds=es.boundary_handler.repair), dtype=float)
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "kind": "cmaes",
@@ -192,7 +199,7 @@ class CMAES:
             "axis_ratio": float(math.sqrt(max(es.sm.condition_number, 0.0))),
             "stds_min": float(stds.min()),
             "stds_max": float(stds.max()),
-            "mean": np.asarray(es.mean, dtype=float).tolist(),
+            "mean": self.mean.tolist(),  # in parameter space (inside the bounds), not pycma's internal one
             "best_cost": self._best.cost if math.isfinite(self._best.cost) else None,
             "batch_median_cost": float(np.median(c)) if c else None,
             "nonfinite_costs": self._n_nonfinite,

@@ -179,8 +179,10 @@ class GrouPS:
 
     @property
     def mean(self) -> np.ndarray:
-        """The current mean M in the codec's space, shape (d,)."""
-        return self.M * self._unit
+        """The current mean M in the codec's space, shape (d,), clipped to the bounds when ``bounds`` is on
+        (the policy the optimiser would deploy; samples are clipped the same way)."""
+        m = self.M * self._unit
+        return np.clip(m, self.problem.lower, self.problem.upper) if self.config.bounds else m
 
     @property
     def alpha_history(self) -> list[list[list[float]]]:

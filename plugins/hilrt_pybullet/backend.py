@@ -15,13 +15,14 @@ an integer number of substeps (``physics_hz / runtime.rate_hz``), recording the 
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 import pybullet as p
 
 from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
-from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
 from hilrt_pybullet.arm import SimArm, servo_velocity
 from hilrt_pybullet.options import PyBulletOptions
 from hilrt_pybullet.world import World
@@ -79,6 +80,7 @@ class PyBulletBackend:
         }
         self.clock = VirtualClock(0.0, on_advance=self._on_advance)
         self._rng = np.random.default_rng(seed)
+        self._delayed: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=1)
         self.steps = 0
         self.stepped_total = 0
         self._prepared = False
@@ -93,6 +95,46 @@ class PyBulletBackend:
         from hilrt_pybullet.camera import set_active_backend
 
         set_active_backend(self)
+
+    # -- perturbations (``perturb:``; hilrt.learn.perturb draws them) -------------------------------------
+    _perturbation: Perturbation | None = None
+    _contact_now: tuple[float, float, float] | None = None
+
+    def perturb(self, perturbation: Perturbation | None) -> None:
+        """Vary the next rollout (None: as configured): the ball's spawn point between the grippers, the servos'
+        position gain, a command latency (whole control ticks: the servos act on the target of that many ticks
+        before) and the ball's contact stiffness, damping and friction. Camera noise is not modelled here (the
+        reward uses the simulator's trail)."""
+        self._perturbation = perturbation
+        o = self.options
+        f = perturbation or Perturbation()
+        contact = (
+            o.contact_stiffness * f.contact_stiffness,
+            o.contact_damping * f.contact_damping,
+            o.ball_friction * f.friction,
+        )
+        if contact != (self._contact_now or (o.contact_stiffness, o.contact_damping, o.ball_friction)):
+            k, d, mu = contact
+            p.changeDynamics(
+                self.world.ball,
+                -1,
+                contactStiffness=k,
+                contactDamping=d,
+                lateralFriction=mu,
+                physicsClientId=self.world.cid,
+            )
+        self._contact_now = contact
+        self._kp = o.servo_kp * f.servo_gain
+        self._latency_ticks = round(f.latency * self.experiment.runtime.rate_hz)
+        self._delayed = deque(maxlen=self._latency_ticks + 1)
+
+    @staticmethod
+    def perturb_ignored(cfg: object) -> list[str]:
+        """The ``perturb:`` keys this backend does not model."""
+        return ["camera_noise"] if getattr(cfg, "camera_noise", 0.0) > 0 else []
+
+    _kp: float | None = None
+    _latency_ticks = 0
 
     # -- the Backend protocol ------------------------------------------------------------------------------
     def reseed(self, seed: int) -> None:
@@ -119,6 +161,9 @@ class PyBulletBackend:
         spawn = 0.5 * (w.hold_point("left") + w.hold_point("right"))
         if self.options.spawn_noise > 0:
             spawn = spawn + self._rng.normal(0.0, self.options.spawn_noise, 3)
+        if self._perturbation is not None:
+            spawn = spawn + np.asarray(self._perturbation.ball_offset, dtype=float)
+        self._delayed.clear()
         w.place_ball(spawn)
         self.spawn_point = spawn
         self._read_joints()
@@ -205,7 +250,13 @@ class PyBulletBackend:
     def _tick(self, n: int, record: bool) -> None:
         """One servo update, then ``n`` physics steps."""
         w = self.world
-        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max).tolist()
+        target, ff = self.target, self.ff
+        if self._latency_ticks:
+            # The servos act on the command of _latency_ticks control ticks before (bus latency).
+            self._delayed.append((target.copy(), ff.copy()))
+            target, ff = self._delayed[0]
+        kp = self.options.servo_kp if self._kp is None else self._kp
+        v = servo_velocity(self.q, target, ff, kp, self.v_max).tolist()
         if self.motor_log is not None:
             self.motor_log.append((v, n))
         p.setJointMotorControlArray(
