@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 # Order = order in `hilrt --help`.
 COMMANDS: tuple[str, ...] = (
     "run",
+    "evaluate",
     "validate",
     "plugins",
     "report",
