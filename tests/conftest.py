@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from pathlib import Path
 
 import pytest
@@ -18,3 +19,23 @@ def root() -> Path:
 @pytest.fixture
 def configs_dir() -> Path:
     return CONFIGS
+
+
+def pytest_asyncio_loop_factories(config: pytest.Config, item: pytest.Item) -> dict[str, object]:
+    """Async tests run on hilrt's VirtualTimeLoop (what the learning workers use: exact virtual time).
+
+    Tests marked ``every_loop`` run on each event loop users run: the VirtualTimeLoop, asyncio's default loop
+    and uvloop where it is installed (the virtual clock's fallback there).
+    """
+    from hilrt.runtime.virtual_loop import VirtualTimeLoop
+
+    loops: dict[str, object] = {"hilrt": VirtualTimeLoop}
+    if item.get_closest_marker("every_loop") is not None:
+        loops["asyncio"] = asyncio.SelectorEventLoop
+        try:
+            import uvloop
+        except ImportError:
+            pass
+        else:
+            loops["uvloop"] = uvloop.new_event_loop
+    return loops

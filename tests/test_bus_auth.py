@@ -68,8 +68,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         link = RuntimeLink(worker, "bot", decimation=5)
         # a bus test, not a timing test: the shared machine may stall the loop, so no watchdog hold
         rcfg = RuntimeConfig(watchdog_missed_deadlines=100_000)
-        runtime = Runtime(arms, clock, rcfg, observers=[link.observer])
-        link.attach(runtime)
+        runtime = Runtime(arms, clock, rcfg, observers=[link.observer], estop=link.estop)
 
         seen: list[int] = []
         intruder.subscribe("hilrt/bot/arm/left/state", lambda k, m: seen.append(m["seq"]), kind="joint_state")
@@ -88,7 +87,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
             intruder.zenoh.put(key, forged, encoding=codec.encoding_for("command"))
         await asyncio.to_thread(send_command, intruder, "bot", "stop", run_id="r1", wait=0.5)
         await asyncio.sleep(0.5)
-        assert not task.done() and runtime.estop_reason is None
+        assert not task.done() and not runtime.estop.triggered
         assert run.control.stop_requested is None and link.listener is not None
         assert link.listener.accepted == 0 and run._listeners[0].accepted == 0
         reasons = {why for _, why in link.listener.refused}
@@ -106,7 +105,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         result = await asyncio.wait_for(task, 5.0)
         assert result.stop_reason == "estop"
         assert result.duration < 7.0  # stopped well before the 8 s plan's end
-        assert "operator test" in (runtime.estop_reason or "")
+        assert "operator test" in (runtime.estop.reason or "")
         assert run.control.stop_requested == "estop" and run.control.history[-1].sender == "hilrt-monitor"
         assert set(result.final_action) == set(SIDES)
     finally:

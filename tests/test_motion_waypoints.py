@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from hilrt.motion.waypoints import hermite, plan_waypoints, sample_cubic, sample_plan
+from hilrt.motion.hermite import eval_coefficients, hermite_coefficients
+from hilrt.motion.waypoints import plan_waypoints, sample_cubic, sample_plan
 from hilrt.types import Trajectory
 
 
@@ -70,9 +71,24 @@ def test_sampled_plan_stays_near_the_speed_cap():
     np.testing.assert_allclose(np.gradient(q["left"], t, axis=0)[5:-5], qd["left"][5:-5], atol=0.1)
 
 
-def test_hermite_basis():
-    q, qd = hermite(np.array(0.0), np.array(1.0), np.array(0.0), np.array(0.0), np.array(1.0), np.array(0.5))
-    assert q == pytest.approx(0.5) and qd == pytest.approx(1.5)
+def test_hermite_segment_is_scipys_cubic_hermite_spline():
+    """The one cubic Hermite in hilrt (planner and controller) is SciPy's CubicHermiteSpline, q and qd."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    rng = np.random.default_rng(7)
+    tk = np.cumsum(rng.uniform(0.005, 0.03, 40))
+    qk, vk = rng.normal(size=(40, 6)), rng.normal(size=(40, 6))
+    c = hermite_coefficients(tk, qk, vk)
+    t = np.sort(rng.uniform(tk[0], tk[-1], 500))
+    k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+    q, qd = eval_coefficients(c[k], t - tk[k])
+    ref = CubicHermiteSpline(tk, qk, vk, axis=0)
+    np.testing.assert_allclose(q, ref(t), atol=1e-12)
+    np.testing.assert_allclose(qd, ref(t, 1), atol=1e-9)
+    q_half, qd_half = eval_coefficients(
+        hermite_coefficients([0.0, 1.0], [[0.0], [1.0]], [[0.0], [0.0]]), [0.5]
+    )
+    assert q_half[0, 0] == pytest.approx(0.5) and qd_half[0, 0] == pytest.approx(1.5)
 
 
 def test_bad_input():

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hilrt.config.schema import RuntimeConfig
+from hilrt.motion.waypoints import sample_cubic
 from hilrt.runtime import IdealArm, Runtime, VirtualClock
-from hilrt.runtime.hermite import sample_cubic
 from hilrt.runtime.plans import swing_plan
 from hilrt.types import SIDES
 from tests.runtime_helpers import PERIOD, at, setup

@@ -8,8 +8,9 @@ import time
 import numpy as np
 import pytest
 
+from hilrt.motion.hermite import hermite_coefficients
+from hilrt.motion.waypoints import sample_cubic
 from hilrt.runtime import IdealArm, VirtualClock, WallClock
-from hilrt.runtime.hermite import hermite_coefficients, sample_cubic
 from hilrt.runtime.ideal_arm import first_order_step
 from hilrt.runtime.plans import swing_plan
 from hilrt.types import JointCommand

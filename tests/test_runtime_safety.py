@@ -5,13 +5,15 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import threading
 
 import numpy as np
 import pytest
 
 from hilrt.config.schema import RuntimeConfig
+from hilrt.motion.waypoints import waypoint_velocities
 from hilrt.runtime import IdealArm, Runtime, VirtualClock
-from hilrt.runtime.plans import swing_plan, waypoint_velocities
+from hilrt.runtime.plans import swing_plan
 from hilrt.runtime.safety import clamp_command
 from hilrt.types import SIDES, Fault, JointLimits, WaypointPlan
 from tests.runtime_helpers import PERIOD, at, setup
@@ -116,7 +118,7 @@ async def test_estop_from_another_task_holds_both_and_latches() -> None:
     plan = swing_plan(duration=1.0)
     clock, arms, rt = setup(plan)
     r, _ = await asyncio.gather(
-        rt.execute(plan), at(clock, 0.3, lambda: rt.estop("operator pressed the button"))
+        rt.execute(plan), at(clock, 0.3, lambda: rt.estop.trigger("operator pressed the button"))
     )
     assert r.stop_reason == "estop" and not r.ok
     assert r.faults[0].message == "operator pressed the button"
@@ -127,18 +129,41 @@ async def test_estop_from_another_task_holds_both_and_latches() -> None:
     n_writes = arms["left"].n_writes
     again = await rt.execute(plan)
     assert again.stop_reason == "estop" and arms["left"].n_writes == n_writes
-    rt.reset_estop()
+    rt.estop.reset()
     for s in SIDES:
         arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
     assert (await rt.execute(plan)).ok
 
 
-async def test_estop_event_set_directly_with_torque_off() -> None:
+async def test_estop_from_a_signal_handler_and_a_thread_with_torque_off() -> None:
+    """The latch is triggered from a plain ``signal.signal`` handler (a terminal's SIGINT) or another thread."""
     plan = swing_plan(duration=1.0)
     clock, arms, rt = setup(plan, on_estop="torque_off")
-    r, _ = await asyncio.gather(rt.execute(plan), at(clock, 0.25, rt.estop_event.set))
-    assert r.stop_reason == "estop"
-    assert not any(a.enabled for a in arms.values())
+    old = signal.signal(signal.SIGUSR1, lambda *_: rt.estop.trigger("SIGUSR1"))
+    try:
+        r, _ = await asyncio.gather(
+            rt.execute(plan), at(clock, 0.25, lambda: os.kill(os.getpid(), signal.SIGUSR1))
+        )
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+    assert r.stop_reason == "estop" and r.faults[0].message == "SIGUSR1"
+    assert max(r.commanded[s].t[-1] for s in SIDES) <= 0.25 + PERIOD
+    assert not any(a.enabled for a in arms.values()) and r.final_action["left"] == "torque_off"
+
+    # Two runtimes share one latch (one per rollout, like an evaluator): a thread's trigger stops both.
+    rt.estop.reset()
+    for a in arms.values():
+        await a.enable()
+    rt2 = Runtime(arms, clock, rt.config, estop=rt.estop)
+
+    def from_thread() -> None:
+        th = threading.Thread(target=rt.estop.trigger, args=("from a thread",))
+        th.start()
+        th.join()
+
+    r, _ = await asyncio.gather(rt2.execute(plan), at(clock, clock.now() + 0.2, from_thread))
+    assert r.stop_reason == "estop" and r.faults[0].message == "from a thread"
+    assert (await rt.execute(plan)).stop_reason == "estop"  # latched for the other runtime too
 
 
 async def test_shutdown_mid_trajectory_stops_at_a_tick_boundary() -> None:

@@ -7,7 +7,19 @@ import time
 
 import pytest
 
-from hilrt.runtime import VirtualClock
+from hilrt.runtime import VirtualClock, VirtualTimeLoop
+from hilrt.runtime.virtual_loop import run
+
+# The contract holds on every loop users run: exactly on hilrt's VirtualTimeLoop (the loop says when it is idle),
+# by the idle-rounds fallback on asyncio's default loop and on uvloop (tests/conftest.py: the ``every_loop`` marker).
+pytestmark = pytest.mark.every_loop
+
+
+def exact_only() -> None:
+    if not isinstance(asyncio.get_running_loop(), VirtualTimeLoop):
+        pytest.skip(
+            "needs the loop's idle detection (the fallback only tolerates a few yields between sleeps)"
+        )
 
 
 async def test_time_jumps_to_earliest_deadline_and_on_advance_runs_first() -> None:
@@ -45,6 +57,7 @@ async def test_tasks_due_together_wake_in_the_same_round() -> None:
 async def test_ready_work_holds_time_back() -> None:
     """A task that yields many times without sleeping on the clock (an ``await arm.read()`` that awaits
     nothing real) must finish before time moves."""
+    exact_only()
     clock = VirtualClock()
     log: list[tuple[str, float]] = []
 
@@ -131,13 +144,13 @@ async def test_on_advance_failure_reaches_the_sleepers() -> None:
 def test_reusable_across_event_loops() -> None:
     clock = VirtualClock()
     asyncio.run(clock.sleep_until(1.0))
-    asyncio.run(clock.sleep_until(2.0))
-    assert clock.now() == 2.0
+    run(clock.sleep_until(2.0))
+    asyncio.run(clock.sleep_until(3.0))
+    assert clock.now() == 3.0
 
 
-async def test_fallback_without_a_ready_queue(monkeypatch: pytest.MonkeyPatch) -> None:
-    """On loops that hide their ready queue, a few yields between sleeps still hold time back."""
-    monkeypatch.setattr(VirtualClock, "_ready_queue", lambda self: None)
+async def test_a_few_yields_between_sleeps_hold_time_back_on_every_loop() -> None:
+    """What the fallback guarantees too: a few yields between sleeps (a read that awaits nothing real)."""
     clock = VirtualClock()
     log: list[tuple[str, float]] = []
 
@@ -166,3 +179,24 @@ async def test_two_clocks_on_one_loop_do_not_wait_for_each_other() -> None:
 
     ta, tb = await asyncio.wait_for(asyncio.gather(ticks(a, 250), ticks(b, 500)), timeout=5.0)
     assert ta == pytest.approx(1.0) and tb == pytest.approx(102.0)
+
+
+def test_the_virtual_time_loop_reads_no_private_asyncio_attribute() -> None:
+    """The mechanism is public: the loop is built with a selector (the ``selector`` argument) and the clock
+    is told when the loop would block; nothing in the runtime reads a private attribute of asyncio."""
+    import ast
+    from pathlib import Path
+
+    import hilrt.runtime
+
+    for path in Path(hilrt.runtime.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in (
+                "_ready",
+                "_callback",
+                "_scheduled",
+                "_selector",
+            ):
+                raise AssertionError(f"{path.name}:{node.lineno} reads {node.attr}")
+            if isinstance(node, ast.Constant) and node.value in ("_ready", "_callback"):
+                raise AssertionError(f"{path.name}:{node.lineno} names {node.value}")

@@ -19,16 +19,18 @@ import numpy as np
 from hilrt.bus import codec, keys
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.session import BusSession
+from hilrt.runtime.estop import EStop
 from hilrt.types import SIDES, BallObservation, BallTrail, Fault, JointState, RolloutResult
 
 log = logging.getLogger(__name__)
 
 
 class EstopRelay:
-    """Turns accepted ``estop`` commands into ``runtime.estop_threadsafe(loop, reason)`` on attached runtimes.
+    """Turns accepted bus ``estop`` commands into a trigger of an e-stop latch (:class:`hilrt.runtime.EStop`).
 
-    The e-stop latches here: a runtime attached after it (evaluators build one per rollout) is e-stopped at
-    once, before it moves, until :meth:`reset_estop`. Other verbs are the runner's business.
+    Every runtime built with that latch (``Runtime(..., estop=relay.estop)``) stops at its next tick, and
+    keeps refusing to move until the latch is reset, also a runtime built after the e-stop (evaluators build
+    one per rollout). Other verbs are the runner's business.
     """
 
     def __init__(
@@ -38,72 +40,46 @@ class EstopRelay:
         *,
         run_id: str | None = None,
         on_estop: Callable[[str], Any] | None = None,
+        estop: EStop | None = None,
     ) -> None:
         self.bus = bus
         self.robot = keys.check_robot(robot)
         self.run_id = run_id
         self.on_estop = on_estop
-        """Called with the reason (on a Zenoh thread) when an e-stop latches."""
+        """Called with the reason (on a Zenoh thread) when a bus e-stop is accepted."""
+        self.estop: EStop = estop if estop is not None else EStop()
+        """The latch a bus e-stop triggers (share it with the runtimes and the robot's other e-stops)."""
         self.listener: CommandListener | None = None
-        self.estopped: str | None = None
+
+    @property
+    def estopped(self) -> str | None:
         """The latched e-stop reason, or None."""
-        self._runtimes: list[tuple[Any, asyncio.AbstractEventLoop]] = []
-        self._lock = threading.Lock()
+        return self.estop.reason
 
     def listen(self) -> None:
-        """Subscribe to commands now (``attach`` does it too)."""
+        """Subscribe to commands now."""
         if self.listener is None:
             self.listener = CommandListener(self.bus, self.robot, self.on_command, run_id=self.run_id)
 
-    def attach(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
-        """E-stop ``runtime`` (on ``loop``, default the running loop) on an accepted ``estop``; at once if one is
-        latched."""
-        loop = loop or asyncio.get_running_loop()
-        with self._lock:
-            self._runtimes = [(r, lp) for r, lp in self._runtimes if not lp.is_closed()]
-            self._runtimes.append((runtime, loop))
-        self.listen()
-        if self.estopped is not None:
-            runtime.estop_threadsafe(loop, self.estopped)
-
-    def detach(self, runtime: Any) -> None:
-        with self._lock:
-            self._runtimes = [(r, lp) for r, lp in self._runtimes if r is not runtime]
-
-    # the observer-style names, so a relay alone can sit among a runtime's observers (e-stop, no telemetry)
-    def attach_runtime(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
-        self.attach(runtime, loop)
-
-    def detach_runtime(self, runtime: Any) -> None:
-        self.detach(runtime)
-
     def reset_estop(self) -> None:
-        """Clear the latched e-stop (an operator decision; each runtime's own latch is its business)."""
-        self.estopped = None
+        """Clear the latch (an operator decision)."""
+        self.estop.reset()
 
     def on_command(self, cmd: Command) -> None:  # Zenoh thread
         if cmd.verb != "estop":
             return
-        self.estopped = f"bus e-stop: {cmd.reason or 'no reason given'}"
+        reason = f"bus e-stop: {cmd.reason or 'no reason given'}"
+        self.estop.trigger(reason)
         if self.on_estop is not None:
             try:
-                self.on_estop(self.estopped)
+                self.on_estop(reason)
             except Exception:
                 log.exception("bus: e-stop callback failed")
-        with self._lock:
-            targets = list(self._runtimes)
-        for runtime, loop in targets:
-            try:
-                runtime.estop_threadsafe(loop, self.estopped)
-            except RuntimeError:  # that loop is gone
-                self.detach(runtime)
 
     def close(self) -> None:
         if self.listener is not None:
             self.listener.close()
             self.listener = None
-        with self._lock:
-            self._runtimes.clear()
 
 
 class BusObserver:
@@ -114,8 +90,8 @@ class BusObserver:
     ``hilrt/<robot>/loop/stats``, faults on ``hilrt/<robot>/fault`` and ball observations on
     ``hilrt/<robot>/vision/ball``; holds a liveliness token per arm loop (``arm_left``, ``arm_right``) while
     open. ``on_*`` methods never raise into the control task: a failed put is counted in ``errors``.
-    :meth:`attach_runtime` lets authenticated ``estop`` commands stop the observed runtime; :meth:`on_trail`
-    publishes the simulator's ball after a rollout.
+    An authenticated ``estop`` command triggers :attr:`estop` (its relay's latch: build the observed runtime
+    with ``estop=obs.estop``); :meth:`on_trail` publishes the simulator's ball after a rollout.
     """
 
     def __init__(
@@ -152,12 +128,10 @@ class BusObserver:
     def _estop_fault(self, reason: str) -> None:
         self.on_fault(Fault("estop", reason))
 
-    def attach_runtime(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
-        """Let accepted ``estop`` commands stop ``runtime`` (call on its loop, before ``execute``)."""
-        self.relay.attach(runtime, loop)
-
-    def detach_runtime(self, runtime: Any) -> None:
-        self.relay.detach(runtime)
+    @property
+    def estop(self) -> EStop:
+        """The latch an accepted bus ``estop`` triggers: pass it to the runtime (``Runtime(..., estop=...)``)."""
+        return self.relay.estop
 
     @classmethod
     def for_config(cls, bus: BusSession, cfg: Any, *, realtime: bool, **kw: Any) -> BusObserver:
@@ -447,8 +421,8 @@ class RunControl:
 
     ``pause``: :meth:`wait_while_paused` blocks at the next generation boundary until ``resume``;
     ``stop``/``estop``: :attr:`stop_requested` names the verb (the runner stops after the current rollout,
-    resp. now); ``estop`` also calls every :meth:`on_estop` callback at once (e.g. a runtime's
-    ``estop_threadsafe``), from the Zenoh thread.
+    resp. now); ``estop`` also calls every :meth:`on_estop` callback at once (e.g. the robot's
+    :meth:`hilrt.runtime.EStop.trigger`), from the Zenoh thread.
     """
 
     def __init__(self) -> None:

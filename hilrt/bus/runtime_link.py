@@ -1,31 +1,28 @@
 """Connecting a :class:`hilrt.runtime.Runtime` to the bus: telemetry out, e-stop in.
 
 >>> link = RuntimeLink(bus, cfg.robot.name, decimation=1)  # doctest: +SKIP
->>> runtime = Runtime(arms, clock, cfg.runtime, observers=[link.observer])  # doctest: +SKIP
->>> link.attach(runtime)  # on the runtime's loop  # doctest: +SKIP
-
-(:meth:`hilrt.bus.BusObserver.attach_runtime` does the same for a runtime observed by a BusObserver.)
+>>> runtime = Runtime(arms, clock, cfg.runtime, observers=[link.observer], estop=link.estop)  # doctest: +SKIP
 
 An accepted ``estop`` command (see :mod:`hilrt.bus.commands`; only authenticated sessions get one through the
-hub) calls ``runtime.estop_threadsafe(loop, reason)``: every arm holds at its next tick. The e-stop latches in the
-relay too, so a runtime attached later (evaluators build one per rollout) is e-stopped before it moves, until
-:meth:`EstopRelay.reset_estop`.
+hub) triggers the link's e-stop latch (:class:`hilrt.runtime.EStop`): every runtime built with it holds at its
+next tick, and one built later (evaluators build one per rollout) refuses to move, until the latch is reset
+(:meth:`RuntimeLink.reset_estop`). Pass ``estop=`` to share the robot's one latch with its other e-stops.
 """
 
 from __future__ import annotations
 
-import asyncio
 from typing import Any
 
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.publisher import BusObserver, EstopRelay
 from hilrt.bus.session import BusSession
+from hilrt.runtime.estop import EStop
 
 __all__ = ["EstopRelay", "RuntimeLink"]
 
 
 class RuntimeLink:
-    """One runtime's bus connection: :attr:`observer` publishes its telemetry, :meth:`attach` arms e-stop."""
+    """One runtime's bus connection: :attr:`observer` publishes its telemetry, :attr:`estop` is its e-stop."""
 
     def __init__(
         self,
@@ -36,10 +33,11 @@ class RuntimeLink:
         run_id: str | None = None,
         tokens: bool = True,
         telemetry: bool = True,
+        estop: EStop | None = None,
     ) -> None:
         self.bus = bus
         self.robot = robot
-        self.relay = EstopRelay(bus, robot, run_id=run_id)
+        self.relay = EstopRelay(bus, robot, run_id=run_id, estop=estop)
         self.observer: BusObserver | None = (
             BusObserver(bus, robot, decimation=decimation, tokens=tokens, relay=self.relay)
             if telemetry
@@ -60,17 +58,16 @@ class RuntimeLink:
         return self.relay.listener
 
     @property
+    def estop(self) -> EStop:
+        """The e-stop latch a bus ``estop`` triggers: build the runtime with ``estop=link.estop``."""
+        return self.relay.estop
+
+    @property
     def estopped(self) -> str | None:
         return self.relay.estopped
 
     def listen(self) -> None:
         self.relay.listen()
-
-    def attach(self, runtime: Any, loop: asyncio.AbstractEventLoop | None = None) -> None:
-        self.relay.attach(runtime, loop)
-
-    def detach(self, runtime: Any) -> None:
-        self.relay.detach(runtime)
 
     def reset_estop(self) -> None:
         self.relay.reset_estop()

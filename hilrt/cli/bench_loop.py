@@ -33,7 +33,7 @@ import numpy as np
 from hilrt.cli import CLIError
 from hilrt.config.schema import RuntimeConfig
 from hilrt.motion import robot_model
-from hilrt.runtime import IdealArm, Runtime, VirtualClock, WallClock, manipulator_h_limits
+from hilrt.runtime import IdealArm, Runtime, VirtualClock, WallClock, manipulator_h_limits, virtual_loop
 from hilrt.runtime.plans import swing_plan
 from hilrt.runtime.wall_clock import STRATEGIES
 from hilrt.types import SIDES, JointCommand, JointState
@@ -557,7 +557,7 @@ def main(args: argparse.Namespace) -> int:
         from hilrt.runtime.realtime import set_realtime_priority
 
         set_realtime_priority(args.rt_priority)
-    res = asyncio.run(_run(args))
+    res = virtual_loop.run(_run(args))
     res["rt_priority"] = args.rt_priority
     if args.json:
         print(json.dumps(res, indent=2))

@@ -25,7 +25,6 @@ test: the machine is shared, so compare the two columns of one run, not runs wit
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import math
 import os
@@ -38,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from hilrt.cli import CLIError
+from hilrt.runtime import virtual_loop
 from hilrt.silence import silenced
 
 
@@ -264,7 +264,7 @@ def run(
     free: list[dict[str, Any]] = []
     # One loop for all rollouts: asyncio.run() on Python 3.11 formats the main task's repr (and so a whole
     # trail's arrays) when it restores the SIGINT handler, ~20 ms per rollout that is not the simulator's.
-    loop = asyncio.new_event_loop()
+    loop = virtual_loop.new_event_loop()  # exact virtual time (hilrt.runtime.virtual_loop)
     try:
         for _ in range(repeats):
             backend.motor_log = []

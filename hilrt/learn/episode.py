@@ -31,6 +31,8 @@ import numpy as np
 
 from hilrt.config import ExperimentConfig
 from hilrt.plugins import NotBuiltError, PluginManager
+from hilrt.runtime import virtual_loop
+from hilrt.runtime.estop import EStop
 from hilrt.types import Fault, RolloutResult, Trajectory, WaypointPlan
 
 
@@ -77,13 +79,15 @@ def default_policy(cfg: ExperimentConfig) -> Policy:
     return ThrowPolicy.from_config(cfg)
 
 
-def default_runtime(arms: Any, clock: Any, config: Any, observers: Sequence[Any] = ()) -> RuntimeLike:
-    """The asyncio control core of :mod:`hilrt.runtime`."""
+def default_runtime(
+    arms: Any, clock: Any, config: Any, observers: Sequence[Any] = (), estop: EStop | None = None
+) -> RuntimeLike:
+    """The asyncio control core of :mod:`hilrt.runtime` (``estop``: the robot's e-stop latch)."""
     try:
         from hilrt.runtime import Runtime  # type: ignore[attr-defined]
     except ImportError as exc:
         raise NotBuiltError(f"the runtime (hilrt.runtime.Runtime) is not available: {exc}") from None
-    return Runtime(arms, clock, config, observers=tuple(observers))
+    return Runtime(arms, clock, config, observers=tuple(observers), estop=estop)
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,8 @@ class Episode:
     runtime_factory: Callable[..., RuntimeLike]
     worker: str = "inline"
     observers: Sequence[Any] = field(default_factory=tuple)
+    estop: EStop = field(default_factory=EStop)
+    """The robot's e-stop latch: every runtime of this episode obeys it, the bus e-stop triggers it."""
 
     @classmethod
     def from_config(
@@ -196,15 +202,13 @@ class Episode:
             reseed(task.seed)
         await self.backend.prepare(planned.plan)
         runtime = self.runtime_factory(
-            self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
+            self.backend.arms,
+            self.backend.clock,
+            self.experiment.runtime,
+            observers=self.observers,
+            estop=self.estop,
         )
-        for obs in self.observers:  # e.g. the bus observer: lets an authenticated e-stop stop this runtime
-            if callable(attach := getattr(obs, "attach_runtime", None)):
-                attach(runtime)
         executed = await runtime.execute(planned.plan)
-        for obs in self.observers:
-            if callable(detach := getattr(obs, "detach_runtime", None)):
-                detach(runtime)
         trail = await self.backend.finish()
         for obs in self.observers:  # the simulator's ball on the bus
             if callable(on_trail := getattr(obs, "on_trail", None)):
@@ -234,7 +238,7 @@ class Episode:
     def run_sync(self, task: RolloutTask, loop: asyncio.AbstractEventLoop | None = None) -> RolloutResult:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""
         if loop is None:
-            return asyncio.run(self.run(task))
+            return virtual_loop.run(self.run(task))
         return loop.run_until_complete(self.run(task))
 
     _bus: Any = None
@@ -249,12 +253,14 @@ class Episode:
             return
         try:
             self._bus = BusSession.shared(self.experiment.bus, role="worker")  # one session per process
+            relay = EstopRelay(self._bus, self.experiment.robot.name, estop=self.estop)
+            relay.listen()  # from now on, not only once a rollout runs
             realtime = bool(getattr(self.backend, "realtime", False))
             self.observers = (
                 *self.observers,
-                BusObserver.for_config(self._bus, self.experiment, realtime=realtime)
+                BusObserver.for_config(self._bus, self.experiment, realtime=realtime, relay=relay)
                 if telemetry
-                else EstopRelay(self._bus, self.experiment.robot.name),
+                else relay,
             )
         except Exception as exc:  # the bus is never required for a rollout
             import logging

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from hilrt.config import ExperimentConfig
 from hilrt.learn.episode import Episode, EpisodeSpec, Parts, RolloutTask
 from hilrt.plugins import PluginManager
+from hilrt.runtime import virtual_loop
 from hilrt.types import Fault, RolloutResult
 
 log = logging.getLogger("hilrt.learn")
@@ -152,7 +153,7 @@ class InlineEvaluator:
     def _ensure(self) -> Episode:
         if self._episode is None:
             self._episode = self.spec.build("inline", self._manager, telemetry=True)
-            self._loop = asyncio.new_event_loop()
+            self._loop = virtual_loop.new_event_loop()
         return self._episode
 
     def evaluate(

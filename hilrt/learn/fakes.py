@@ -103,7 +103,7 @@ class FakeExecution:
 
 
 class FakeRuntime:
-    def __init__(self, arms: Any, clock: Any, config: Any, observers: Any = ()) -> None:
+    def __init__(self, arms: Any, clock: Any, config: Any, observers: Any = (), estop: Any = None) -> None:
         self.arms = arms
 
     async def execute(self, plan: WaypointPlan) -> FakeExecution:
@@ -112,8 +112,8 @@ class FakeRuntime:
         return FakeExecution(True, trajs, timing)
 
 
-def fake_runtime(arms: Any, clock: Any, config: Any, observers: Any = ()) -> FakeRuntime:
-    return FakeRuntime(arms, clock, config, observers)
+def fake_runtime(arms: Any, clock: Any, config: Any, observers: Any = (), estop: Any = None) -> FakeRuntime:
+    return FakeRuntime(arms, clock, config, observers, estop)
 
 
 class FakeBackendOptions(BaseModel):

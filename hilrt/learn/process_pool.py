@@ -9,7 +9,6 @@ with a logged warning. Workers ignore SIGINT: Ctrl-C is the parent's to handle.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import multiprocessing as mp
 import os
@@ -31,6 +30,7 @@ from hilrt.learn.evaluator import (
     describe,
 )
 from hilrt.plugins import PluginManager
+from hilrt.runtime import virtual_loop
 from hilrt.types import RolloutResult
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -47,7 +47,7 @@ def _worker_main(conn: Connection, spec: EpisodeSpec, name: str) -> None:
         except Exception:  # the exception does not pickle
             conn.send(("init_error", None, describe(exc)))
         return
-    loop = asyncio.new_event_loop()
+    loop = virtual_loop.new_event_loop()
     conn.send(("ready", None, None))
     try:
         while True:

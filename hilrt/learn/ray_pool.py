@@ -8,7 +8,6 @@ process pool's: one rollout per actor at a time, a dead actor (crash) or a rollo
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import time
 from collections.abc import Sequence
@@ -26,6 +25,7 @@ from hilrt.learn.evaluator import (
     default_workers,
 )
 from hilrt.plugins import PluginManager
+from hilrt.runtime import virtual_loop
 from hilrt.types import RolloutResult
 
 INSTALL_HINT = "the ray evaluator needs Ray, which is not installed: pip install 'hilrt[ray]'"
@@ -46,7 +46,7 @@ class _RayWorker:
     def __init__(self, spec: EpisodeSpec, name: str) -> None:
         self.name = name
         self.episode = spec.build(name, telemetry=name == "ray-1")
-        self.loop = asyncio.new_event_loop()
+        self.loop = virtual_loop.new_event_loop()
 
     def ready(self) -> str:
         return self.name

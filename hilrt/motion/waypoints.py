@@ -11,17 +11,19 @@ Concretely: with v(s) the largest joint speed of either arm on the path at path 
 P(s) = ∫ max(1, v(s) / (step/dt)) ds and waypoint k sits at P = k·dt. The path is piecewise linear between its
 samples, so |Δq| ≤ (step/dt)·ΔP = step holds exactly between consecutive waypoints.
 
-Cubic interpolation: Hermite segments between waypoints; positions and velocities are continuous at the
-waypoints; waypoint velocities are the retimed path's own velocities at the waypoints (so the cubic follows the
-path and respects its speed cap instead of overshooting where the speed changes), zero at both ends.
-(:func:`waypoint_velocities` gives the central-difference alternative for waypoints without a dense path.) :func:`sample_cubic` is pure and vectorised; the runtime's controller calls it (or reimplements it
-identically).
+Cubic interpolation: Hermite segments between waypoints (:mod:`hilrt.motion.hermite`, the one implementation
+the runtime's controller evaluates too); positions and velocities are continuous at the waypoints; waypoint
+velocities are the retimed path's own velocities at the waypoints (so the cubic follows the path and respects its
+speed cap instead of overshooting where the speed changes), zero at both ends. :func:`waypoint_velocities` gives
+the central-difference alternative for waypoints without a dense path. :func:`sample_cubic` is pure and
+vectorised.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from hilrt.motion.hermite import eval_coefficients, hermite_coefficients
 from hilrt.types import SIDES, Trajectory, WaypointPlan
 
 STEP = 0.06
@@ -159,18 +161,6 @@ def _top_speed_times(
     return np.where(both > 0, 2.0 * seg / np.where(both > 0, both, 1.0), 0.0)
 
 
-def hermite(
-    q0: np.ndarray, q1: np.ndarray, v0: np.ndarray, v1: np.ndarray, h: np.ndarray, s: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Cubic Hermite position and velocity at fraction ``s`` of segments of duration ``h`` (broadcasting)."""
-    s2, s3 = s * s, s * s * s
-    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
-    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
-    q = h00 * q0 + h10 * h * v0 + h01 * q1 + h11 * h * v1
-    qd = (d00 * q0 + d01 * q1) / h + d10 * v0 + d11 * v1
-    return q, qd
-
-
 def sample_cubic(plan: WaypointPlan, side: str, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity of one arm at times ``t`` (s from the plan's start) on the cubic segments.
 
@@ -191,9 +181,8 @@ def sample_cubic(plan: WaypointPlan, side: str, t: np.ndarray | float) -> tuple[
         out = q, np.zeros_like(q)
     else:
         k = np.clip(np.searchsorted(tk, ta, side="right") - 1, 0, tk.size - 2)
-        h = (tk[k + 1] - tk[k])[:, None]
-        s = np.clip((ta - tk[k])[:, None] / h, 0.0, 1.0)
-        q, qd = hermite(qk[k], qk[k + 1], vk[k], vk[k + 1], h, s)
+        tau = np.clip(ta - tk[k], 0.0, tk[k + 1] - tk[k])
+        q, qd = eval_coefficients(hermite_coefficients(tk, qk, vk)[k], tau)
         outside = ((ta < tk[0]) | (ta > tk[-1]))[:, None]
         qd = np.where(outside, 0.0, qd)
         out = q, qd

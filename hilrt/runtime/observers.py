@@ -41,6 +41,9 @@ class ObserverSet:
                 if callable(fn):
                     self._handlers[e].append(fn)
         self.joint_state = bool(self._handlers["on_joint_state"])
+        """Someone listens for joint states (the control tick checks this flag, not the list)."""
+        self.stats = bool(self._handlers["on_stats"])
+        """Someone listens for statistics (else the once-a-second report does not run at all)."""
 
     def emit(self, event: str, *args: Any) -> None:
         handlers = self._handlers[event]
@@ -52,3 +55,5 @@ class ObserverSet:
                 handlers.remove(fn)
         if event == "on_joint_state":
             self.joint_state = bool(handlers)
+        elif event == "on_stats":
+            self.stats = bool(handlers)

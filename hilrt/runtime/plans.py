@@ -12,7 +12,7 @@ from hilrt.motion import robot_model
 from hilrt.motion.waypoints import waypoint_velocities
 from hilrt.types import SIDES, WaypointPlan
 
-__all__ = ["swing_plan", "waypoint_velocities"]
+__all__ = ["swing_plan"]
 
 
 def swing_plan(

@@ -1,20 +1,22 @@
 """Loop statistics: what each control tick cost and how punctual it was.
 
-The hot path only appends floats to lists (:class:`LoopStats`); percentiles are computed on demand
-(:func:`summarize`), once per second for observers and once at the end of an execution. Every figure is in
-seconds so the dictionaries are JSON-able as they are.
+The hot path only appends C doubles to ``array.array('d')`` buffers (:class:`LoopStats`): no Python object
+per sample is kept, so the garbage collector has nothing more to walk as a run grows. Percentiles are computed
+on demand (:func:`summarize`): once per second when an observer listens for ``on_stats``, and once at the end
+of an execution. Every figure is in seconds so the dictionaries are JSON-able as they are.
 """
 
 from __future__ import annotations
 
+from array import array
 from typing import Any
 
 import numpy as np
 
 
-def summarize(x: list[float] | np.ndarray) -> dict[str, float]:
+def summarize(x: list[float] | array[float] | np.ndarray) -> dict[str, float]:
     """p50/p99/max/mean of a sample (zeros for an empty one)."""
-    a = np.asarray(x, dtype=float)
+    a = np.array(x, dtype=float)  # a copy: never a view that pins an array.array buffer being appended to
     if a.size == 0:
         return {"n": 0, "p50": 0.0, "p99": 0.0, "max": 0.0, "mean": 0.0}
     p50, p99 = np.percentile(a, [50.0, 99.0])
@@ -32,7 +34,7 @@ class LoopStats:
 
     Attributes:
         period: the nominal period, s.
-        wake: clock time of every tick's wake-up.
+        wake: clock time of every tick's wake-up (``array('d')``, like the other per-tick records).
         lateness: wake - deadline, s.
         read, write: durations of ``arm.read()`` / ``arm.write()`` in wall (perf_counter) time, s.
         busy: wall time from wake-up to the end of the tick, s (the tick's CPU-ish cost).
@@ -42,11 +44,11 @@ class LoopStats:
 
     def __init__(self, period: float) -> None:
         self.period = float(period)
-        self.wake: list[float] = []
-        self.lateness: list[float] = []
-        self.read: list[float] = []
-        self.write: list[float] = []
-        self.busy: list[float] = []
+        self.wake: array[float] = array("d")
+        self.lateness: array[float] = array("d")
+        self.read: array[float] = array("d")
+        self.write: array[float] = array("d")
+        self.busy: array[float] = array("d")
         self.overruns = 0
         self.clamped = 0
         self.stale_reads = 0
@@ -57,7 +59,7 @@ class LoopStats:
 
     def summary(self, start: int = 0) -> dict[str, Any]:
         """Statistics of ticks ``start:`` (all by default)."""
-        wake = np.asarray(self.wake[start:], dtype=float)
+        wake = np.array(self.wake[start:], dtype=float)
         period = np.diff(wake) if wake.size > 1 else np.zeros(0)
         dev = period - self.period
         return {

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.runtime.hermite import hermite_coefficients
+from hilrt.motion.hermite import hermite_coefficients
 from hilrt.types import WaypointPlan
 
 
@@ -70,7 +70,11 @@ class JointTrajectoryController:
         self._segments = [np.ascontiguousarray(c) for c in self.coeffs]  # (4, n_joints) each
         self.h = np.diff(np.asarray(plan.t, dtype=float)).tolist()
         self.n_segments = len(self.h)
-        self._zero = np.zeros(self.q_wp.shape[1])
+        n = self.q_wp.shape[1]
+        self._hold = np.zeros((2, n))  # (position, velocity) while waiting or settling
+        # The basis rows [[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]], filled in place each tick (no allocation).
+        self._basis = np.zeros((2, 4))
+        self._basis[0, 0] = self._basis[1, 1] = 1.0
         self.k = 0
         self.seg_start = 0.0
         self.waiting = False
@@ -116,16 +120,30 @@ class JointTrajectoryController:
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired (position, velocity), shape (n_joints,) each, at clock time ``t``."""
-        if self.settling:
-            return self.q_wp[-1], self._zero
-        if self.waiting:
-            return self.q_wp[self.k + 1], self._zero
-        tau = min(max(t - self.seg_start, 0.0), self.h[self.k])
-        # Position and velocity in one product: [[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]] @ c (half the cost of
-        # evaluating the two polynomials term by term on 6-vectors).
-        t2 = tau * tau
-        qq = np.array(((1.0, tau, t2, t2 * tau), (0.0, 1.0, 2.0 * tau, 3.0 * t2))) @ self._segments[self.k]
+        qq = self.desired_stack(t)
         return qq[0], qq[1]
+
+    def desired_stack(self, t: float) -> np.ndarray:
+        """Desired position and velocity as one array, shape (2, n_joints), at clock time ``t``.
+
+        One 2×4 @ 4×n product from the segment's precomputed coefficients (the basis is filled in place);
+        while waiting or settling the held waypoint with zero velocity.
+        """
+        if self.settling or self.waiting:
+            hold = self._hold
+            hold[0] = self.q_wp[-1] if self.settling else self.q_wp[self.k + 1]
+            return hold.copy()
+        h = self.h[self.k]
+        tau = t - self.seg_start
+        tau = 0.0 if tau < 0.0 else (h if tau > h else tau)
+        t2 = tau * tau
+        b = self._basis
+        b[0, 1] = tau
+        b[0, 2] = t2
+        b[0, 3] = t2 * tau
+        b[1, 2] = 2.0 * tau
+        b[1, 3] = 3.0 * t2
+        return b @ self._segments[self.k]
 
     def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
         """Index of the first joint outside the path tolerance, or None."""

@@ -1,26 +1,26 @@
 """Virtual time for simulation: :class:`VirtualClock`.
 
 The simulator owns time. Control tasks call ``await clock.sleep_until(t)`` exactly as on the wall clock; when
-every task using the clock is waiting (no ready work left on the event loop), the clock jumps to the earliest
-pending deadline, calls ``on_advance(t_from, t_to)`` synchronously (the simulator steps its physics there) and
-then wakes every task whose deadline is due, all in the same round, in the order they went to sleep
-(deadline first, then call order). No real time has to pass, and the same program gives the same sequence
-every run.
+every task on the event loop is waiting (no ready work left), the clock jumps to the earliest pending
+deadline, calls ``on_advance(t_from, t_to)`` synchronously (the simulator steps its physics there) and then
+wakes every task whose deadline is due, all in the same round, in the order they went to sleep (deadline
+first, then call order). No real time has to pass, and the same program gives the same sequence every run.
 
 How "no ready work left" is detected
 ------------------------------------
-Each ``sleep_until`` makes sure one *advance check* callback is queued with ``loop.call_soon``. When the check
-runs it looks at the loop's ready queue (CPython's ``loop._ready``, a deque of callbacks due this iteration;
-the check itself has already been popped from it). If anything else is ready — a task woken by an event, a
-task that did ``await asyncio.sleep(0)``, an ``await arm.read()`` that yields without waiting on anything
-real, a done-callback — the check re-queues itself behind that work and looks again. Only when the ready
-queue is empty does time advance. Work that completes from outside the loop (a thread, a socket, a real
-timer) is not ready work and does not hold virtual time back; wrap it in ``with clock.busy():`` when virtual
-time must wait for it (e.g. a camera capture done in ``asyncio.to_thread``). On a loop without ``_ready``
-(uvloop) the check falls back to requiring :attr:`VirtualClock.idle_rounds` consecutive rounds in which no
-task ran, which is reliable for tasks that yield a bounded number of times between sleeps. Several virtual
-clocks may share one loop (say, two simulations run concurrently): a clock's check ignores the other clocks'
-checks in the ready queue, so each advances when its own tasks are idle.
+On a :class:`~hilrt.runtime.virtual_loop.VirtualTimeLoop` (what :func:`hilrt.runtime.virtual_loop.run`, the
+learning workers and the test suite use) the loop itself says so: it calls the clock when it is about to
+block in its selector, i.e. when no callback is ready. That is exact — a task woken by an event, a task doing
+``await asyncio.sleep(0)``, an ``await arm.read()`` that yields without waiting on anything real, a
+done-callback: all of it runs before time moves — and costs nothing per sleep. On any other loop (the default
+asyncio loop, uvloop) each ``sleep_until`` queues a check with ``loop.call_soon`` and time advances after
+:attr:`VirtualClock.idle_rounds` consecutive rounds in which no task went to sleep on the clock: reliable for
+tasks that yield a bounded number of times between sleeps, and slower.
+
+Work that completes from *outside* the loop (a thread, a socket, a real timer) is not ready work and does not
+hold virtual time back; wrap it in ``with clock.busy():`` when virtual time must wait for it (e.g. a camera
+capture done in ``asyncio.to_thread``). Several virtual clocks may share one loop (two simulations run
+concurrently): each advances when the loop is idle and it is not busy.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ import heapq
 import itertools
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+
+from hilrt.runtime.virtual_loop import VirtualTimeLoop
 
 OnAdvance = Callable[[float, float], None]
 
@@ -44,19 +46,19 @@ class VirtualClock:
             every task sleeping on the clock gets the exception.
 
     Example:
-        >>> import asyncio
+        >>> from hilrt.runtime.virtual_loop import run
         >>> clock = VirtualClock()
         >>> async def tick(n):
         ...     for i in range(1, n + 1):
         ...         await clock.sleep_until(i * 0.004)
         ...     return clock.now()
-        >>> round(asyncio.run(tick(250)), 6)  # one simulated second, no real waiting
+        >>> round(run(tick(250)), 6)  # one simulated second, no real waiting
         1.0
     """
 
     realtime = False
     idle_rounds = 8
-    """Idle rounds the check waits for on event loops that do not expose their ready queue."""
+    """Idle rounds the check waits for on event loops without idle hooks (not a VirtualTimeLoop)."""
 
     def __init__(self, start: float = 0.0, on_advance: OnAdvance | None = None) -> None:
         self._now = float(start)
@@ -64,6 +66,7 @@ class VirtualClock:
         self._heap: list[tuple[float, int, asyncio.Future[None]]] = []
         self._seq = itertools.count()
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._hooked = False  # bound to a VirtualTimeLoop: the loop calls _on_idle
         self._check_queued = False
         self._busy = 0
         self._idle = 0
@@ -77,14 +80,17 @@ class VirtualClock:
 
     async def sleep_until(self, t: float) -> None:
         """Wait until virtual time reaches ``t``; a deadline in the past only yields once to the loop."""
-        loop = self._bind()
+        loop = asyncio.get_running_loop()
+        if loop is not self._loop:
+            self._bind(loop)
         if t <= self._now:
             await asyncio.sleep(0)
             return
-        self._idle = 0
         fut: asyncio.Future[None] = loop.create_future()
-        heapq.heappush(self._heap, (float(t), next(self._seq), fut))
-        self._queue_check()
+        heapq.heappush(self._heap, (t, next(self._seq), fut))
+        if not self._hooked:
+            self._idle = 0
+            self._queue_check()
         await fut
 
     # -- extensions -----------------------------------------------------------------------------------------
@@ -100,7 +106,7 @@ class VirtualClock:
             yield
         finally:
             self._busy -= 1
-            if self._busy == 0 and self._heap and self._loop is not None:
+            if self._busy == 0 and self._heap and self._loop is not None and not self._hooked:
                 self._queue_check()
 
     @property
@@ -114,15 +120,26 @@ class VirtualClock:
         return self._heap[0][0] if self._heap else None
 
     # -- machinery ------------------------------------------------------------------------------------------
-    def _bind(self) -> asyncio.AbstractEventLoop:
-        loop = asyncio.get_running_loop()
-        if loop is not self._loop:
-            self._drop_cancelled()
-            if self._heap:
-                raise RuntimeError("VirtualClock is in use by another event loop")
-            self._loop = loop
-            self._check_queued = False
-        return loop
+    def _bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._drop_cancelled()
+        if self._heap:
+            raise RuntimeError("VirtualClock is in use by another event loop")
+        old = self._loop
+        if isinstance(old, VirtualTimeLoop):
+            old.remove_idle_hook(self._on_idle)
+        self._loop = loop
+        self._check_queued = False
+        self._hooked = isinstance(loop, VirtualTimeLoop)
+        if self._hooked:
+            loop.add_idle_hook(self._on_idle)  # type: ignore[attr-defined]
+
+    def _on_idle(self) -> bool:
+        """The loop has no ready work (VirtualTimeLoop): advance if anyone sleeps here; True if it woke someone."""
+        self._drop_cancelled()
+        if self._busy or not self._heap:
+            return False
+        self._advance()
+        return True
 
     def _queue_check(self) -> None:
         if not self._check_queued:
@@ -136,29 +153,19 @@ class VirtualClock:
             heapq.heappop(heap)
 
     def _check(self) -> None:
+        """Fallback on loops without idle hooks: advance after ``idle_rounds`` rounds without a new sleeper."""
         self._check_queued = False
         self._drop_cancelled()
         if self._busy or not self._heap:
             return
-        ready = self._ready_queue()
-        if ready is not None:
-            # Another VirtualClock's check is not work: two clocks on one loop must not wait for each other.
-            if ready and any(
-                getattr(getattr(h, "_callback", None), "__func__", None) is not _CHECK for h in ready
-            ):
-                self._queue_check()
-                return
-        else:
-            self._idle += 1
-            if self._idle < self.idle_rounds:
-                self._queue_check()
-                return
-            self._idle = 0
+        self._idle += 1
+        if self._idle < self.idle_rounds:
+            self._queue_check()
+            return
+        self._idle = 0
         self._advance()
-
-    def _ready_queue(self) -> object | None:
-        """The loop's queue of ready callbacks (CPython's ``loop._ready``), or None on other loops."""
-        return getattr(self._loop, "_ready", None)
+        if self._heap:  # others still sleep: look again once the woken tasks have run
+            self._queue_check()
 
     def _advance(self) -> None:
         heap = self._heap
@@ -177,12 +184,8 @@ class VirtualClock:
                 return
         self._now = t_to
         self.advances += 1
+        pop = heapq.heappop
         while heap and heap[0][0] <= t_to:
-            _, _, fut = heapq.heappop(heap)
+            fut = pop(heap)[2]
             if not fut.done():
                 fut.set_result(None)
-        if heap:  # others still sleep: look again once the woken tasks have run
-            self._queue_check()
-
-
-_CHECK = VirtualClock._check

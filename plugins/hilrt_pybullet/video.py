@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +13,7 @@ import numpy as np
 import pybullet as p
 
 from hilrt.config import ConfigError, ExperimentConfig
+from hilrt.runtime import virtual_loop
 from hilrt.types import BallTrail, WaypointPlan
 from hilrt_pybullet.options import PyBulletOptions, ViewConfig
 
@@ -95,6 +95,6 @@ def record_video(
     options = options.model_copy(update=update)
     backend = PyBulletBackend(options, experiment, seed)
     try:
-        return asyncio.run(_rollout(backend, plan, experiment))
+        return virtual_loop.run(_rollout(backend, plan, experiment))
     finally:
         backend.close()

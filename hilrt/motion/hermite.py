@@ -2,19 +2,15 @@
 
 Between waypoints k and k+1 (duration ``h = t[k+1] - t[k]``) every joint follows the cubic that starts at
 ``(q[k], qd[k])`` and ends at ``(q[k+1], qd[k+1])``, so positions and velocities are continuous across
-waypoints. This is the Hermite form of :func:`hilrt.motion.waypoints.sample_cubic` (re-exported here; the
-tests check both agree), written as per-segment polynomial coefficients: the controller evaluates one segment
-per tick against *local* segment time (the barrier may shift when a segment starts), which the planner's
-vectorised sampler over absolute plan time cannot do cheaply.
+waypoints (SciPy's ``CubicHermiteSpline``; a test checks they agree). The one implementation of it in hilrt,
+held as per-segment polynomial coefficients in *local* segment time: the planner samples them over plan time
+(:func:`hilrt.motion.waypoints.sample_cubic`), and the runtime's trajectory controller evaluates one segment
+per tick against its own segment start (the waypoint barrier may shift it), from the same coefficients.
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-from hilrt.motion.waypoints import sample_cubic
-
-__all__ = ["eval_segment", "hermite_coefficients", "sample_cubic"]
 
 
 def hermite_coefficients(t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -27,6 +23,11 @@ def hermite_coefficients(t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.nda
     Returns:
         array, shape (n_waypoints - 1, 4, n_joints): ``c`` with ``q(τ) = c0 + c1 τ + c2 τ² + c3 τ³`` on
         segment k for local time ``τ ∈ [0, t[k+1] - t[k]]``.
+
+    Example:
+        >>> c = hermite_coefficients(np.array([0.0, 1.0]), np.array([[0.0], [1.0]]), np.zeros((2, 1)))
+        >>> c[0, :, 0].tolist()  # 3τ² - 2τ³: smoothstep
+        [0.0, 0.0, 3.0, -2.0]
     """
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
@@ -47,12 +48,18 @@ def hermite_coefficients(t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.nda
     return c
 
 
-def eval_segment(c: np.ndarray | tuple[np.ndarray, ...], tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """Position and velocity on one segment at local time ``tau``.
+def eval_coefficients(c: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity from segment coefficients at local times.
 
-    ``c`` is ``(c0, c1, c2, c3)``, each shape (n_joints,), or one (4, n_joints) array.
+    Args:
+        c: array, shape (m, 4, n_joints): the coefficients of the segment each sample falls in.
+        tau: array, shape (m,): local time in that segment, s.
+
+    Returns:
+        (q, qd), each shape (m, n_joints).
     """
-    c0, c1, c2, c3 = c
+    tau = np.asarray(tau, dtype=float)[:, None]
+    c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
     q = c0 + tau * (c1 + tau * (c2 + tau * c3))
-    qd = c1 + tau * (2.0 * c2 + tau * 3.0 * c3)
+    qd = c1 + tau * (2.0 * c2 + tau * (3.0 * c3))
     return q, qd

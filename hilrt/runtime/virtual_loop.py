@@ -1,0 +1,72 @@
+"""An asyncio event loop that tells virtual clocks when it is idle: :class:`VirtualTimeLoop`.
+
+A virtual clock may jump forward only when no task has work left. The event loop knows that moment: it is
+when it is about to block in its selector (``select(timeout)`` with a timeout other than 0 — with ready work
+the loop only polls). :class:`VirtualTimeLoop` is an ordinary :class:`asyncio.SelectorEventLoop` built with a
+selector (the public ``selector`` argument) that, at that moment, lets every
+:class:`~hilrt.runtime.VirtualClock` bound to the loop advance and wake its sleepers; the loop then only
+polls its file descriptors and runs the woken tasks. This is how trio's ``MockClock`` (the scheduler asks the
+clock how long to sleep) and asyncio test loops own time; it reads no private attribute of asyncio.
+
+Run a coroutine on it with :func:`run` (``asyncio.Runner(loop_factory=VirtualTimeLoop)``) or build one with
+:func:`new_event_loop`. Real I/O, threads and timers work as on the default loop (it is the same class with
+the same epoll selector). On other loops (uvloop) a virtual clock falls back to counting idle rounds
+(:attr:`hilrt.runtime.VirtualClock.idle_rounds`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+from collections.abc import Callable, Coroutine
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+IdleHook = Callable[[], bool]
+"""Called when the loop would block; returns True if it made work ready (then the loop does not block)."""
+
+
+class _IdleSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
+    """The default selector, calling the idle hooks before it would block."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.hooks: list[IdleHook] = []
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        if self.hooks and (timeout is None or timeout > 0):
+            woke = False
+            for hook in tuple(self.hooks):
+                woke = hook() or woke
+            if woke:
+                timeout = 0
+        return super().select(timeout)
+
+
+class VirtualTimeLoop(asyncio.SelectorEventLoop):
+    """A selector event loop with idle hooks (see the module doc)."""
+
+    def __init__(self) -> None:
+        self._hilrt_idle = _IdleSelector()
+        super().__init__(self._hilrt_idle)
+
+    def add_idle_hook(self, hook: IdleHook) -> None:
+        """Call ``hook()`` whenever the loop has no ready work and would block."""
+        if hook not in self._hilrt_idle.hooks:
+            self._hilrt_idle.hooks.append(hook)
+
+    def remove_idle_hook(self, hook: IdleHook) -> None:
+        if hook in self._hilrt_idle.hooks:
+            self._hilrt_idle.hooks.remove(hook)
+
+
+def new_event_loop() -> VirtualTimeLoop:
+    """A new :class:`VirtualTimeLoop` (for code that manages its loop with ``run_until_complete``)."""
+    return VirtualTimeLoop()
+
+
+def run(main: Coroutine[Any, Any, T], *, debug: bool | None = None) -> T:
+    """``asyncio.run(main)`` on a :class:`VirtualTimeLoop`."""
+    with asyncio.Runner(debug=debug, loop_factory=VirtualTimeLoop) as runner:
+        return runner.run(main)
