@@ -27,7 +27,7 @@ YELLOW = (13, 217, 255)
 
 
 def disk_frame(
-    t: float, u: int, v: int, r: int = 12, z: float = 2.0, pose: np.ndarray | None = None
+    t: float, u: int, v: int, r: int = 12, z: float = 3.25, pose: np.ndarray | None = None
 ) -> Frame:
     color = np.full((K.height, K.width, 3), 100, np.uint8)
     cv2.circle(color, (u, v), r, YELLOW, thickness=-1)
@@ -156,10 +156,10 @@ def test_cli_track_prints_one_observation_per_frame_and_the_trail(tmp_path, caps
     rows, summary = lines[:-1], lines[-1]["summary"]
     assert len(rows) == len(frames) and rows[-1]["seen"] is False
     assert summary["seen"] == len(frames) - 1 and summary["task"] == "hoop"
-    # Frame 0: disk at pixel (40, 60), surface depth 2.0 → centre 2.13 m from the camera along its ray.
+    # Frame 0: disk at pixel (40, 60), surface depth 3.25 → centre 3.38 m from the camera along its ray.
     assert rows[0]["pixel"] == pytest.approx([40, 60], abs=0.5)
     ray = np.array([(40 - K.cx) / K.fx, (60 - K.cy) / K.fy, 1.0])
-    c = ray / np.linalg.norm(ray) * (2.0 / (ray / np.linalg.norm(ray))[2] + 0.13)
+    c = ray / np.linalg.norm(ray) * (3.25 / (ray / np.linalg.norm(ray))[2] + 0.13)
     assert rows[0]["xyz"] == pytest.approx([c[0], -2.0 + c[2], 1.0 - c[1]], abs=0.01)
     assert cli(["vision", "track", str(path)]) == 0
     out = capsys.readouterr().out

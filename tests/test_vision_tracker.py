@@ -80,7 +80,7 @@ def test_the_radius_correction_is_what_puts_the_centre_behind_the_surface(tracke
     c = (0.0, 0.0, 2.0)
     frame = sphere_frame([c])
     with_corr = tracker.observe(frame)
-    no_radius = HsvTracker(HsvOptions(ball_radius=1e-6)).observe(frame)
+    no_radius = HsvTracker(HsvOptions(ball_radius=1e-6, radius_tolerance=1e9)).observe(frame)
     assert with_corr.xyz[2] == pytest.approx(2.0, abs=0.01)
     assert no_radius.xyz[2] == pytest.approx(2.0 - R, abs=0.03)  # the near surface
 
@@ -124,22 +124,29 @@ def test_of_several_blobs_the_largest_is_the_ball(tracker):
 def test_specks_below_min_area_are_ignored():
     frame = sphere_frame([])
     frame.color[100:102, 100:102] = YELLOW  # 4 px, opened away and below min_area
-    assert HsvTracker(HsvOptions()).observe(frame) is None
-    assert HsvTracker(HsvOptions(kernel=0, min_area=1)).observe(frame) is not None
+    trk = HsvTracker(HsvOptions())
+    assert trk.observe(frame) is None and trk.last_candidates == []
+    trk = HsvTracker(HsvOptions(kernel=0, min_area=1))
+    assert trk.observe(frame) is None  # a candidate now, and the gate rejects it
+    assert len(trk.last_candidates) == 1
 
 
-def test_without_depth_the_range_comes_from_the_apparent_size(tracker):
+def test_without_a_depth_image_the_range_comes_from_the_apparent_size(tracker):
     c = (0.1, 0.0, 2.0)
     f = sphere_frame([c])
-    for frame in (
-        Frame(f.t, f.color, None, f.intrinsics, f.camera_to_robot),
-        Frame(f.t, f.color, np.zeros_like(f.depth), f.intrinsics, f.camera_to_robot),  # all unknown
-        Frame(f.t, f.color, f.depth + 5.0, f.intrinsics, f.camera_to_robot),  # beyond the Kinect's range
-    ):
-        obs = tracker.observe(frame)
-        assert obs.confidence <= 0.5
-        assert np.linalg.norm(obs.xyz - np.array(c)) < 0.1  # size-based: cm-level, not mm
+    frame = Frame(f.t, f.color, None, f.intrinsics, f.camera_to_robot)  # a colour-only camera
+    obs = tracker.observe(frame)
+    assert obs.confidence <= 0.5
+    assert np.linalg.norm(obs.xyz - np.array(c)) < 0.1  # size-based: cm-level, not mm
     assert HsvTracker(HsvOptions(size_fallback=False)).observe(frame) is None
+
+
+def test_a_depth_image_without_depth_on_the_ball_is_no_ball(tracker):
+    # The depth camera sees nothing there (or out of range): the blob lacks depth support, rejected.
+    f = sphere_frame([(0.1, 0.0, 2.0)])
+    for depth in (np.zeros_like(f.depth), f.depth + 5.0):
+        assert tracker.observe(Frame(f.t, f.color, depth, f.intrinsics, f.camera_to_robot)) is None
+        assert "depth" in tracker.last_candidates[0].reason
 
 
 def test_holes_in_depth_do_not_matter(tracker):

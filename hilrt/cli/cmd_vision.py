@@ -272,9 +272,8 @@ def main_hsv(args: argparse.Namespace) -> int:
         out["saturated_hue_histogram"] = {f"{10 * i}-{10 * i + 9}": int(c) for i, c in enumerate(hist) if c}
     mask = tracker.mask(Frame(0.0, color, None, Intrinsics(1.0, 1.0, 0.0, 0.0, w, h), np.eye(4)))
     out["in_band"] = int(np.count_nonzero(mask))
-    k = Intrinsics(
-        fx=1081.37 * w / 1920, fy=1081.37 * h / 1080, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h
-    )
+    f = 1081.37 * w / 1920  # the Kinect v2's field of view across the width, square pixels
+    k = Intrinsics(fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h)
     obs = tracker.observe(Frame(0.0, color, None, k, np.eye(4)))
     out["blob"] = (
         None if obs is None else {"pixel": [round(x, 1) for x in obs.pixel], "radius": round(obs.radius, 1)}
