@@ -152,18 +152,22 @@ def test_cli_track_prints_one_observation_per_frame_and_the_trail(tmp_path, caps
     )
     path = save_frames(tmp_path / "rec.npz", frames)
     assert cli(["vision", "track", str(path), "--json"]) == 0
-    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
-    rows, summary = lines[:-1], lines[-1]["summary"]
-    assert len(rows) == len(frames) and rows[-1]["seen"] is False
-    assert summary["seen"] == len(frames) - 1 and summary["task"] == "hoop"
+    out = json.loads(capsys.readouterr().out)
+    rows = out["frames"]
+    assert len(rows) == len(frames) and rows[-1]["ball"] is None
+    assert set(rows[0]) == {"stem", "t", "ball"} and rows[0]["stem"] == "000000"
+    assert set(rows[0]["ball"]) == {"world", "camera", "pixel", "radius_px", "confidence"}
+    assert out["seen"] == len(frames) - 1
+    assert "landing_point" not in out and "cost" not in out  # the ball never comes down: not a throw
     # Frame 0: disk at pixel (40, 60), surface depth 3.25 → centre 3.38 m from the camera along its ray.
-    assert rows[0]["pixel"] == pytest.approx([40, 60], abs=0.5)
+    assert rows[0]["ball"]["pixel"] == pytest.approx([40, 60], abs=0.5)
     ray = np.array([(40 - K.cx) / K.fx, (60 - K.cy) / K.fy, 1.0])
     c = ray / np.linalg.norm(ray) * (3.25 / (ray / np.linalg.norm(ray))[2] + 0.13)
-    assert rows[0]["xyz"] == pytest.approx([c[0], -2.0 + c[2], 1.0 - c[1]], abs=0.01)
+    assert rows[0]["ball"]["camera"] == pytest.approx(c, abs=0.01)
+    assert rows[0]["ball"]["world"] == pytest.approx([c[0], -2.0 + c[2], 1.0 - c[1]], abs=0.01)
     assert cli(["vision", "track", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "not seen" in out and "hoop cost from the trail" in out
+    assert "no ball" in out and "not a throw" in out
 
 
 def test_cli_hsv_suggests_a_band_that_finds_the_ball(tmp_path, capsys):
@@ -228,7 +232,7 @@ def test_cli_track_publishes_the_observations_on_the_bus(tmp_path, capsys):
             time.sleep(0.01)
     finally:
         hub.close()
-    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()][:-1]
+    rows = json.loads(capsys.readouterr().out)["frames"]
     assert len(got) == 5
     assert [m["t"] for m in got] == [r["t"] for r in rows]
-    assert got[0]["xyz"] == pytest.approx(rows[0]["xyz"], abs=1e-4) and got[0]["source"] == "camera"
+    assert got[0]["xyz"] == pytest.approx(rows[0]["ball"]["world"], abs=1e-4) and got[0]["source"] == "camera"

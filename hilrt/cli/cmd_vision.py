@@ -41,8 +41,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t = vs.add_parser("track", help="track the ball in every frame of a recording (.npz or image directory)")
     t.add_argument("recording", type=Path, metavar="RECORDING", help=".npz or directory of frames")
     _tracker_args(t)
-    t.add_argument("--min-confidence", type=float, default=0.0, help="trail: drop observations below this")
-    t.add_argument("--json", action="store_true", help="one JSON object per line, then a summary object")
+    t.add_argument(
+        "--min-confidence", type=float, default=0.0, help="drop observations below this confidence"
+    )
+    t.add_argument(
+        "--json", action="store_true", help='one JSON object: {"frames": [{"stem", "t", "ball"}], ...}'
+    )
     t.add_argument(
         "--publish",
         action="store_true",
@@ -114,7 +118,8 @@ def _tracker(args: argparse.Namespace) -> tuple[Any, ExperimentConfig, PluginMan
     return tracker, exp, pm
 
 
-def _frames(pm: PluginManager, path: Path, exp: ExperimentConfig) -> list[Any]:
+def _recording(pm: PluginManager, path: Path, exp: ExperimentConfig) -> tuple[list[str], list[Any]]:
+    """Stems and frames of a recording, through the ``replay`` camera."""
     if not path.exists():
         raise CLIError(f"no recording at {path}")
     try:
@@ -131,24 +136,39 @@ def _frames(pm: PluginManager, path: Path, exp: ExperimentConfig) -> list[Any]:
                 return frames
 
     try:
-        return asyncio.run(read_all())
+        frames = asyncio.run(read_all())
+        stems = list(getattr(camera, "stems", None) or [f"{i:06d}" for i in range(len(frames))])
+        return stems, frames
     finally:
         camera.close()
 
 
-def _obs_dict(i: int, obs: Any, ms: float) -> dict[str, Any]:
+def _frames(pm: PluginManager, path: Path, exp: ExperimentConfig) -> list[Any]:
+    return _recording(pm, path, exp)[1]
+
+
+def _r(x: Any, n: int) -> list[float]:
+    return [round(float(v), n) for v in x]
+
+
+def _row(stem: str, frame: Any, obs: Any) -> dict[str, Any]:
+    """One frame of ``hilrt vision track --json``."""
+    row: dict[str, Any] = {"stem": stem, "t": frame.t}
+    if getattr(frame, "depth_t", None) is not None:
+        row["depth_t"] = frame.depth_t  # the depth image paired with this colour image was captured then
     if obs is None:
-        return {"frame": i, "seen": False, "ms": round(ms, 3)}
-    return {
-        "frame": i,
-        "seen": True,
-        "t": obs.t,
-        "xyz": [round(float(x), 5) for x in obs.xyz],
-        "pixel": None if obs.pixel is None else [round(float(x), 2) for x in obs.pixel],
-        "radius": None if obs.radius is None else round(float(obs.radius), 2),
+        row["ball"] = None
+        return row
+    pose = np.asarray(frame.camera_to_robot, float)
+    camera = pose[:3, :3].T @ (np.asarray(obs.xyz, float) - pose[:3, 3])
+    row["ball"] = {
+        "world": _r(obs.xyz, 5),
+        "camera": _r(camera, 5),
+        "pixel": None if obs.pixel is None else _r(obs.pixel, 2),
+        "radius_px": None if obs.radius is None else round(float(obs.radius), 2),
         "confidence": round(float(obs.confidence), 3),
-        "ms": round(ms, 3),
     }
+    return row
 
 
 def _publisher(exp: ExperimentConfig) -> Any:
@@ -164,17 +184,20 @@ def _publisher(exp: ExperimentConfig) -> Any:
 
 def main_track(args: argparse.Namespace) -> int:
     tracker, exp, pm = _tracker(args)
-    frames = _frames(pm, args.recording, exp)
+    stems, frames = _recording(pm, args.recording, exp)
     publisher = _publisher(exp) if args.publish else None
-    rows, observations = [], []
+    rows, observations, ms = [], [], []
     try:
         t_wall0 = time.monotonic()
-        for i, frame in enumerate(frames):
-            if args.pace and i:
+        for stem, frame in zip(stems, frames, strict=True):
+            if args.pace and rows:
                 time.sleep(max(0.0, (frame.t - frames[0].t) - (time.monotonic() - t_wall0)))
             t0 = time.perf_counter()
             obs = tracker.observe(frame)
-            rows.append(_obs_dict(i, obs, (time.perf_counter() - t0) * 1e3))
+            ms.append((time.perf_counter() - t0) * 1e3)
+            if obs is not None and obs.confidence < args.min_confidence:
+                obs = None
+            rows.append(_row(stem, frame, obs))
             observations.append(obs)
             if publisher is not None and obs is not None:
                 publisher.publish(obs)
@@ -182,43 +205,42 @@ def main_track(args: argparse.Namespace) -> int:
         if publisher is not None:
             publisher.close()
             publisher.bus.close()
-    summary: dict[str, Any] = {
-        "frames": len(frames),
+    out: dict[str, Any] = {
+        "frames": rows,
         "seen": sum(o is not None for o in observations),
-        "ms_per_frame": round(float(np.mean([r["ms"] for r in rows])), 3) if rows else None,
+        "ms_median": round(float(np.median(ms)), 3) if ms else None,
     }
+    # The landing point and the task's cost only when the frames are a throw: the trail comes down to the floor.
     if hasattr(tracker, "trail"):
         trail = tracker.trail(observations, min_confidence=args.min_confidence)
-        summary["landing_point"] = (
-            None if trail.landing_point is None else trail.landing_point.round(4).tolist()
-        )
-        if len(trail.t):
+        if trail.landing_point is not None:
             reward = pm.create("reward", exp.task.reward or exp.task.kind, None, experiment=exp)
             value = reward(trail, exp.task)
-            summary["task"] = exp.task.kind
-            summary["cost"] = round(float(value.cost), 4)
-            summary["success"] = bool(value.success)
+            out["landing_point"] = _r(trail.landing_point, 4)
+            out["task"] = exp.task.kind
+            out["cost"] = round(float(value.cost), 4)
+            out["success"] = bool(value.success)
     if args.json:
-        for r in rows:
-            print(json.dumps(r))
-        print(json.dumps({"summary": summary}))
+        print(json.dumps(out))
         return 0
-    print(f"{'frame':>5} {'t':>8} {'x':>8} {'y':>8} {'z':>8} {'u':>7} {'v':>7} {'r px':>6} {'conf':>5}")
+    print(f"{'stem':>14} {'t':>8} {'x':>8} {'y':>8} {'z':>8} {'u':>7} {'v':>7} {'r px':>6} {'conf':>5}")
     for r in rows:
-        if not r["seen"]:
-            print(f"{r['frame']:>5} {'-':>8}  not seen")
+        b = r["ball"]
+        if b is None:
+            print(f"{r['stem']:>14} {r['t']:>8.3f}  no ball")
             continue
-        x, y, z = r["xyz"]
-        u, v = r["pixel"]
+        x, y, z = b["world"]
+        u, v = b["pixel"]
         print(
-            f"{r['frame']:>5} {r['t']:>8.3f} {x:>8.3f} {y:>8.3f} {z:>8.3f} {u:>7.1f} {v:>7.1f} "
-            f"{r['radius']:>6.1f} {r['confidence']:>5.2f}"
+            f"{r['stem']:>14} {r['t']:>8.3f} {x:>8.3f} {y:>8.3f} {z:>8.3f} {u:>7.1f} {v:>7.1f} "
+            f"{b['radius_px']:>6.1f} {b['confidence']:>5.2f}"
         )
-    print(f"seen in {summary['seen']}/{summary['frames']} frames, {summary['ms_per_frame']} ms per frame")
-    if "landing_point" in summary:
-        print(f"landing point: {summary['landing_point']}")
-    if "cost" in summary:
-        print(f"{summary['task']} cost from the trail: {summary['cost']} (success: {summary['success']})")
+    print(f"ball seen in {out['seen']}/{len(rows)} frames, {out['ms_median']} ms per frame (median)")
+    if "landing_point" in out:
+        print(f"landing point: {out['landing_point']}")
+        print(f"{out['task']} cost from the trail: {out['cost']} (success: {out['success']})")
+    else:
+        print("not a throw (the ball never comes down to the floor): no landing point or cost")
     return 0
 
 

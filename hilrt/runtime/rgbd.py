@@ -281,6 +281,9 @@ def camera_json_schema() -> dict[str, Any]:
 
 
 def _orthonormal(r: np.ndarray) -> np.ndarray:
+    """``r`` itself when it is a rotation to rounding, else the nearest rotation (a file's rounded digits)."""
+    if np.allclose(r @ r.T, np.eye(3), rtol=0.0, atol=1e-12):
+        return r
     u, _, vt = np.linalg.svd(r)
     return u @ vt
 
