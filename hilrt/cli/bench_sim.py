@@ -130,101 +130,57 @@ def policy_plan(demo_file: Path) -> Any:
     return planned.plan
 
 
-def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, list[int]]:
-    """The backend's scene in plain pybullet: (client, robot, ball, joint indices left then right)."""
-    from hilrt.motion import robot_model as rm
-    from hilrt.motion.urdf import urdf_from_config
+def _bare_world(experiment: Any, options: Any) -> tuple[Any, Any]:
+    """The backend's scene, built by the same code (:class:`hilrt_pybullet.world.World` and its
+    :class:`~hilrt_pybullet.world.FlightWorld`), for plain ``pybullet`` calls to step."""
+    from hilrt_pybullet.world import FlightWorld, World
 
-    cid = pb.connect(pb.DIRECT)
-    pb.setGravity(0, 0, -9.81, physicsClientId=cid)
-    pb.setPhysicsEngineParameter(
-        fixedTimeStep=1.0 / options.physics_hz,
-        numSolverIterations=options.solver_iterations,
-        deterministicOverlappingPairs=1,
-        physicsClientId=cid,
-    )
-    floor = pb.createMultiBody(
-        0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid), physicsClientId=cid
-    )
-    fd, path = tempfile.mkstemp(suffix=".urdf")
-    with os.fdopen(fd, "w") as f:
-        f.write(urdf_from_config(experiment.robot))
-    try:
-        with silenced(sys.stdout):
-            robot = pb.loadURDF(
-                path,
-                useFixedBase=True,
-                flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_MERGE_FIXED_LINKS,
-                physicsClientId=cid,
-            )
-    finally:
-        os.unlink(path)
-    hoop = experiment.task.hoop
-    n, rc = 24, hoop.radius + hoop.rim_thickness
-    a = 2 * np.pi * (np.arange(n) + 0.5) / n
-    pos = [[hoop.center[0] + rc * math.cos(x), hoop.center[1] + rc * math.sin(x), hoop.center[2]] for x in a]
-    quat = [pb.getQuaternionFromEuler((0.0, math.pi / 2, float(x) + math.pi / 2)) for x in a]
-    for k in range(0, n, 12):  # PyBullet keeps at most 16 shapes per shape array
-        ring = pb.createCollisionShapeArray(
-            [pb.GEOM_CAPSULE] * len(pos[k : k + 12]),
-            radii=[hoop.rim_thickness] * len(pos[k : k + 12]),
-            lengths=[2 * rc * math.sin(math.pi / n)] * len(pos[k : k + 12]),
-            collisionFramePositions=pos[k : k + 12],
-            collisionFrameOrientations=quat[k : k + 12],
-            physicsClientId=cid,
-        )
-        pb.createMultiBody(0, ring, physicsClientId=cid)
-    ball_cfg = experiment.task.ball
-    ball = pb.createMultiBody(
-        ball_cfg.mass,
-        pb.createCollisionShape(pb.GEOM_SPHERE, radius=ball_cfg.radius, physicsClientId=cid),
-        basePosition=[0, 0, -5],
-        physicsClientId=cid,
-    )
-    o = options
-    pb.changeDynamics(
-        ball, -1, contactStiffness=o.contact_stiffness, contactDamping=o.contact_damping,
-        lateralFriction=o.ball_friction, rollingFriction=o.rolling_friction, spinningFriction=o.rolling_friction,
-        frictionAnchor=int(o.friction_anchor), linearDamping=0.0, angularDamping=0.0, physicsClientId=cid,
-    )  # fmt: skip
-    names = {
-        pb.getJointInfo(robot, i, physicsClientId=cid)[1].decode(): i
-        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
-    }
-    links = {
-        pb.getJointInfo(robot, i, physicsClientId=cid)[12].decode(): i
-        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
-    }
-    for side in ("left", "right"):
-        pb.changeDynamics(
-            robot, links[f"{side}_end_link"], lateralFriction=o.rod_friction,
-            frictionAnchor=int(o.friction_anchor), physicsClientId=cid,
-        )  # fmt: skip
-    pb.changeDynamics(floor, -1, lateralFriction=o.floor_friction, physicsClientId=cid)
-    joints = [names[n] for side in ("left", "right") for n in rm.joint_names(side)]
-    return cid, robot, ball, joints
+    return World(experiment, options), FlightWorld(experiment, options)
 
 
 def _bare_replay(
-    pb: Any, world: tuple[int, int, int, list[int]], plan: Any, spawn: np.ndarray, log: list, effort: list
+    pb: Any, world: tuple[Any, Any], plan: Any, spawn: np.ndarray, log: list, effort: list
 ) -> tuple[float, int, list[float]]:
-    cid, robot, ball, joints = world
+    """Replay the backend's servo commands with plain pybullet calls: per tick one
+    ``setJointMotorControlArray`` and its ``stepSimulation`` calls; a ``None`` tick steps the flight world
+    (the ball handed over and back at the same ticks as in the backend)."""
+    from hilrt_pybullet.world import ball_state, set_ball_state
+
+    w, flight = world
+    cid, robot, ball, joints = w.cid, w.robot, w.ball, w.all_joints
+    w.restore()
     q0 = np.concatenate([plan.start("left"), plan.start("right")])
     for j, v in zip(joints, q0, strict=True):
         pb.resetJointState(robot, j, float(v), 0.0, physicsClientId=cid)
     pb.resetBasePositionAndOrientation(ball, spawn.tolist(), [0, 0, 0, 1], physicsClientId=cid)
     pb.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
     steps = 0
+    flying = False
+    fcid = flight.cid
     t0 = time.perf_counter()
     for v, n in log:
-        pb.setJointMotorControlArray(
-            robot, joints, pb.VELOCITY_CONTROL, targetVelocities=v, forces=effort, physicsClientId=cid
-        )
-        for _ in range(n):
-            pb.stepSimulation(physicsClientId=cid)
+        if v is None:
+            if not flying:
+                flight.take(ball_state(cid, ball))
+                flying = True
+            for _ in range(n):
+                pb.stepSimulation(physicsClientId=fcid)
+        else:
+            if flying:
+                set_ball_state(cid, ball, ball_state(fcid, flight.ball))
+                flying = False
+            pb.setJointMotorControlArray(
+                robot, joints, pb.VELOCITY_CONTROL, targetVelocities=v, forces=effort, physicsClientId=cid
+            )
+            for _ in range(n):
+                pb.stepSimulation(physicsClientId=cid)
         steps += n
     wall = time.perf_counter() - t0
-    final = list(pb.getBasePositionAndOrientation(ball, physicsClientId=cid)[0])
+    final = list(
+        pb.getBasePositionAndOrientation(
+            flight.ball if flying else ball, physicsClientId=fcid if flying else cid
+        )[0]
+    )
     return wall, steps, final
 
 
@@ -235,6 +191,15 @@ async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any
     result = await Runtime(backend.arms, backend.clock, runtime_cfg).execute(plan)
     trail = await backend.finish()
     return result, trail
+
+
+def _with_last(log: list) -> list:
+    """Each tick of ``log`` with the last servo command before it (what a tick in the flight world held)."""
+    out, last = [], None
+    for v, n in log:
+        last = v if v is not None else last
+        out.append((v, n, last))
+    return out
 
 
 def run(
@@ -257,7 +222,7 @@ def run(
     pm = PluginManager.default()
     with silenced(sys.stdout):
         backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
-    bare = _bare_world(pb, cfg, backend.options)
+    bare = _bare_world(cfg, backend.options)
     effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
     ours: list[dict[str, Any]] = []
     base: list[dict[str, Any]] = []
@@ -278,15 +243,16 @@ def run(
             log, backend.motor_log = backend.motor_log, None
             bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
             base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
-            far = np.array(
-                [40.0, 40.0, 30.0]
-            )  # the same steps with the ball in free fall far away: no contacts
-            fwall, fsteps, _ = _bare_replay(pb, bare, plan, far, log, effort)
+            # The same steps with the ball in free fall far away: no contacts, the arms stepped all along.
+            far = np.array([40.0, 40.0, 30.0])
+            awake = [(v if v is not None else last, n) for v, n, last in _with_last(log)]
+            fwall, fsteps, _ = _bare_replay(pb, bare, plan, far, awake, effort)
             free.append({"wall_s": fwall, "sim_s": fsteps / physics_hz, "steps": fsteps})
     finally:
         loop.close()
         backend.close()
-        pb.disconnect(bare[0])
+        for world in bare:
+            world.close()
 
     def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         w = np.array([r["wall_s"] for r in rows])

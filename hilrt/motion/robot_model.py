@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hilrt.types import JointLimits
+
 N_JOINTS = 6
 JOINTS: tuple[str, ...] = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
 SEED_NAMES: dict[str, str] = {
@@ -224,3 +226,33 @@ def gripper_end_rods(side: str) -> np.ndarray:
     return np.array(
         [[c[0] + d * np.cos(a), y, c[2] + d * np.sin(a)], [c[0] - d * np.cos(a), y, c[2] + d * np.sin(a)]]
     )
+
+
+def joint_limits() -> JointLimits:
+    """The Manipulator-H joint limits (position, velocity, effort) as :class:`~hilrt.types.JointLimits`: the
+    one place the simulator, the ideal arm and the Dynamixel driver take them from (fresh arrays each call)."""
+    return JointLimits(lower=LOWER.copy(), upper=UPPER.copy(), velocity=VELOCITY.copy(), effort=EFFORT.copy())
+
+
+def reach_bound() -> float:
+    """A bound on how far any point of an arm's collision geometry (links and gripper) can get from its
+    base frame's origin, m, whatever the joint angles.
+
+    Each link's frame is at most the summed joint offsets before it from the base; its geometry adds the
+    farthest corner of its box (the end link also carries the flange and the gripper's rods). The simulator
+    drops collision pairs the robot can never reach (the floor) with it.
+    """
+    chain = 0.0
+    worst = 0.0
+    for k, link in enumerate(LINK_SPECS):
+        half = np.asarray(link.box_size) / 2
+        corner = float(np.linalg.norm(np.abs(link.box_center) + half))
+        if link.name == "end_link":
+            flange = np.asarray(FLANGE_OFFSET)
+            pts = [gripper_rod_axes("left") + flange, gripper_end_rods("left") + flange]
+            ext = GRIPPER_ROD_RADIUS + max(GRIPPER_ROD_LENGTH, GRIPPER_END_ROD_LENGTH) / 2
+            corner = max(corner, max(float(np.linalg.norm(q, axis=1).max()) for q in pts) + ext)
+        worst = max(worst, chain + corner)
+        if k < len(JOINT_SPECS):
+            chain += float(np.linalg.norm(JOINT_SPECS[k].origin))
+    return worst

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hilrt.motion import robot_model as rm
-from hilrt.types import Fault, JointCommand, JointLimits, JointState
+from hilrt.types import Fault, JointCommand, JointState
 
 if TYPE_CHECKING:
     from hilrt_pybullet.backend import PyBulletBackend
@@ -40,12 +40,6 @@ def servo_velocity(
     return np.minimum(np.maximum(v, -v_max, out=v), v_max, out=v)  # np.clip costs 3x more on 12 values
 
 
-def manipulator_h_limits() -> JointLimits:
-    return JointLimits(
-        lower=rm.LOWER.copy(), upper=rm.UPPER.copy(), velocity=rm.VELOCITY.copy(), effort=rm.EFFORT.copy()
-    )
-
-
 class SimArm:
     """One simulated arm (6 joints) of a :class:`~hilrt_pybullet.backend.PyBulletBackend`.
 
@@ -58,7 +52,7 @@ class SimArm:
     def __init__(self, backend: PyBulletBackend, side: str, sl: slice) -> None:
         self.side = side
         self.joint_names = rm.joint_names(side)
-        self.limits = manipulator_h_limits()
+        self.limits = rm.joint_limits()
         self._b = backend
         self._sl = sl
         self._faults: list[Fault] = []

@@ -14,6 +14,7 @@ an integer number of substeps (``physics_hz / runtime.rate_hz``), recording the 
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -24,7 +25,7 @@ from hilrt.motion import robot_model as rm
 from hilrt.types import SIDES, BallTrail, WaypointPlan
 from hilrt_pybullet.arm import SimArm, servo_velocity
 from hilrt_pybullet.options import PyBulletOptions
-from hilrt_pybullet.world import World
+from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_state
 
 try:
     from hilrt.runtime import VirtualClock  # type: ignore[attr-defined]
@@ -86,9 +87,15 @@ class PyBulletBackend:
         self._frames: list[np.ndarray] = []
         self._next_frame_t = 0.0
         self._wall0 = 0.0
-        self.motor_log: list[tuple[list[float], int]] | None = None
-        """Set to a list to record every tick's servo velocities and step count (``hilrt bench sim`` replays
-        them in bare PyBullet)."""
+        self.motor_log: list[tuple[list[float] | None, int]] | None = None
+        """Set to a list to record every tick's servo velocities (None: the ball flew in the flight world) and
+        step count
+        (``hilrt bench sim`` replays them in bare PyBullet)."""
+        self._kp = float(options.servo_kp)
+        self._flight_margin = experiment.task.ball.radius + 0.05
+        self._flight: FlightWorld | None = None
+        self._flying = False
+        self._robot_box: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
         self._read_joints()
         from hilrt_pybullet.camera import set_active_backend
 
@@ -153,6 +160,7 @@ class PyBulletBackend:
         self._start_throw()
 
     def _start_throw(self) -> None:
+        self._flying = False
         self.steps = 0
         self._reset_trail()
         self._frames = []
@@ -163,7 +171,12 @@ class PyBulletBackend:
         self._prepared = True
 
     async def finish(self) -> BallTrail:
-        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out."""
+        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out.
+
+        With ``flight_world`` the ball flies in a world without the robot (:class:`FlightWorld`) once it has
+        left the robot, the arms rest and it is clear of every link; it comes back before it can be within
+        reach again (:meth:`_update_flight`). A resting arm that holds does not move, so the flight is the
+        same as beside the arms, at a fraction of the cost."""
         if not self._prepared:
             raise RuntimeError("finish() before prepare()")
         o = self.options
@@ -179,10 +192,17 @@ class PyBulletBackend:
             x, y, z = self._xyz[-1]
             if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
                 break
-            rest_ticks = rest_ticks + 1 if np.linalg.norm(self._vel[-1]) < o.rest_speed else 0
+            vx, vy, vz = self._vel[-1]
+            rest_ticks = rest_ticks + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
             if released and rest_ticks >= rest_ticks_needed:
                 break
+            if o.flight_world:
+                self._update_flight(released)
             self._tick(self.substeps, record=True)
+        if self._flying:  # the ball back in the robot's world, where it ended
+            w = self.world
+            set_ball_state(w.cid, w.ball, ball_state(self._flight.cid, self._flight.ball))
+            self._flying = False
         self._prepared = False
         trail = self._trail()
         if o.video_path is not None:
@@ -191,8 +211,46 @@ class PyBulletBackend:
             write_video(self._frames, o.video_path, o.video_fps)
         return trail
 
+    def _update_flight(self, released: bool) -> None:
+        """Hand the ball to the flight world once it is out of the robot's reach; take it back before it is not.
+
+        Out of reach: released, the arms at rest (a resting, holding arm does not move), and the ball's centre
+        outside the box around every link grown by the ball's radius, 5 cm and the distance it covers in two
+        control ticks. The flight world has the same floor and hoop, so the flight is the same (tested)."""
+        xyz, v = self._xyz[-1], self._vel[-1]
+        reach = self._flight_margin + 2.0 * self.substeps / self.hz * math.sqrt(
+            v[0] ** 2 + v[1] ** 2 + v[2] ** 2
+        )
+        if self._flying:
+            lo, hi = self._robot_box
+            if all(lo[i] - reach < xyz[i] < hi[i] + reach for i in range(3)):
+                w = self.world
+                set_ball_state(w.cid, w.ball, ball_state(self._flight.cid, self._flight.ball))
+                self._flying = False
+            return
+        if not released or float(np.abs(self.qd).max()) > self.options.rest_joint_speed:
+            return
+        lo, hi = self.world.robot_bounds()
+        if all(lo[i] - reach < xyz[i] < hi[i] + reach for i in range(3)):
+            return
+        if self._flight is None:
+            self._flight = FlightWorld(self.experiment, self.options)
+        w = self.world
+        self._flight.take(ball_state(w.cid, w.ball))
+        self._robot_box = (lo, hi)
+        self._flying = True
+
     def close(self) -> None:
+        """Disconnect the PyBullet clients (also on leaving ``with backend:``)."""
         self.world.close()
+        if self._flight is not None:
+            self._flight.close()
+
+    def __enter__(self) -> PyBulletBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # -- stepping ------------------------------------------------------------------------------------------
     def _on_advance(self, t_from: float, t_to: float) -> None:
@@ -203,28 +261,31 @@ class PyBulletBackend:
             n -= k
 
     def _tick(self, n: int, record: bool) -> None:
-        """One servo update, then ``n`` physics steps."""
+        """One servo update, then ``n`` physics steps (of the flight world, without servos, while the ball
+        flies there)."""
         w = self.world
-        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max).tolist()
-        if self.motor_log is not None:
-            self.motor_log.append((v, n))
-        p.setJointMotorControlArray(
-            w.robot,
-            w.all_joints,
-            p.VELOCITY_CONTROL,
-            targetVelocities=v,
-            forces=self._forces(),
-            physicsClientId=w.cid,
-        )
-        cid = w.cid
+        flying = self._flying
+        cid = self._flight.cid if flying else w.cid
+        if flying:
+            if self.motor_log is not None:
+                self.motor_log.append((None, n))
+        else:
+            v = servo_velocity(self.q, self.target, self.ff, self._kp, self.v_max).tolist()
+            if self.motor_log is not None:
+                self.motor_log.append((v, n))
+            p.setJointMotorControlArray(
+                w.robot, w.all_joints, p.VELOCITY_CONTROL, targetVelocities=v, forces=self._forces(), physicsClientId=cid
+            )  # fmt: skip
         every = self.trail_every
+        step = p.stepSimulation
         for _ in range(n):
-            p.stepSimulation(physicsClientId=cid)
+            step(physicsClientId=cid)
             self.steps += 1
             if record and self.steps % every == 0:
                 self._record()
         self.stepped_total += n
-        self._read_joints()
+        if not flying:
+            self._read_joints()
         if w.gui and self.options.gui_realtime:
             lag = self._wall0 + self.steps / self.hz - time.perf_counter()
             if lag > 0:
@@ -260,10 +321,18 @@ class PyBulletBackend:
 
     def _record(self) -> None:
         w = self.world
-        cid = w.cid
-        pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
-        vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
-        touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
+        if self._flying:  # out of the robot's reach (see _update_flight): no contact to look for
+            f = self._flight
+            pos, orn = p.getBasePositionAndOrientation(f.ball, physicsClientId=f.cid)
+            vel, _ = p.getBaseVelocity(f.ball, physicsClientId=f.cid)
+            touching = False
+            # The robot's world shows the ball where it flies (cameras and videos render that world).
+            p.resetBasePositionAndOrientation(w.ball, pos, orn, physicsClientId=w.cid)
+        else:
+            cid = w.cid
+            pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
+            vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
+            touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
         t = self.steps / self.hz
         r = self.experiment.task.ball.radius
         if self._landing is None and pos[2] <= r and self._xyz and self._xyz[-1][2] > r:

@@ -48,6 +48,17 @@ class PyBulletOptions(BaseModel):
         description="Bullet solver iterations per step; a step with the held ball costs ~ this (10: the throw's "
         "outcome within a few cm of 20 and 50)",
     )
+    flight_world: bool = Field(
+        True,
+        description="once the released ball is out of the robot's reach and the arms rest, simulate its flight "
+        "in a world without the robot (same floor and hoop: the same flight, each step ~10x cheaper); it comes "
+        "back before it can reach the robot again",
+    )
+    rest_joint_speed: float = Field(
+        0.05,
+        gt=0.0,
+        description="the arms are at rest (flight_world may take the ball) below this joint speed, rad/s",
+    )
     servo_kp: float = Field(
         100.0, gt=0.0, description="servo position-loop gain, 1/s (velocity = ff + kp·error, |v| ≤ limit)"
     )

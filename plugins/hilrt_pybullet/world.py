@@ -65,8 +65,180 @@ class ArmIndices:
     """The link carrying the flange and the gripper (merged into it at load)."""
 
 
+def _connect(gui: bool) -> int:
+    cid = p.connect(p.GUI if gui else p.DIRECT)
+    if cid < 0:
+        raise RuntimeError("could not connect to PyBullet")
+    return cid
+
+
+def _disconnect(cid: int) -> None:
+    with contextlib.suppress(p.error):
+        p.disconnect(physicsClientId=cid)
+
+
+def _physics(cid: int, options: PyBulletOptions) -> None:
+    p.resetSimulation(physicsClientId=cid)
+    p.setGravity(0, 0, -9.81, physicsClientId=cid)
+    p.setPhysicsEngineParameter(
+        fixedTimeStep=1.0 / options.physics_hz,
+        numSolverIterations=options.solver_iterations,
+        numSubSteps=0,
+        deterministicOverlappingPairs=1,
+        physicsClientId=cid,
+    )
+
+
+def make_floor(cid: int, options: PyBulletOptions) -> int:
+    """The floor: a plane at z = 0 (friction ``options.floor_friction``)."""
+    col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+    vis = p.createVisualShape(
+        p.GEOM_BOX, halfExtents=[8, 8, 0.001], rgbaColor=[0.42, 0.44, 0.47, 1], physicsClientId=cid
+    )
+    floor = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=cid)
+    p.changeDynamics(floor, -1, lateralFriction=options.floor_friction, physicsClientId=cid)
+    return floor
+
+
+@dataclass
+class Hoop:
+    """The hoop's bodies in one client."""
+
+    parts: list[int]
+    """The ring's bodies (RING_CHUNK capsules each)."""
+    backboard: int | None
+    backboard_x: float
+    """x of the board's front face, m (inf without a board)."""
+
+
+def make_hoop(cid: int, experiment: ExperimentConfig) -> Hoop:
+    """The ring (and the optional backboard) of ``experiment.task.hoop``."""
+    hoop = experiment.task.hoop
+    tube = hoop.rim_thickness
+    pos, quats, length = ring_capsules(hoop.center, hoop.radius, tube)
+    # PyBullet keeps at most 16 shapes of a shape array (silently: a 24-capsule ring had gaps), so the ring
+    # is made of bodies of RING_CHUNK capsules each.
+    parts: list[int] = []
+    for k in range(0, len(pos), RING_CHUNK):
+        sl = slice(k, k + RING_CHUNK)
+        m = len(pos[sl])
+        shapes = dict(shapeTypes=[p.GEOM_CAPSULE] * m, radii=[tube] * m, lengths=[length] * m)
+        col = p.createCollisionShapeArray(
+            collisionFramePositions=pos[sl].tolist(),
+            collisionFrameOrientations=quats[sl].tolist(),
+            physicsClientId=cid,
+            **shapes,
+        )
+        vis = p.createVisualShapeArray(
+            visualFramePositions=pos[sl].tolist(),
+            visualFrameOrientations=quats[sl].tolist(),
+            physicsClientId=cid,
+            **shapes,
+        )  # no rgbaColors here: PyBullet 3.2.7 crashes on that list beyond a few shapes
+        part = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=cid)
+        for i in range(m):  # colour every shape of the compound
+            p.changeVisualShape(part, -1, shapeIndex=i, rgbaColor=[0.95, 0.35, 0.05, 1], physicsClientId=cid)
+        parts.append(part)
+    if not hoop.backboard:
+        return Hoop(parts, None, float("inf"))
+    cx, cy, cz = hoop.center
+    half = [0.01, 0.9, 0.525]
+    centre = [cx + hoop.radius + 2 * tube + 0.15, cy, cz + 0.3]
+    bcol = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+    bvis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
+    board = p.createMultiBody(0, bcol, bvis, basePosition=centre, physicsClientId=cid)
+    return Hoop(parts, board, centre[0] - half[0])
+
+
+def make_ball(cid: int, experiment: ExperimentConfig, options: PyBulletOptions) -> int:
+    """The soft ball, parked below the floor."""
+    ball = experiment.task.ball
+    col = p.createCollisionShape(p.GEOM_SPHERE, radius=ball.radius, physicsClientId=cid)
+    vis = p.createVisualShape(p.GEOM_SPHERE, radius=ball.radius, rgbaColor=BALL_COLOR, physicsClientId=cid)
+    body = p.createMultiBody(ball.mass, col, vis, basePosition=[0, 0, -5], physicsClientId=cid)
+    o = options
+    # Stiffness/damping on the ball make every contact it has soft (manipulator-h.md: set both; then
+    # restitution no longer matters and the bounce comes from the damping ratio).
+    p.changeDynamics(
+        body,
+        -1,
+        contactStiffness=o.contact_stiffness,
+        contactDamping=o.contact_damping,
+        lateralFriction=o.ball_friction,
+        rollingFriction=o.rolling_friction,
+        spinningFriction=o.rolling_friction,
+        frictionAnchor=int(o.friction_anchor),
+        linearDamping=0.0,  # Bullet's default 0.04 is a drag the seed's ball does not have
+        angularDamping=0.0,
+        physicsClientId=cid,
+    )
+    return body
+
+
+BallState = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]
+"""Position (3), orientation (4, xyzw), linear (3) and angular (3) velocity of the ball."""
+
+
+def ball_state(cid: int, ball: int) -> BallState:
+    pos, orn = p.getBasePositionAndOrientation(ball, physicsClientId=cid)
+    lin, ang = p.getBaseVelocity(ball, physicsClientId=cid)
+    return pos, orn, lin, ang
+
+
+def set_ball_state(cid: int, ball: int, state: BallState) -> None:
+    pos, orn, lin, ang = state
+    p.resetBasePositionAndOrientation(ball, pos, orn, physicsClientId=cid)
+    p.resetBaseVelocity(ball, lin, ang, physicsClientId=cid)
+
+
+def drop_contacts(cid: int, ball: int) -> None:
+    """Forget the ball's cached contacts (manifolds and their warm-start impulses).
+
+    ``restoreState`` and a teleported ball keep Bullet's contact manifolds: a ball that ended the previous
+    rollout in contact (held, on the rim, on the floor) would start the next one with that contact's cached
+    points, so a rollout would depend on what ran before it. Moving the ball out of everything's reach and
+    running collision detection drops them."""
+    p.resetBasePositionAndOrientation(ball, [0, 0, -5], [0, 0, 0, 1], physicsClientId=cid)
+    p.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+    p.performCollisionDetection(physicsClientId=cid)
+
+
+class FlightWorld:
+    """The scene without the robot (floor, hoop, ball) in a client of its own: where the ball flies once it
+    has left the robot for good, so a step costs the ball's few contacts and not the 12-joint arms.
+
+    Bullet solves separate islands independently, so the ball's flight here is the flight it has beside a
+    resting robot in :class:`World`, step for step (a test checks the trails are bit-identical).
+    """
+
+    def __init__(self, experiment: ExperimentConfig, options: PyBulletOptions) -> None:
+        self.cid = _connect(False)
+        try:
+            _physics(self.cid, options)
+            self.floor = make_floor(self.cid, options)
+            self.hoop = make_hoop(self.cid, experiment)
+            self.ball = make_ball(self.cid, experiment, options)
+        except BaseException:
+            self.close()
+            raise
+
+    def take(self, state: BallState) -> None:
+        """The ball, with no cached contacts, at ``state``."""
+        drop_contacts(self.cid, self.ball)
+        set_ball_state(self.cid, self.ball, state)
+        p.changeDynamics(self.ball, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=self.cid)
+
+    def close(self) -> None:
+        if self.cid >= 0:
+            _disconnect(self.cid)
+            self.cid = -1
+
+
 class World:
     """One PyBullet client with the robot, the hoop, the floor and the ball.
+
+    A context manager (``with World(...) as w:``) that disconnects its client on exit; a failure while
+    building disconnects it too.
 
     Args:
         experiment: robot mounting, hoop and ball come from here.
@@ -86,11 +258,16 @@ class World:
                     "running headless (use backend.video_path for a video instead)",
                     file=sys.stderr,
                 )
-        self.cid = p.connect(p.GUI if self.gui else p.DIRECT)
-        if self.cid < 0:
-            raise RuntimeError("could not connect to PyBullet")
+        self.cid = _connect(self.gui)
         self.dt = 1.0 / options.physics_hz
-        c = self.cid
+        try:
+            self._build()
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self) -> None:
+        c, options = self.cid, self.options
         if self.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
             v = options.view
@@ -102,21 +279,19 @@ class World:
                 list(v.target),
                 physicsClientId=c,
             )
-        p.resetSimulation(physicsClientId=c)
-        p.setGravity(0, 0, -9.81, physicsClientId=c)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.dt,
-            numSolverIterations=options.solver_iterations,
-            numSubSteps=0,
-            deterministicOverlappingPairs=1,
-            physicsClientId=c,
-        )
-        self.floor = self._make_floor()
+        _physics(c, options)
+        self.floor = make_floor(c, options)
         self.robot = self._load_robot()
         self.arm_indices = self._index_arms()
-        self.hoop = self._make_hoop()
-        self.ball = self._make_ball()
-        self._configure_contacts()
+        hoop = make_hoop(c, self.experiment)
+        self.hoop_parts = hoop.parts
+        self.hoop = hoop.parts[0]
+        self.backboard = hoop.backboard
+        self.backboard_x = hoop.backboard_x
+        """x of the board's front face, m."""
+        self.ball = make_ball(c, self.experiment, options)
+        self._configure_rods()
+        self.floor_filtered = self._filter_floor()
         self.all_joints = [j for s in SIDES for j in self.arm_indices[s].joints]
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
         # Servos on, holding zero, before anything else happens.
@@ -131,15 +306,13 @@ class World:
         self.park_ball()
         self.initial_state = p.saveState(physicsClientId=c)
 
-    # -- scene ---------------------------------------------------------------------------------------------
-    def _make_floor(self) -> int:
-        c = self.cid
-        col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        vis = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=[8, 8, 0.001], rgbaColor=[0.42, 0.44, 0.47, 1], physicsClientId=c
-        )
-        return p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
+    def __enter__(self) -> World:
+        return self
 
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- scene ---------------------------------------------------------------------------------------------
     def _load_robot(self) -> int:
         text = urdf_from_config(self.experiment.robot)
         fd, path = tempfile.mkstemp(suffix=".urdf", prefix="hilrt_robot_")
@@ -173,81 +346,8 @@ class World:
             for s in SIDES
         }
 
-    def _make_hoop(self) -> int:
-        c = self.cid
-        hoop = self.experiment.task.hoop
-        tube = hoop.rim_thickness
-        pos, quats, length = ring_capsules(hoop.center, hoop.radius, tube)
-        # PyBullet keeps at most 16 shapes of a shape array (silently: a 24-capsule ring had gaps), so the ring
-        # is made of bodies of RING_CHUNK capsules each.
-        self.hoop_parts: list[int] = []
-        for k in range(0, len(pos), RING_CHUNK):
-            sl = slice(k, k + RING_CHUNK)
-            m = len(pos[sl])
-            shapes = dict(
-                shapeTypes=[p.GEOM_CAPSULE] * m,
-                radii=[tube] * m,
-                lengths=[length] * m,
-            )
-            col = p.createCollisionShapeArray(
-                collisionFramePositions=pos[sl].tolist(),
-                collisionFrameOrientations=quats[sl].tolist(),
-                physicsClientId=c,
-                **shapes,
-            )
-            vis = p.createVisualShapeArray(
-                visualFramePositions=pos[sl].tolist(),
-                visualFrameOrientations=quats[sl].tolist(),
-                physicsClientId=c,
-                **shapes,
-            )  # no rgbaColors here: PyBullet 3.2.7 crashes on that list beyond a few shapes
-            part = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0], physicsClientId=c)
-            for i in range(m):  # colour every shape of the compound
-                p.changeVisualShape(
-                    part, -1, shapeIndex=i, rgbaColor=[0.95, 0.35, 0.05, 1], physicsClientId=c
-                )
-            self.hoop_parts.append(part)
-        ring = self.hoop_parts[0]
-        if hoop.backboard:
-            cx, cy, cz = hoop.center
-            half = [0.01, 0.9, 0.525]
-            centre = [cx + hoop.radius + 2 * tube + 0.15, cy, cz + 0.3]
-            bcol = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-            bvis = p.createVisualShape(
-                p.GEOM_BOX, halfExtents=half, rgbaColor=[1, 1, 1, 1], physicsClientId=c
-            )
-            self.backboard = p.createMultiBody(0, bcol, bvis, basePosition=centre, physicsClientId=c)
-            self.backboard_x = centre[0] - half[0]
-            """x of the board's front face, m."""
-        else:
-            self.backboard = None
-            self.backboard_x = float("inf")
-        return ring
-
-    def _make_ball(self) -> int:
-        c = self.cid
-        ball = self.experiment.task.ball
-        col = p.createCollisionShape(p.GEOM_SPHERE, radius=ball.radius, physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_SPHERE, radius=ball.radius, rgbaColor=BALL_COLOR, physicsClientId=c)
-        return p.createMultiBody(ball.mass, col, vis, basePosition=[0, 0, -5], physicsClientId=c)
-
-    def _configure_contacts(self) -> None:
+    def _configure_rods(self) -> None:
         o, c = self.options, self.cid
-        # Stiffness/damping on the ball make every contact it has soft (manipulator-h.md: set both; then
-        # restitution no longer matters and the bounce comes from the damping ratio).
-        p.changeDynamics(
-            self.ball,
-            -1,
-            contactStiffness=o.contact_stiffness,
-            contactDamping=o.contact_damping,
-            lateralFriction=o.ball_friction,
-            rollingFriction=o.rolling_friction,
-            spinningFriction=o.rolling_friction,
-            frictionAnchor=int(o.friction_anchor),
-            linearDamping=0.0,  # Bullet's default 0.04 is a drag the seed's ball does not have
-            angularDamping=0.0,
-            physicsClientId=c,
-        )
         for s in SIDES:
             p.changeDynamics(
                 self.robot,
@@ -256,23 +356,41 @@ class World:
                 frictionAnchor=int(o.friction_anchor),
                 physicsClientId=c,
             )
-        p.changeDynamics(self.floor, -1, lateralFriction=o.floor_friction, physicsClientId=c)
+
+    def _filter_floor(self) -> bool:
+        """Drop the robot-floor pairs when no link can reach the floor.
+
+        The floor is a plane, whose bounding box is infinite: without this, Bullet's narrowphase tests every
+        robot link against it on every step (≈ 10 % of an arms-only step). The pair can never touch when the
+        lowest point any link can reach (its distance along the chain from the arm's base plus its own
+        geometry, :func:`hilrt.motion.robot_model.reach_bound`) stays above the floor; then filtering it
+        changes nothing but the cost (trails bit-identical, tested).
+        """
+        r = self.experiment.robot
+        reach = rm.reach_bound()
+        if rm.base_height(r.shoulder_height, r.base_height) - reach <= 0.0:
+            return False
+        c = self.cid
+        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
+            p.setCollisionFilterPair(self.robot, self.floor, link, -1, 0, physicsClientId=c)
+        return True
+
+    def robot_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned box around every robot link as it is now: (lower (3,), upper (3,)), robot frame."""
+        c = self.cid
+        n = p.getNumJoints(self.robot, physicsClientId=c)
+        boxes = [p.getAABB(self.robot, k, physicsClientId=c) for k in range(-1, n)]
+        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
 
     # -- state ---------------------------------------------------------------------------------------------
     def restore(self) -> None:
-        """Back to the state saved after building, with no trace of the previous rollout.
-
-        ``restoreState`` restores positions and velocities but not Bullet's contact manifolds: a ball that
-        ended the previous rollout in contact (held, or on the rim) would start the next one with that
-        contact's cached points and warm-start impulses, so a rollout would depend on what ran before it on
-        this backend. Moving the ball out of everything's reach and running collision detection first drops
-        those manifolds."""
-        self.park_ball()
-        p.performCollisionDetection(physicsClientId=self.cid)
+        """Back to the state saved after building, with no trace of the previous rollout (the ball's cached
+        contacts are dropped first: :func:`drop_contacts`)."""
+        drop_contacts(self.cid, self.ball)
         p.restoreState(stateId=self.initial_state, physicsClientId=self.cid)
 
     def park_ball(self) -> None:
-        """Put the ball out of the way (below the floor, asleep in free fall is avoided by disabling it)."""
+        """Put the ball out of the way (below the floor, at rest)."""
         p.resetBasePositionAndOrientation(self.ball, [0, 0, -5], [0, 0, 0, 1], physicsClientId=self.cid)
         p.resetBaseVelocity(self.ball, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
 
@@ -306,6 +424,5 @@ class World:
 
     def close(self) -> None:
         if self.cid >= 0:
-            with contextlib.suppress(p.error):
-                p.disconnect(physicsClientId=self.cid)
+            _disconnect(self.cid)
             self.cid = -1
