@@ -264,3 +264,85 @@ def test_the_optional_backboard_bounces_the_ball_back():
         assert trail.landing_point[0] < b.world.backboard_x
     finally:
         b.close()
+
+
+@pytest.mark.parametrize("plan", ["test_throw", "demo"])
+def test_the_flight_world_flies_the_ball_exactly_as_beside_the_robot(plan):
+    """Once the ball is out of reach it flies in a world without the robot (cheap steps); the trail is the
+    one of stepping the whole scene to rounding (Bullet solves separate islands independently; velocities
+    differ in the last bit, 1e-16 m/s)."""
+    chosen = linear_throw(*TEST_THROW) if plan == "test_throw" else _demo_throw_plan()
+    apart, together = _backend(), _backend(flight_world=False)
+    try:
+        a, b = _throw(apart, chosen), _throw(together, chosen)
+        assert apart.flight_steps > 0.3 * apart.steps and together.flight_steps == 0
+        assert a.landing_point is not None
+        np.testing.assert_allclose(a.xyz, b.xyz, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-12)
+        assert a.release_time == b.release_time
+        # The robot's world shows the ball where it ended (cameras render that world).
+        import pybullet as p
+
+        w = apart.world
+        assert p.getBasePositionAndOrientation(w.ball, physicsClientId=w.cid)[0] == pytest.approx(a.xyz[-1])
+    finally:
+        apart.close()
+        together.close()
+
+
+def test_a_ball_falling_back_onto_the_grippers_leaves_the_flight_world_before_it_touches():
+    """Thrown straight up from above the resting cradle, the ball flies apart and comes back to the robot's
+    world before it lands on the grippers, where it is caught as with the whole scene stepped (to 0.1 mm:
+    the arms were not stepped while it flew, and a resting arm still creeps by µrad)."""
+    b, ref = _backend(), _backend(flight_world=False)
+    try:
+        trails = []
+        for backend in (b, ref):
+            held = 0.5 * (backend.world.hold_point("left") + backend.world.hold_point("right"))
+            q = {"left": np.zeros(6), "right": np.zeros(6)}
+            asyncio.run(
+                backend.launch(held + np.array([0, 0, 0.05]), velocity=np.array([0.0, 0.0, 2.0]), q=q)
+            )
+            trails.append(asyncio.run(backend.finish()))
+        assert b.flight_steps > 0  # it did fly apart
+        assert trails[0].xyz.shape == trails[1].xyz.shape
+        np.testing.assert_allclose(trails[0].xyz, trails[1].xyz, rtol=0, atol=1e-4)
+        assert trails[0].landing_point is None and b.in_contact  # caught again
+    finally:
+        b.close()
+        ref.close()
+
+
+def test_the_floor_pairs_are_dropped_only_when_the_robot_cannot_reach_the_floor():
+    from hilrt.motion import robot_model as rm
+
+    b = _backend()
+    try:
+        assert b.world.floor_filtered
+    finally:
+        b.close()
+    low = ExperimentConfig(name="sim-test")
+    low.robot.shoulder_height = rm.reach_bound() + rm.SHOULDER_ABOVE_BASE - 0.05
+    b = PyBulletBackend(PyBulletOptions(), low)
+    try:
+        assert not b.world.floor_filtered
+    finally:
+        b.close()
+
+
+def test_a_world_that_fails_to_build_disconnects_its_client(monkeypatch):
+    import pybullet as p
+
+    import hilrt_pybullet.world as world
+
+    def broken(*_a, **_k):
+        raise RuntimeError("no hoop today")
+
+    monkeypatch.setattr(world, "make_hoop", broken)
+    before = p.getConnectionInfo
+    clients = []
+    real_connect = world._connect
+    monkeypatch.setattr(world, "_connect", lambda gui: clients.append(real_connect(gui)) or clients[-1])
+    with pytest.raises(RuntimeError, match="no hoop"):
+        world.World(ExperimentConfig(name="sim-test"), PyBulletOptions())
+    assert clients and not before(physicsClientId=clients[0])["isConnected"]

@@ -17,10 +17,9 @@ def test_bench_sim_reports_both_columns_for_the_same_throw(capsys):
     assert out["throw"]["executed_ok"] and out["throw"]["landing_point_m"] is not None
     # Same scene, same servo commands: the ball ends where it ended in the hilrt rollout.
     assert out["throw"]["ball_final_bare_m"] == pytest.approx(out["throw"]["ball_final_hilrt_m"], abs=1e-3)
-    assert (
-        out["hilrt"]["steps"] == out["bare_pybullet"]["steps"] == out["bare_pybullet_ball_untouched"]["steps"]
-    )
-    for column in ("hilrt", "bare_pybullet", "bare_pybullet_ball_untouched"):
+    assert out["hilrt"]["steps"] == out["bare"]["steps"] == out["bare_ball_untouched"]["steps"]
+    assert out["backend"] == out["engine"] == "pybullet"
+    for column in ("hilrt", "bare", "bare_ball_untouched"):
         assert out[column]["realtime_factor_median"] > 0
     assert set(out["goals"]) == {"overhead_pct_max", "realtime_factor_min"}
 
@@ -28,3 +27,5 @@ def test_bench_sim_reports_both_columns_for_the_same_throw(capsys):
 def test_bench_sim_rejects_bad_arguments(capsys):
     assert cli_main(["bench", "sim", "--repeats", "0"]) == 2
     assert "repeats" in capsys.readouterr().err
+    assert cli_main(["bench", "sim", "--repeats", "1", "--backend", "nonesuch"]) == 2
+    assert "nonesuch" in capsys.readouterr().err

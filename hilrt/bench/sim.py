@@ -1,25 +1,25 @@
-"""``hilrt bench sim``: one full simulated throw through hilrt, beside bare PyBullet stepping the same scene.
+"""``hilrt bench sim``: one full simulated throw through hilrt, beside the bare engine stepping the same scene.
 
-In one process, interleaved ``--repeats`` times:
+In one process, interleaved ``--repeats`` times, on the simulator backend ``--backend`` (``pybullet``, or
+``mujoco`` when the plugin is installed):
 
-- ``hilrt``: a full rollout on the ``pybullet`` backend (created through the plugin manager): ``prepare``
-  (arms to the start pose, ball spawned and settled in the grippers), ``Runtime.execute`` of the plan on the
-  virtual clock (two 250 Hz control tasks, waypoint barrier, the servos updated every tick), ``finish``
-  (arms holding, the ball's flight until it lands). Wall time, simulated time, physics steps.
-- ``bare``: plain ``pybullet`` with the same scene built here from the same numbers (URDF from
-  :mod:`hilrt.motion.urdf` loaded with the same flags, floor, hoop ring, ball with the same contact
-  parameters), the arms reset to the same start pose and the ball put where the backend spawned it; then
-  exactly the backend's servo velocity commands replayed, one ``setJointMotorControlArray`` per tick and the
-  same number of ``stepSimulation`` calls. Same contacts, same simulated time, no runtime around it: the
-  limit. The ball's final position shows both simulated the same throw.
-- ``bare_pybullet_ball_untouched``: the same replay with the ball far away in free fall, i.e. what the arms
-  alone cost (the issue's ≈ 56× reference); the difference to ``bare`` is the price of the soft held ball.
+- ``hilrt``: a full rollout on the backend (created through the plugin manager): ``prepare`` (arms to the
+  start pose, ball spawned and settled in the grippers), ``Runtime.execute`` of the plan on the virtual clock
+  (two 250 Hz control tasks, waypoint barrier, the servos updated every tick), ``finish`` (arms holding, the
+  ball's flight until it lands). Wall time, simulated time, physics steps.
+- ``bare``: the backend's own scene (``backend.bare_baseline()``: built by the same code) stepped by plain
+  engine calls replaying exactly the backend's servo commands (``backend.motor_log``): per tick one motor
+  command and the same physics steps. Same contacts, same simulated time, no runtime around it: the limit.
+  The ball's final position shows both simulated the same throw.
+- ``bare_ball_untouched``: the same replay with the ball far away in free fall and the arms stepped all
+  along, i.e. what the arms alone cost.
 
 The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (0.1 s
-settling, 0.3 s swing, ≈ 0.65 s flight); ``--plan policy`` is the DMP policy's x0 (what a run starts from);
-``--plan demo`` the shipped demonstration's path at top speed.
-Goals (issue 5): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz. A benchmark, not a
-test: the machine is shared, so compare the two columns of one run, not runs with each other.
+settling, 0.3 s swing, ≈ 0.65 s flight); ``--plan policy`` is the DMP policy's x0, the demonstration throw
+(what a run starts from); ``--plan demo`` the shipped demonstration's path at top speed.
+Goals (issue 15): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz (PyBullet). A
+benchmark, not a test: the machine is shared, so compare the columns of one run, not runs with each other.
+The core names no simulator: the backend plugin provides the baseline.
 """
 
 from __future__ import annotations
@@ -27,10 +27,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -53,6 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "from); demo: the shipped demonstration's path at top speed",
     )
     p.add_argument("--demo", type=Path, default=None, help="demonstration file for --plan demo")
+    p.add_argument(
+        "--backend", default="pybullet", help="simulator backend plugin (pybullet; mujoco when installed)"
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -126,60 +126,6 @@ def policy_plan(demo_file: Path) -> Any:
     return planned.plan
 
 
-def _bare_world(experiment: Any, options: Any) -> tuple[Any, Any]:
-    """The backend's scene, built by the same code (:class:`hilrt_pybullet.world.World` and its
-    :class:`~hilrt_pybullet.world.FlightWorld`), for plain ``pybullet`` calls to step."""
-    from hilrt_pybullet.world import FlightWorld, World
-
-    return World(experiment, options), FlightWorld(experiment, options)
-
-
-def _bare_replay(
-    pb: Any, world: tuple[Any, Any], plan: Any, spawn: np.ndarray, log: list, effort: list
-) -> tuple[float, int, list[float]]:
-    """Replay the backend's servo commands with plain pybullet calls: per tick one
-    ``setJointMotorControlArray`` and its ``stepSimulation`` calls; a ``None`` tick steps the flight world
-    (the ball handed over and back at the same ticks as in the backend)."""
-    from hilrt_pybullet.world import ball_state, set_ball_state
-
-    w, flight = world
-    cid, robot, ball, joints = w.cid, w.robot, w.ball, w.all_joints
-    w.restore()
-    q0 = np.concatenate([plan.start("left"), plan.start("right")])
-    for j, v in zip(joints, q0, strict=True):
-        pb.resetJointState(robot, j, float(v), 0.0, physicsClientId=cid)
-    pb.resetBasePositionAndOrientation(ball, spawn.tolist(), [0, 0, 0, 1], physicsClientId=cid)
-    pb.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
-    steps = 0
-    flying = False
-    fcid = flight.cid
-    t0 = time.perf_counter()
-    for v, n in log:
-        if v is None:
-            if not flying:
-                flight.take(ball_state(cid, ball))
-                flying = True
-            for _ in range(n):
-                pb.stepSimulation(physicsClientId=fcid)
-        else:
-            if flying:
-                set_ball_state(cid, ball, ball_state(fcid, flight.ball))
-                flying = False
-            pb.setJointMotorControlArray(
-                robot, joints, pb.VELOCITY_CONTROL, targetVelocities=v, forces=effort, physicsClientId=cid
-            )
-            for _ in range(n):
-                pb.stepSimulation(physicsClientId=cid)
-        steps += n
-    wall = time.perf_counter() - t0
-    final = list(
-        pb.getBasePositionAndOrientation(
-            flight.ball if flying else ball, physicsClientId=fcid if flying else cid
-        )[0]
-    )
-    return wall, steps, final
-
-
 async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any, Any]:
     from hilrt.runtime import Runtime
 
@@ -189,24 +135,16 @@ async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any
     return result, trail
 
 
-def _with_last(log: list) -> list:
-    """Each tick of ``log`` with the last servo command before it (what a tick in the flight world held)."""
-    out, last = [], None
-    for v, n in log:
-        last = v if v is not None else last
-        out.append((v, n, last))
-    return out
-
-
 def run(
-    physics_hz: float = 500.0, repeats: int = 5, plan_kind: str = "throw", demo: Path | None = None
+    physics_hz: float = 500.0,
+    repeats: int = 5,
+    plan_kind: str = "throw",
+    demo: Path | None = None,
+    backend_name: str = "pybullet",
 ) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-able result."""
     from hilrt.config import ExperimentConfig
     from hilrt.plugins import PluginManager
-
-    with silenced(sys.stderr):  # the build-time banner
-        import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
     if plan_kind == "throw":
@@ -217,9 +155,11 @@ def run(
         plan = top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
     with silenced(sys.stdout):
-        backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
-    bare = _bare_world(cfg, backend.options)
-    effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
+        backend = pm.create("backend", backend_name, {"physics_hz": physics_hz}, experiment=cfg, seed=0)
+    if not hasattr(backend, "bare_baseline"):
+        backend.close()
+        raise CLIError(f"backend {backend_name!r} has no bare baseline to compare with (bare_baseline())", 3)
+    bare = backend.bare_baseline()
     ours: list[dict[str, Any]] = []
     base: list[dict[str, Any]] = []
     free: list[dict[str, Any]] = []
@@ -237,18 +177,16 @@ def run(
             sim = steps / physics_hz
             ours.append({"wall_s": wall, "sim_s": sim, "steps": steps, "trail": trail, "ok": bool(result.ok)})
             log, backend.motor_log = backend.motor_log, None
-            bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
+            spawn = np.asarray(backend.spawn_point)
+            bwall, bsteps, final = bare.replay(plan, spawn, log)
             base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
-            # The same steps with the ball in free fall far away: no contacts, the arms stepped all along.
-            far = np.array([40.0, 40.0, 30.0])
-            awake = [(v if v is not None else last, n) for v, n, last in _with_last(log)]
-            fwall, fsteps, _ = _bare_replay(pb, bare, plan, far, awake, effort)
+            # The same steps with the ball far away, untouched, and the arms stepped all along.
+            fwall, fsteps, _ = bare.replay(plan, spawn, log, ball_far=True)
             free.append({"wall_s": fwall, "sim_s": fsteps / physics_hz, "steps": fsteps})
     finally:
         loop.close()
         backend.close()
-        for world in bare:
-            world.close()
+        bare.close()
 
     def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         w = np.array([r["wall_s"] for r in rows])
@@ -280,9 +218,11 @@ def run(
             "ball_final_hilrt_m": [round(float(v), 4) for v in trail.xyz[-1]],
             "ball_final_bare_m": [round(float(v), 4) for v in base[-1]["final"]],
         },
+        "backend": backend_name,
+        "engine": bare.engine,
         "hilrt": s_ours,
-        "bare_pybullet": s_bare,
-        "bare_pybullet_ball_untouched": summary(free),
+        "bare": s_bare,
+        "bare_ball_untouched": summary(free),
         "overhead_pct_median": round(100 * float(np.median(overhead)), 1),
         "overhead_pct_best": round(100 * float(min(overhead)), 1),
         "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},
@@ -294,17 +234,22 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError("--repeats must be at least 1", exit_code=2)
     if args.physics_hz <= 0:
         raise CLIError("--physics-hz must be positive", exit_code=2)
+    from pydantic import ValidationError
+
     from hilrt.config import ConfigError
+    from hilrt.plugins import NotBuiltError, UnknownPluginError
 
     try:
-        out = run(args.physics_hz, args.repeats, args.plan, args.demo)
-    except ConfigError as exc:
+        out = run(args.physics_hz, args.repeats, args.plan, args.demo, args.backend)
+    except (ConfigError, ValidationError, UnknownPluginError) as exc:
         raise CLIError(str(exc), exit_code=2) from None
+    except NotBuiltError as exc:
+        raise CLIError(str(exc), exit_code=3) from None
     if not args.json:
-        h, b = out["hilrt"], out["bare_pybullet"]
+        h, b = out["hilrt"], out["bare"]
         print(
             f"sim @ {out['physics_hz']:g} Hz: one throw = {h['sim_s']:.2f} s simulated; hilrt {h['wall_s_median'] * 1e3:.1f} ms wall "
-            f"({h['realtime_factor_median']}x real time), bare PyBullet {b['wall_s_median'] * 1e3:.1f} ms "
+            f"({h['realtime_factor_median']}x real time), bare {out['engine']} {b['wall_s_median'] * 1e3:.1f} ms "
             f"({b['realtime_factor_median']}x); overhead {out['overhead_pct_median']} %",
             file=sys.stderr,
         )

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
@@ -25,6 +26,10 @@ from hilrt.motion import robot_model as rm
 from hilrt.types import SIDES, BallTrail, WaypointPlan
 from hilrt_pybullet.arm import SimArm, servo_velocity
 from hilrt_pybullet.options import PyBulletOptions
+
+if TYPE_CHECKING:
+    from hilrt_pybullet.bare import BareReplay
+
 from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_state
 
 try:
@@ -82,6 +87,8 @@ class PyBulletBackend:
         self._rng = np.random.default_rng(seed)
         self.steps = 0
         self.stepped_total = 0
+        self.flight_steps = 0
+        """Physics steps run in the flight world (diagnostics; all rollouts)."""
         self._prepared = False
         self._reset_trail()
         self._frames: list[np.ndarray] = []
@@ -92,10 +99,11 @@ class PyBulletBackend:
         step count
         (``hilrt bench sim`` replays them in bare PyBullet)."""
         self._kp = float(options.servo_kp)
-        self._flight_margin = experiment.task.ball.radius + 0.05
         self._flight: FlightWorld | None = None
         self._flying = False
         self._robot_box: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
+        """The box around the resting robot grown by the ball's radius, while the ball flies."""
+        self._ball_r = experiment.task.ball.radius
         self._read_joints()
         from hilrt_pybullet.camera import set_active_backend
 
@@ -214,37 +222,49 @@ class PyBulletBackend:
     def _update_flight(self, released: bool) -> None:
         """Hand the ball to the flight world once it is out of the robot's reach; take it back before it is not.
 
-        Out of reach: released, the arms at rest (a resting, holding arm does not move), and the ball's centre
-        outside the box around every link grown by the ball's radius, 5 cm and the distance it covers in two
-        control ticks. The flight world has the same floor and hoop, so the flight is the same (tested)."""
-        xyz, v = self._xyz[-1], self._vel[-1]
-        reach = self._flight_margin + 2.0 * self.substeps / self.hz * math.sqrt(
-            v[0] ** 2 + v[1] ** 2 + v[2] ** 2
-        )
-        if self._flying:
-            lo, hi = self._robot_box
-            if all(lo[i] - reach < xyz[i] < hi[i] + reach for i in range(3)):
-                w = self.world
-                set_ball_state(w.cid, w.ball, ball_state(self._flight.cid, self._flight.ball))
-                self._flying = False
-            return
-        if not released or float(np.abs(self.qd).max()) > self.options.rest_joint_speed:
-            return
-        lo, hi = self.world.robot_bounds()
-        if all(lo[i] - reach < xyz[i] < hi[i] + reach for i in range(3)):
-            return
-        if self._flight is None:
-            self._flight = FlightWorld(self.experiment, self.options)
+        Out of reach: released, the arms at rest (a resting arm that holds does not move: from then on the
+        robot is not stepped), and no robot geometry within twice ``reach`` of the ball's surface, where
+        ``reach`` is 1 cm plus the distance the ball covers in two control ticks. It comes back as soon as
+        any robot geometry is within ``reach`` (checked exactly only near the box around the resting robot).
+        The flight world has the same floor and hoop, so the flight is the same (tested: bit-identical
+        trails)."""
         w = self.world
-        self._flight.take(ball_state(w.cid, w.ball))
-        self._robot_box = (lo, hi)
-        self._flying = True
+        if not self._flying and (
+            not released or float(np.abs(self.qd).max()) > self.options.rest_joint_speed
+        ):
+            return
+        v = self._vel[-1]
+        reach = 0.01 + 2.0 * self.substeps / self.hz * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        if not self._flying:
+            if p.getClosestPoints(w.ball, w.robot, 2.0 * reach, physicsClientId=w.cid):
+                return
+            if self._flight is None:
+                self._flight = FlightWorld(self.experiment, self.options)
+            self._flight.take(ball_state(w.cid, w.ball))
+            lo, hi = w.robot_box()
+            self._robot_box = (lo - self._ball_r, hi + self._ball_r)
+            self._flying = True
+            return
+        x, (lo, hi) = self._xyz[-1], self._robot_box
+        if all(lo[i] - reach < x[i] < hi[i] + reach for i in range(3)):
+            f = self._flight
+            state = ball_state(f.cid, f.ball)
+            p.resetBasePositionAndOrientation(w.ball, state[0], state[1], physicsClientId=w.cid)
+            if p.getClosestPoints(w.ball, w.robot, reach, physicsClientId=w.cid):
+                set_ball_state(w.cid, w.ball, state)
+                self._flying = False
 
     def close(self) -> None:
         """Disconnect the PyBullet clients (also on leaving ``with backend:``)."""
         self.world.close()
         if self._flight is not None:
             self._flight.close()
+
+    def bare_baseline(self) -> BareReplay:
+        """The same scene in plain pybullet, to replay :attr:`motor_log` (``hilrt bench sim``)."""
+        from hilrt_pybullet.bare import BareReplay
+
+        return BareReplay(self.experiment, self.options)
 
     def __enter__(self) -> PyBulletBackend:
         return self
@@ -284,7 +304,9 @@ class PyBulletBackend:
             if record and self.steps % every == 0:
                 self._record()
         self.stepped_total += n
-        if not flying:
+        if flying:
+            self.flight_steps += n
+        else:
             self._read_joints()
         if w.gui and self.options.gui_realtime:
             lag = self._wall0 + self.steps / self.hz - time.perf_counter()

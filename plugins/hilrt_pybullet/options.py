@@ -55,7 +55,7 @@ class PyBulletOptions(BaseModel):
         "back before it can reach the robot again",
     )
     rest_joint_speed: float = Field(
-        0.05,
+        0.01,
         gt=0.0,
         description="the arms are at rest (flight_world may take the ball) below this joint speed, rad/s",
     )

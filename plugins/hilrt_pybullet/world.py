@@ -375,12 +375,12 @@ class World:
             p.setCollisionFilterPair(self.robot, self.floor, link, -1, 0, physicsClientId=c)
         return True
 
-    def robot_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned box around every robot link as it is now: (lower (3,), upper (3,)), robot frame."""
+    def robot_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned box around every robot link as it is now: lower and upper corner, each (3,)."""
         c = self.cid
         n = p.getNumJoints(self.robot, physicsClientId=c)
-        boxes = [p.getAABB(self.robot, k, physicsClientId=c) for k in range(-1, n)]
-        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+        boxes = np.array([p.getAABB(self.robot, k, physicsClientId=c) for k in range(-1, n)])
+        return boxes[:, 0, :].min(axis=0), boxes[:, 1, :].max(axis=0)
 
     # -- state ---------------------------------------------------------------------------------------------
     def restore(self) -> None:
