@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,14 +24,14 @@ import pybullet as p
 
 from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
-from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
 from hilrt_pybullet.arm import SimArm, servo_velocity
 from hilrt_pybullet.options import PyBulletOptions
 
 if TYPE_CHECKING:
     from hilrt_pybullet.bare import BareReplay
 
-from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_state
+from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_contact, set_ball_state
 
 try:
     from hilrt.runtime import VirtualClock  # type: ignore[attr-defined]
@@ -85,6 +86,7 @@ class PyBulletBackend:
         }
         self.clock = VirtualClock(0.0, on_advance=self._on_advance)
         self._rng = np.random.default_rng(seed)
+        self._delayed: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=1)
         self.steps = 0
         self.stepped_total = 0
         self.flight_steps = 0
@@ -108,6 +110,39 @@ class PyBulletBackend:
         from hilrt_pybullet.camera import set_active_backend
 
         set_active_backend(self)
+
+    # -- perturbations (``perturb:``; hilrt.learn.perturb draws them) -------------------------------------
+    _perturbation: Perturbation | None = None
+    _contact_now: tuple[float, float, float] | None = None
+
+    def perturb(self, perturbation: Perturbation | None) -> None:
+        """Vary the next rollout (None: as configured): the ball's spawn point between the grippers, the servos'
+        position gain, a command latency (whole control ticks: the servos act on the target of that many ticks
+        before) and the ball's contact stiffness, damping and friction. Camera noise is not modelled here (the
+        reward uses the simulator's trail)."""
+        self._perturbation = perturbation
+        o = self.options
+        f = perturbation or Perturbation()
+        contact = (
+            o.contact_stiffness * f.contact_stiffness,
+            o.contact_damping * f.contact_damping,
+            o.ball_friction * f.friction,
+        )
+        if contact != (self._contact_now or (o.contact_stiffness, o.contact_damping, o.ball_friction)):
+            set_ball_contact(self.world.cid, self.world.ball, *contact)
+            if self._flight is not None:
+                set_ball_contact(self._flight.cid, self._flight.ball, *contact)
+        self._contact_now = contact
+        self._kp = o.servo_kp * f.servo_gain
+        self._latency_ticks = round(f.latency * self.experiment.runtime.rate_hz)
+        self._delayed = deque(maxlen=self._latency_ticks + 1)
+
+    @staticmethod
+    def perturb_ignored(cfg: object) -> list[str]:
+        """The ``perturb:`` keys this backend does not model."""
+        return ["camera_noise"] if getattr(cfg, "camera_noise", 0.0) > 0 else []
+
+    _latency_ticks = 0
 
     # -- the Backend protocol ------------------------------------------------------------------------------
     def reseed(self, seed: int) -> None:
@@ -134,6 +169,9 @@ class PyBulletBackend:
         spawn = 0.5 * (w.hold_point("left") + w.hold_point("right"))
         if self.options.spawn_noise > 0:
             spawn = spawn + self._rng.normal(0.0, self.options.spawn_noise, 3)
+        if self._perturbation is not None:
+            spawn = spawn + np.asarray(self._perturbation.ball_offset, dtype=float)
+        self._delayed.clear()
         w.place_ball(spawn)
         self.spawn_point = spawn
         self._read_joints()
@@ -240,6 +278,8 @@ class PyBulletBackend:
                 return
             if self._flight is None:
                 self._flight = FlightWorld(self.experiment, self.options)
+                if self._contact_now is not None:  # perturbed: the same ball in both worlds
+                    set_ball_contact(self._flight.cid, self._flight.ball, *self._contact_now)
             self._flight.take(ball_state(w.cid, w.ball))
             lo, hi = w.robot_box()
             self._robot_box = (lo - self._ball_r, hi + self._ball_r)
@@ -286,11 +326,16 @@ class PyBulletBackend:
         w = self.world
         flying = self._flying
         cid = self._flight.cid if flying else w.cid
-        if flying:
+        if flying:  # the robot rests and is not stepped (see _update_flight)
             if self.motor_log is not None:
                 self.motor_log.append((None, n))
         else:
-            v = servo_velocity(self.q, self.target, self.ff, self._kp, self.v_max).tolist()
+            target, ff = self.target, self.ff
+            if self._latency_ticks:
+                # The servos act on the command of _latency_ticks control ticks before (bus latency).
+                self._delayed.append((target.copy(), ff.copy()))
+                target, ff = self._delayed[0]
+            v = servo_velocity(self.q, target, ff, self._kp, self.v_max).tolist()
             if self.motor_log is not None:
                 self.motor_log.append((v, n))
             p.setJointMotorControlArray(

@@ -175,6 +175,18 @@ def make_ball(cid: int, experiment: ExperimentConfig, options: PyBulletOptions) 
     return body
 
 
+def set_ball_contact(cid: int, ball: int, stiffness: float, damping: float, friction: float) -> None:
+    """Change the ball's soft contact (perturbations vary it per rollout)."""
+    p.changeDynamics(
+        ball,
+        -1,
+        contactStiffness=stiffness,
+        contactDamping=damping,
+        lateralFriction=friction,
+        physicsClientId=cid,
+    )
+
+
 BallState = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]
 """Position (3), orientation (4, xyzw), linear (3) and angular (3) velocity of the ball."""
 
