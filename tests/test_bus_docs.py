@@ -40,6 +40,7 @@ KIND_OF = {
     "ball": "ball",
     "fault": "fault",
     "command": "command",
+    "operator_prompt": "prompt",
     "rollout": "rollout",
     "generation": "generation",
     "status": "status",
@@ -56,6 +57,7 @@ def test_every_table_key_has_a_section():
     made = {
         keys.arm_state("basketbot", "left"), keys.loop_stats("basketbot"), keys.ball("basketbot"),
         keys.fault("basketbot"), keys.command("basketbot", "estop"), keys.alive("basketbot", "runner", "r1"),
+        keys.operator_prompt("basketbot"),
         *(keys.run_key("r1", t) for t in (*keys.RUN_TOPICS, *keys.RUN_QUERYABLES)),
     }  # fmt: skip
     assert made == {concrete(t) for t in table}

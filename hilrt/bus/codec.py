@@ -31,6 +31,7 @@ REQUIRED: dict[str, tuple[str, ...]] = {
     "config": ("run_id", "config", "wall"),
     "best": ("run_id", "cost", "x", "wall"),
     "command": ("verb", "wall"),
+    "prompt": ("robot", "prompt_id", "text", "choices", "state", "wall"),
 }
 """Fields every message of a kind carries (besides ``v`` and ``kind``)."""
 
@@ -272,5 +273,39 @@ def best(run_id: str, x: Any, cost: float, **extra: Any) -> dict[str, Any]:
     return _msg("best", run_id=run_id, x=np.asarray(x, dtype=float), cost=_f(cost), **extra)
 
 
-def command(verb: str, *, run_id: str | None = None, reason: str = "", sender: str = "") -> dict[str, Any]:
-    return _msg("command", verb=verb, run_id=run_id, reason=reason, sender=sender)
+def command(
+    verb: str,
+    *,
+    run_id: str | None = None,
+    reason: str = "",
+    sender: str = "",
+    prompt_id: str | None = None,
+    answer: str | None = None,
+) -> dict[str, Any]:
+    """A command; ``answer`` commands also carry the ``prompt_id`` they answer and the ``answer`` (a choice key)."""
+    extra = {} if verb != "answer" else {"prompt_id": prompt_id, "answer": answer}
+    return _msg("command", verb=verb, run_id=run_id, reason=reason, sender=sender, **extra)
+
+
+def prompt(
+    robot: str,
+    prompt_id: str,
+    text: str,
+    choices: dict[str, str],
+    state: str = "open",
+    answer: str | None = None,
+    by: str | None = None,
+) -> dict[str, Any]:
+    """An operator prompt: ``choices`` maps an answer key (``enter``, ``s``, …) to what it does; ``state`` is
+    ``open`` until answered, then ``answered`` with ``answer`` and ``by`` (``terminal``, ``yes`` or the
+    answering session's sender name)."""
+    return _msg(
+        "prompt",
+        robot=robot,
+        prompt_id=prompt_id,
+        text=text,
+        choices=dict(choices),
+        state=state,
+        answer=answer,
+        by=by,
+    )

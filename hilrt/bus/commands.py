@@ -36,6 +36,8 @@ class Command:
     sender: str
     wall: float
     key: str
+    prompt_id: str | None = None  # ``answer`` commands: the prompt answered and the answer
+    answer: str | None = None
 
 
 class CommandListener:
@@ -84,6 +86,10 @@ class CommandListener:
         rid = msg.get("run_id")
         if rid is not None and self.run_id is not None and rid != self.run_id:
             return f"for run {rid!r}, not {self.run_id!r}"
+        if verb == "answer" and not (
+            isinstance(msg.get("prompt_id"), str) and isinstance(msg.get("answer"), str)
+        ):
+            return "an answer needs prompt_id and answer (strings)"
         return Command(
             verb=verb,
             run_id=rid,
@@ -91,6 +97,8 @@ class CommandListener:
             sender=str(msg.get("sender") or ""),
             wall=float(msg["wall"]),
             key=key,
+            prompt_id=msg.get("prompt_id"),
+            answer=msg.get("answer"),
         )
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -126,6 +134,8 @@ def send_command(
     reason: str = "",
     sender: str = "",
     wait: float = 2.0,
+    prompt_id: str | None = None,
+    answer: str | None = None,
 ) -> bool:
     """Publish a command (blocking: call from a thread, not a control loop).
 
@@ -136,7 +146,16 @@ def send_command(
     pub = bus.publisher(key, "command", drop=False)
     try:
         matched = bus.wait_for_subscribers(pub, wait)
-        pub.put(codec.command(verb, run_id=run_id, reason=reason, sender=sender or bus.instance))
+        pub.put(
+            codec.command(
+                verb,
+                run_id=run_id,
+                reason=reason,
+                sender=sender or bus.instance,
+                prompt_id=prompt_id,
+                answer=answer,
+            )
+        )
         return matched
     finally:
         bus.forget(pub.zenoh)

@@ -18,8 +18,9 @@ ROOT = "hilrt"
 RUN = "run"
 """Reserved second chunk: ``hilrt/run/…`` is the experiment namespace, so no robot may be called ``run``."""
 
-COMMAND_VERBS: tuple[str, ...] = ("pause", "resume", "stop", "estop")
-"""Commands a run or robot accepts (only from authenticated sessions, see docs/bus.md)."""
+COMMAND_VERBS: tuple[str, ...] = ("pause", "resume", "stop", "estop", "answer")
+"""Commands a run or robot accepts (only from authenticated sessions, see docs/bus.md); ``answer`` answers an
+operator prompt (:func:`operator_prompt`)."""
 
 RUN_TOPICS: tuple[str, ...] = ("rollout", "generation", "status")
 """Published per run."""
@@ -71,6 +72,11 @@ def ball(robot: str) -> str:
 def fault(robot: str) -> str:
     """Runtime faults (e-stop, watchdog, tolerance violations)."""
     return f"{robot_prefix(robot)}/fault"
+
+
+def operator_prompt(robot: str) -> str:
+    """What the robot waits for from its operator (answered by the ``answer`` command)."""
+    return f"{robot_prefix(robot)}/operator/prompt"
 
 
 def command(robot: str, verb: str) -> str:
@@ -138,6 +144,8 @@ def parse(key: str) -> dict[str, str]:
         out["topic"] = "ball"
     elif rest == ["fault"]:
         out["topic"] = "fault"
+    elif rest == ["operator", "prompt"]:
+        out["topic"] = "operator_prompt"
     elif len(rest) == 2 and rest[0] == "cmd":
         out.update(topic="command", verb=rest[1])
     elif len(rest) == 3 and rest[0] == "alive":

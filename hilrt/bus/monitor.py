@@ -74,7 +74,9 @@ class MonitorState:
 
     # -- feeding (Zenoh threads) ---------------------------------------------------------------------------
     def _robot(self, name: str) -> dict[str, Any]:
-        return self.robots.setdefault(name, {"arms": {}, "stats": None, "ball": None, "faults": []})
+        return self.robots.setdefault(
+            name, {"arms": {}, "stats": None, "ball": None, "faults": [], "prompt": None}
+        )
 
     def _run(self, run_id: str) -> dict[str, Any]:
         return self.runs.setdefault(
@@ -116,6 +118,8 @@ class MonitorState:
                 faults = self._robot(msg["robot"])["faults"]
                 faults.append(msg)
                 del faults[:-20]
+            elif kind == "prompt":
+                self._robot(msg["robot"])["prompt"] = msg
             elif kind == "status":
                 self._run(msg["run_id"])["status"] = msg
                 self._robot(msg["robot"])
@@ -254,7 +258,21 @@ class MonitorState:
                 {"fault": f["fault"], "message": f["message"], "side": f.get("side")}
                 for f in rb["faults"][-5:]
             ],
+            "prompt": None
+            if rb.get("prompt") is None
+            else {k: rb["prompt"].get(k) for k in ("prompt_id", "text", "choices", "state", "answer", "by")},
         }
+
+    def open_prompt(self, robot: str | None = None, prompt_id: str | None = None) -> dict[str, Any] | None:
+        """The latest prompt still open (of ``robot``, with ``prompt_id`` when given), or None."""
+        with self._lock:
+            for name, rb in self.robots.items():
+                p = rb.get("prompt")
+                if p is None or p.get("state") != "open" or (robot is not None and name != robot):
+                    continue
+                if prompt_id is None or p.get("prompt_id") == prompt_id:
+                    return dict(p)
+        return None
 
 
 class BusWatcher:

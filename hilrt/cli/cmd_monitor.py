@@ -62,6 +62,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="send this command to the run/robot and exit (needs --certs)",
     )
     p.add_argument("--reason", default="", help="with --send: why (recorded in the run's status)")
+    p.add_argument(
+        "--answer",
+        metavar="KEY",
+        help="answer the robot's open operator prompt with this choice (enter, s, space, …) and exit (needs --certs)",
+    )
+    p.add_argument("--prompt", metavar="ID", help="with --answer: only this prompt (default: the open one)")
     p.set_defaults(func=main)
 
 
@@ -186,6 +192,13 @@ def render(snap: dict[str, Any], endpoint: str) -> Any:
             )
         for f in rb["faults"]:
             rows.append(f"[red]fault {f['fault']}[/red] {f.get('side') or ''} {f['message']}")
+        pr = rb.get("prompt")
+        if pr and pr["state"] == "open":
+            keys_text = ", ".join(f"{k}: {v}" for k, v in (pr["choices"] or {}).items())
+            rows.append(
+                f"[yellow]operator prompt {pr['prompt_id']}[/yellow]: {pr['text']} ({keys_text}); "
+                "answer with --certs DIR --answer KEY"
+            )
         parts.append(
             Panel(
                 Group(*rows),
@@ -220,6 +233,37 @@ def _send_verb(bus: Any, state: Any, args: argparse.Namespace, verb: str) -> tup
     return matched, f"sent {verb} to hilrt/{robot}/cmd/{verb}" + (
         "" if matched else " (no subscriber matched)"
     )
+
+
+def _answer(watcher: Any, args: argparse.Namespace, deadline: float | None, endpoint: str) -> int:
+    """Wait for an open operator prompt and answer it (``--answer KEY [--prompt ID]``)."""
+    from hilrt.bus import send_command
+
+    if args.certs is None:
+        raise CLIError("answering the operator's prompts needs operator credentials (--certs DIR)")
+    while True:
+        p = watcher.state.open_prompt(args.robot, args.prompt)
+        if p is not None:
+            break
+        if deadline is not None and time.monotonic() >= deadline:
+            raise CLIError(f"no open operator prompt on {endpoint}", 1)
+        time.sleep(0.1)
+    if args.answer not in (p.get("choices") or {}):
+        raise CLIError(f"--answer {args.answer!r}: the prompt's choices are {', '.join(p['choices'])}")
+    matched = send_command(
+        watcher.bus,
+        p["robot"],
+        "answer",
+        prompt_id=p["prompt_id"],
+        answer=args.answer,
+        sender="hilrt-monitor",
+        reason=args.reason,
+    )
+    print(
+        f"answered prompt {p['prompt_id']} ({p['text']!r}) with {args.answer}"
+        + ("" if matched else " (no subscriber matched)")
+    )
+    return 0 if matched else 1
 
 
 def _send(bus: Any, state: Any, args: argparse.Namespace) -> int:
@@ -286,7 +330,11 @@ class _Keys:
 def main(args: argparse.Namespace) -> int:
     from hilrt.bus.monitor import BusWatcher
 
-    timeout = args.timeout if args.timeout is not None else (10.0 if args.once or args.send else None)
+    timeout = (
+        args.timeout
+        if args.timeout is not None
+        else (10.0 if args.once or args.send or getattr(args, "answer", None) else None)
+    )
     if timeout is not None and timeout <= 0:
         raise CLIError(f"--timeout must be positive; found {timeout}")
     if args.json and not args.once:
@@ -296,6 +344,8 @@ def main(args: argparse.Namespace) -> int:
     endpoint = ", ".join(bus.endpoints)
     try:
         watcher = BusWatcher(bus)
+        if getattr(args, "answer", None):
+            return _answer(watcher, args, deadline, endpoint)
         if args.send:
             if not _wait_for_run(watcher, args, deadline) and args.robot is None:
                 raise CLIError(f"no run active on {endpoint} after {timeout:g} s; give --robot NAME", 1)

@@ -38,6 +38,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
     p.add_argument(
+        "--yes",
+        action="store_true",
+        help="answer every operator prompt (ball on the stand, first motion, failed pick) with Enter: the twin "
+        "and tests; on a real robot nobody is asked",
+    )
+    p.add_argument(
         "--dry-run",
         action="store_true",
         help="move nothing: plan and validate the first rollouts, connect, check the present pose against "
@@ -125,6 +131,16 @@ def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
     return cfg
 
 
+def _with_yes(cfg, pm):  # type: ignore[no-untyped-def]
+    """--yes: the backend answers its own operator prompts (a backend without prompts needs nothing)."""
+    from hilrt.config import PluginSection
+
+    model = pm.get("backend", cfg.backend.name).config_model
+    if model is not None and "assume_yes" in model.model_fields:
+        cfg.backend = PluginSection(name=cfg.backend.name, **{**cfg.backend.options, "assume_yes": True})
+    return cfg
+
+
 def _dry_run(cfg, pm, args: argparse.Namespace, parts) -> int:  # type: ignore[no-untyped-def]
     from hilrt.learn.dry_run import dry_run
     from hilrt.learn.episode import Parts
@@ -203,6 +219,8 @@ def main(args: argparse.Namespace) -> int:
             raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
         cfg, pm = load_experiment(args)
         cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
+        if getattr(args, "yes", False):
+            cfg = _with_yes(cfg, pm)
         if getattr(args, "dry_run", False):
             return _dry_run(cfg, pm, args, parts)
         if args.gui:

@@ -22,11 +22,13 @@ import contextlib
 import logging
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hilrt.config import ExperimentConfig
+from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
 from hilrt.runtime import WallClock
@@ -40,6 +42,10 @@ from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
 
 log = logging.getLogger("hilrt.dynamixel")
+
+
+class OperatorStop(RuntimeError):
+    """The operator chose to stop (answered 's' to a prompt that cannot be skipped)."""
 
 
 class SideOptions(BaseModel):
@@ -130,6 +136,12 @@ class DynamixelOptions(BaseModel):
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
     emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+    prompts: bool | None = Field(
+        None,
+        description="ask the operator before the first motion and at each step that needs a person (terminal "
+        "and bus, hilrt.learn.operator); default: on when an arm is on a real port",
+    )
+    assume_yes: bool = Field(False, description="answer every operator prompt 'enter' (hilrt run --yes)")
     without_ball: bool = Field(
         False,
         description="allow real servos with no ball tracking (driver and timing checks; rewards measure nothing)",
@@ -234,6 +246,10 @@ class DynamixelBackend:
                 write_limits=options.write_limits,
             )
         self._warned_no_tracker = False
+        self.prompts = options.prompts if options.prompts is not None else bool(real)
+        self._operator: Operator | None = None
+        self._operator_bus: Any = None
+        self._first_motion_confirmed = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
     def _spawn_emulator(self, faults: list[str]) -> str:
@@ -308,6 +324,38 @@ class DynamixelBackend:
         self._stop_emulators()
         self.clock.close()
 
+    # -- the operator -----------------------------------------------------------------------------------------
+    @property
+    def operator(self) -> Operator:
+        """The operator (terminal + bus prompts), made on first use."""
+        if self._operator is None:
+            bus = None
+            if self.experiment.bus.enabled and not self.options.assume_yes:
+                try:
+                    from hilrt.bus.session import BusSession
+
+                    bus = self._operator_bus = BusSession.shared(self.experiment.bus, role="worker")
+                except Exception as exc:  # the bus is never required: the terminal still asks
+                    log.warning("operator: prompts only in the terminal (bus: %s)", exc)
+            self._operator = Operator(self.experiment.robot.name, yes=self.options.assume_yes, bus=bus)
+        return self._operator
+
+    async def ask(self, text: str, choices: dict[str, str] | None = None) -> str:
+        """Ask the operator (without blocking the event loop); the answer's key."""
+        return (await asyncio.to_thread(self.operator.ask, text, choices)).key
+
+    async def _confirm_first_motion(self) -> None:
+        if self._first_motion_confirmed or not self.prompts:
+            return
+        key = await self.ask(
+            f"the arms will move to the start pose at {self.options.prepare_speed} rad/s: support the arms, "
+            "clear the workspace, press Enter",
+            {"enter": "move", "s": "do not move (stop the run)"},
+        )
+        if key != "enter":
+            raise OperatorStop("the operator declined the first motion")
+        self._first_motion_confirmed = True
+
     async def prepare(self, plan: WaypointPlan) -> None:
         """Torque on and move both arms in a straight joint-space line to ``plan``'s start pose."""
         for s in SIDES:
@@ -316,6 +364,7 @@ class DynamixelBackend:
                     f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
                 )
         await self.connect()
+        await self._confirm_first_motion()
         arms = self.arms
         for a in arms.values():
             if not a.enabled:
@@ -363,6 +412,16 @@ class DynamixelBackend:
         return BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
 
     def close(self) -> None:
+        if self._operator is not None:
+            self._operator.close()
+            self._operator = None
+        if self._operator_bus is not None:
+            with contextlib.suppress(Exception):
+                self._operator_bus.close()
+            self._operator_bus = None
+        self._close_arms()
+
+    def _close_arms(self) -> None:
         """Arms per ``runtime.on_shutdown`` (hold or torque off), buses closed, emulators stopped."""
         torque_off = self.experiment.runtime.on_shutdown == "torque_off"
         for a in self.arms.values():
