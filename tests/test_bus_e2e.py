@@ -196,7 +196,8 @@ def test_hilrt_run_on_the_bus_end_to_end(tmp_path):
     seen = result["seen"]
     assert not {k: v for k, v in seen.items() if v["bad"]}, "every payload decodes with v=1 and its encoding"
     templates = {_template(k) for k in seen} | {_template(k) for k in result["alive"]}
-    documented = set(doc_examples())
+    # operator prompts come from a robot backend with prompts on (tests/test_robot_operator.py), not a sim run
+    documented = set(doc_examples()) - {"hilrt/<robot>/operator/prompt"}
     assert documented <= templates, f"keys never seen by the plain subscriber: {documented - templates}"
     assert {"runner", "arm_left", "arm_right"} <= {keys.parse(k)["component"] for k in result["alive"]}
     assert "hilrt/basketbot/cmd/estop" in seen and seen["hilrt/basketbot/cmd/estop"]["kinds"] == ["command"]
