@@ -12,9 +12,9 @@ import pytest
 
 from hilrt.bus import BusSession, send_command
 from hilrt.bus.auth import generate_certs
-from hilrt.bus.testing import test_bus_config
 from hilrt.cli import main as cli
 from hilrt.learn.operator import Operator, OperatorTimeout
+from hilrt.testing import loopback_bus_config
 from tests.bus_helpers import wait_until
 
 
@@ -64,7 +64,7 @@ def certs(tmp_path_factory):
 
 
 def test_monitor_answers_over_tls_and_an_intruder_cannot(certs) -> None:
-    cfg = test_bus_config(certs=certs)
+    cfg = loopback_bus_config(certs=certs)
     hub = BusSession.open(cfg, role="runner")
     intruder = BusSession.open(cfg, role="monitor")  # plain TCP, no credentials
     op = Operator("bot", bus=hub, terminal=False, stdout=io.StringIO())
