@@ -32,18 +32,55 @@ def certs(tmp_path_factory):
 def test_generate_certs_refuses_to_overwrite(certs):
     with pytest.raises(CertError, match="already holds"):
         generate_certs(certs)
-    assert (certs / "operator.key").stat().st_mode & 0o077 == 0
+    assert all((certs / f"{k}.key").stat().st_mode & 0o077 == 0 for k in ("ca", "hub", "operator"))
+
+
+def _tls_client(cfg, tls: dict) -> object:
+    """A raw Zenoh client of the hub's TLS endpoint with this ``transport.link.tls`` section."""
+    import orjson
+    import zenoh
+
+    from hilrt.bus.session import zenoh_config_dict
+
+    d = zenoh_config_dict(cfg, hub=False, connect=[cfg.tls_listen[0]])
+    d["transport"] = {"link": {"tls": tls}}
+    return zenoh.open(zenoh.Config.from_json5(orjson.dumps(d).decode()))
 
 
 def test_tls_without_a_client_certificate_is_refused(certs, tmp_path):
-    cfg = loopback_bus_config(certs=certs)
+    """The hub's handshake refuses a client that trusts it but proves nothing (or proves it with another CA's
+    certificate); the same client with the operator's certificate gets in (the baseline of this test)."""
+    import zenoh
+
+    cfg = loopback_bus_config(certs=certs, connect_timeout=1.0)
+    ca = str(certs / "ca.pem")
+    other = tmp_path / "other"
+    generate_certs(other)  # a certificate the rig's CA never signed
     with BusSession.open(cfg, role="runner"):
-        # a monitor that has the CA (so it trusts the hub) but no operator certificate of its own
-        (tmp_path / "ca.pem").write_bytes((certs / "ca.pem").read_bytes())
-        rc = cli(
-            ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(tmp_path), "--once", "--timeout", "1"]
-        )
-        assert rc == 2  # the certificate directory is incomplete: a clear message, no session
+        ok = _tls_client(
+            cfg,
+            {"root_ca_certificate": ca, "enable_mtls": True,
+             "connect_certificate": str(certs / "operator.pem"), "connect_private_key": str(certs / "operator.key")},
+        )  # fmt: skip
+        ok.close()
+        with pytest.raises(zenoh.ZError):
+            _tls_client(cfg, {"root_ca_certificate": ca, "enable_mtls": False}).close()
+        with pytest.raises(zenoh.ZError):
+            _tls_client(
+                cfg,
+                {"root_ca_certificate": ca, "enable_mtls": True,
+                 "connect_certificate": str(other / "operator.pem"),
+                 "connect_private_key": str(other / "operator.key")},
+            ).close()  # fmt: skip
+
+
+def test_monitor_without_an_operator_certificate_says_so(certs, tmp_path):
+    cfg = loopback_bus_config(certs=certs)
+    (tmp_path / "ca.pem").write_bytes((certs / "ca.pem").read_bytes())
+    rc = cli(
+        ["monitor", "--connect", cfg.tls_listen[0], "--certs", str(tmp_path), "--once", "--timeout", "1"]
+    )
+    assert rc == 2  # the certificate directory is incomplete: a clear message before any session
 
 
 async def test_only_the_authenticated_estop_stops_the_arms(certs):

@@ -8,17 +8,23 @@ proved who they are; without certificates no remote session can command at all. 
 authentication was not used because a hub that has it refuses every session without credentials, which
 would make the read-only monitor impossible (verified with eclipse-zenoh 1.10).
 
-Certificates: ``hilrt bus certs --out DIR`` (openssl) writes ``ca.pem``/``ca.key`` (keep the key private),
+Certificates: ``hilrt bus certs --out DIR`` (with ``cryptography``) writes ``ca.pem``/``ca.key`` (keep the key private),
 ``hub.pem``/``hub.key`` (the hub's server certificate, valid for localhost, 127.0.0.1 and any ``--host``),
 and ``operator.pem``/``operator.key`` (the credential a monitor needs to send commands).
 """
 
 from __future__ import annotations
 
-import shutil
-import subprocess
+import datetime
+import ipaddress
+import os
 from pathlib import Path
 from typing import Any
+
+from cryptography import x509
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 CERT_FILES = ("ca.pem", "hub.pem", "hub.key", "operator.pem", "operator.key")
 PLAIN_LINKS = ["tcp", "udp", "ws", "quic", "unixsock-stream", "unixpipe", "serial", "vsock"]
@@ -82,10 +88,35 @@ def command_acl(tls_commands: bool) -> dict[str, Any]:
     }
 
 
-def _openssl(*args: str, cwd: Path) -> None:
-    res = subprocess.run(["openssl", *args], cwd=cwd, capture_output=True, text=True)
-    if res.returncode != 0:
-        raise CertError(f"openssl {args[0]} failed: {res.stderr.strip()[-400:]}")
+def _write_private(path: Path, data: bytes) -> None:
+    """Write a private key readable by its owner only, from the first byte (no window at 0644)."""
+    path.unlink(missing_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
+def _key() -> ec.EllipticCurvePrivateKey:
+    return ec.generate_private_key(ec.SECP256R1())
+
+
+def _pem_key(key: ec.EllipticCurvePrivateKey) -> bytes:
+    return key.private_bytes(
+        serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
+    )
+
+
+def _san(hosts: list[str]) -> x509.SubjectAlternativeName:
+    names: list[x509.GeneralName] = [
+        x509.DNSName("localhost"),
+        x509.IPAddress(ipaddress.ip_address("127.0.0.1")),
+    ]
+    for h in hosts:
+        try:
+            names.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            names.append(x509.DNSName(h))
+    return x509.SubjectAlternativeName(names)
 
 
 def generate_certs(
@@ -93,29 +124,54 @@ def generate_certs(
 ) -> list[Path]:
     """Create a CA, a hub certificate (for localhost, 127.0.0.1 and ``hosts``) and an operator certificate.
 
-    Returns the files written. Needs the ``openssl`` command. Refuses to overwrite unless ``force``.
+    Returns the files written (P-256 keys, SHA-256 signatures; keys 0600). Refuses to overwrite unless ``force``.
     """
-    if shutil.which("openssl") is None:
-        raise CertError("`openssl` is not on PATH; install it to create certificates")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if not force and any((out / f).exists() for f in CERT_FILES):
         raise CertError(f"{out} already holds certificates (use --force to replace them)")
-    san = ["DNS:localhost", "IP:127.0.0.1"]
-    for h in hosts or []:
-        san.append(f"IP:{h}" if h.replace(".", "").isdigit() or ":" in h else f"DNS:{h}")
-    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
-    _openssl("req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", str(days),
-             "-subj", "/CN=hilrt-ca", cwd=out)  # fmt: skip
-    for name in ("hub", "operator"):
-        (out / f"{name}.ext").write_text(f"subjectAltName={','.join(san)}\n")
-        _openssl(
-            "req", *ec, "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", f"/CN=hilrt-{name}", cwd=out
+    now = datetime.datetime.now(datetime.UTC)
+    start, end = now - datetime.timedelta(minutes=5), now + datetime.timedelta(days=days)
+    ca_key = _key()
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "hilrt-ca")])
+    ca = (
+        x509.CertificateBuilder()
+        .subject_name(ca_name)
+        .issuer_name(ca_name)
+        .public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(start)
+        .not_valid_after(end)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+        .add_extension(
+            x509.KeyUsage(False, False, False, False, False, True, True, False, False), critical=True
         )
-        _openssl("x509", "-req", "-in", f"{name}.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
-                 "-out", f"{name}.pem", "-days", str(days), "-extfile", f"{name}.ext", cwd=out)  # fmt: skip
-        (out / f"{name}.csr").unlink()
-        (out / f"{name}.ext").unlink()
-    for key in out.glob("*.key"):
-        key.chmod(0o600)
+        .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()), critical=False)
+        .sign(ca_key, hashes.SHA256())
+    )
+    _write_private(out / "ca.key", _pem_key(ca_key))
+    (out / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    for name, usage in (
+        ("hub", ExtendedKeyUsageOID.SERVER_AUTH),
+        ("operator", ExtendedKeyUsageOID.CLIENT_AUTH),
+    ):
+        key = _key()
+        cert = (
+            x509.CertificateBuilder()
+            .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"hilrt-{name}")]))
+            .issuer_name(ca_name)
+            .public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(start)
+            .not_valid_after(end)
+            .add_extension(_san(hosts or []), critical=False)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
+            .add_extension(
+                x509.AuthorityKeyIdentifier.from_issuer_public_key(ca_key.public_key()), critical=False
+            )
+            .sign(ca_key, hashes.SHA256())
+        )
+        _write_private(out / f"{name}.key", _pem_key(key))
+        (out / f"{name}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
     return [out / f for f in ("ca.pem", "ca.key", *CERT_FILES[1:])]

@@ -3,7 +3,7 @@
 - ``hilrt bus record --out FILE [--connect EP] [--duration S]``: every sample (key, time, payload) as JSON lines.
 - ``hilrt bus replay FILE [--speed X] [--listen EP | --connect EP]``: republish with the original timing.
 - ``hilrt bus export FILE --out DIR``: the recorded run as a run directory, for ``hilrt report``.
-- ``hilrt bus certs --out DIR [--host NAME]``: a CA, the hub's and the operator's certificates (openssl).
+- ``hilrt bus certs --out DIR [--host NAME]``: a CA, the hub's and the operator's certificates (cryptography).
 """
 
 from __future__ import annotations

@@ -22,8 +22,7 @@ def loopback_bus_config(certs: Path | None = None, **kw: object) -> BusConfig:
         listen=[f"tcp/127.0.0.1:{free_port()}"],
         tls_listen=[f"tls/127.0.0.1:{free_port()}"],
         certs=certs,
-        connect_timeout=2.0,
-        **kw,
+        **{"connect_timeout": 2.0, **kw},
     )
 
 
