@@ -21,9 +21,26 @@ def test_shipped_configs_are_valid(path: Path) -> None:
     assert cfg.resolve_path(cfg.demonstration.path).is_absolute()
 
 
-def test_the_five_experiments_of_chapter_5_are_shipped() -> None:
-    names = {p.stem for p in CONFIGS}
-    assert {"sim_hoop", "sim_distance", "sim_hoop_groups", "hil_hoop", "robot_hoop"} <= names
+SIMULATED = ("sim_hoop", "sim_distance", "sim_hoop_groups")
+"""The experiments of chapter 5 that run here. hil_hoop (an emulated bus with no ball: it checks the loop and
+does not learn) and robot_hoop (needs the robot and its tracker) are shipped configs, validated above, not
+experiments a test can run."""
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("name", SIMULATED)
+def test_the_simulated_experiments_of_chapter_5_run(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each throws the demonstration once through its own backend, evaluator and reward (what a run starts
+    with): executed, a finite cost, and a ball that left the hand."""
+    import json
+    import math
+
+    from hilrt.cli import main
+
+    assert main(["evaluate", f"configs/{name}.yaml", "--demo", "--repeats", "1", "--json"]) == 0
+    (rep,) = json.loads(capsys.readouterr().out)["repeats"]
+    assert rep["executed"] and rep["valid"] and rep["failure"] is None
+    assert math.isfinite(rep["cost"]) and rep["reward_parts"]["released"] == 1.0
 
 
 def test_seed_values_in_main_configs() -> None:

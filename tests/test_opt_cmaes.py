@@ -63,8 +63,17 @@ def test_bounds_use_boundtransform_and_can_be_switched_off():
 
 
 def test_unbounded_coordinates_are_allowed():
-    opt = make("cmaes", lower=np.array([-1.0, -np.inf]), upper=np.array([1.0, np.inf]))
-    run(opt, quadratic, 3)
+    """Optimum 1.5 in both coordinates: the bounded one stops at its bound 1, the unbounded one reaches 1.5."""
+    opt = make("cmaes", {"sigma0": 1.0}, lower=np.array([-1.0, -np.inf]), upper=np.array([1.0, np.inf]))
+    asked = []
+    for _ in range(80):
+        x = opt.ask()
+        asked.append(x)
+        opt.tell(x, quadratic(x))
+    asked = np.concatenate(asked)
+    assert asked[:, 0].min() >= -1.0 and asked[:, 0].max() <= 1.0
+    assert asked[:, 1].max() > 1.0  # the unbounded coordinate went where the bounded one may not
+    assert opt.mean == pytest.approx([1.0, 1.5], abs=0.05)
 
 
 def test_cma_options_pass_through_and_reserved_ones_are_refused():

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -45,9 +48,19 @@ def test_joints_links_and_limits_come_from_robot_model():
     assert [float(v) for v in mount] == pytest.approx([0.0, -0.25, 1.6 - 0.159])
 
 
+def _mount_y(text: str) -> dict[str, float]:
+    joints = {j.get("name"): j for j in ET.fromstring(text).iter("joint")}
+    return {s: float(joints[f"{s}_mount"].find("origin").get("xyz").split()[1]) for s in ("left", "right")}
+
+
 def test_the_text_is_a_pure_function_of_the_mounting():
-    assert robot_urdf(0.5) == robot_urdf(0.5)
-    assert robot_urdf(0.5) != robot_urdf(0.6)
+    # Another interpreter (other hash seed, no shared caches) writes the same bytes.
+    code = "import sys; from hilrt.motion.urdf import robot_urdf; sys.stdout.write(robot_urdf(0.5))"
+    env = {**os.environ, "PYTHONHASHSEED": "123"}
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert fresh.stdout == robot_urdf(0.5)
+    assert _mount_y(robot_urdf(0.6)) == pytest.approx({"left": 0.3, "right": -0.3})
+    assert _mount_y(robot_urdf(0.5)) == pytest.approx({"left": 0.25, "right": -0.25})
     assert urdf_from_config(RobotConfig(arm_spacing=0.6)) == robot_urdf(0.6)
     with pytest.raises(ValueError, match="arm_spacing"):
         robot_urdf(arm_spacing=5.0)
