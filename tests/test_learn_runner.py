@@ -246,7 +246,10 @@ def test_publishes_summaries_and_obeys_a_bus_stop(tmp_path: Path, pm: PluginMana
     assert pub.seen[0] == ("status", {"status": "running", "generation": 0})
     assert pub.seen[-1][1]["status"] == "finished"
     gen = next(p for k, p in pub.seen if k == "generation")
-    assert gen["overruns"] == 12  # 6 rollouts x 2 arms x 1 overrun in the fake timing
+    first = [p for k, p in pub.seen if k == "rollout" and p["generation"] == 0]
+    per_rollout = [sum(a["overruns"] for a in (p["timing"] or {"arms": {}})["arms"].values()) for p in first]
+    assert len(first) == 6 and len(set(per_rollout)) > 1  # the fake's overruns differ between rollouts
+    assert gen["overruns"] == sum(per_rollout)
 
 
 @pytest.mark.parametrize("optimizer", ["cmaes", "groups"])
