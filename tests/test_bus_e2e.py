@@ -58,6 +58,8 @@ PLAIN_SUBSCRIBER = textwrap.dedent(
             e["bad"] += 0 if ok else 1
             if msg.get("kind") not in e["kinds"]:
                 e["kinds"].append(msg.get("kind"))
+            if msg.get("kind") == "fault":
+                e.setdefault("faults", []).append(msg.get("fault"))
 
     def on_sample(s):
         note(str(s.key_expr), str(s.encoding), s.payload.to_bytes(), "sub")
@@ -175,10 +177,8 @@ def test_hilrt_run_on_the_bus_end_to_end(tmp_path):
         out, err = run.communicate(timeout=120)
         assert run.returncode == 0, err
         assert "bus estop" in out + err
-        status = (
-            json.loads((run_dir / "status.json").read_text()) if (run_dir / "status.json").exists() else {}
-        )
-        assert status.get("reason", "bus estop") == "bus estop"
+        status = json.loads((run_dir / "status.json").read_text())
+        assert status["status"] == "finished" and status["reason"] == "bus estop"
         assert max(r["generation"] for r in rollouts) < 39  # stopped long before the last generation
     finally:
         if run is not None and run.poll() is None:
@@ -202,7 +202,4 @@ def test_hilrt_run_on_the_bus_end_to_end(tmp_path):
     assert {"runner", "arm_left", "arm_right"} <= {keys.parse(k)["component"] for k in result["alive"]}
     assert "hilrt/basketbot/cmd/estop" in seen and seen["hilrt/basketbot/cmd/estop"]["kinds"] == ["command"]
     assert seen["hilrt/run/run/config"]["how"] == "get" and seen["hilrt/run/run/best"]["how"] == "get"
-    assert (
-        "estop" in json.dumps(seen.get("hilrt/basketbot/fault", {}))
-        or seen["hilrt/basketbot/fault"]["n"] >= 1
-    )
+    assert "estop" in seen["hilrt/basketbot/fault"]["faults"]  # the robot reported the e-stop as a fault
