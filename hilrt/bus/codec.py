@@ -99,6 +99,18 @@ def validate(msg: Any, *, kind: str | None = None) -> None:
         raise PayloadError(f"{k} message lacks {', '.join(missing)}")
 
 
+def json_schema(kind: str) -> dict[str, Any]:
+    """The JSON schema of a kind's messages (a generic object for a kind this hilrt does not know)."""
+    if kind not in REQUIRED:
+        return {"title": "hilrt message", "type": "object"}
+    return {
+        "title": f"hilrt.{kind}.v{SCHEMA_VERSION}",
+        "type": "object",
+        "properties": {"v": {"const": SCHEMA_VERSION}, "kind": {"const": kind}},
+        "required": ["v", "kind", *REQUIRED[kind]],
+    }
+
+
 def _msg(kind: str, **fields: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"v": SCHEMA_VERSION, "kind": kind}
     out.update(fields)

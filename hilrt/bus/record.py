@@ -1,7 +1,6 @@
-"""Recording the bus to JSON lines and replaying it with the original timing.
+"""Recording the bus to a file (MCAP by default, or JSON lines) and replaying it with the original timing.
 
-A recording is one JSON object per line. The first is a header
-``{"hilrt_bus_record": 1, "started": <unix time>, "endpoints": [...]}``; then, in arrival order:
+A recording holds, in arrival order (the formats are in :mod:`hilrt.bus.record_files`):
 
 - a sample: ``{"key": "hilrt/basketbot/arm/left/state", "t": <unix time received>, "encoding": "...",
   "payload": <the JSON message>}`` (``"payload_b64"`` instead for a payload that is not JSON);
@@ -29,23 +28,44 @@ import orjson
 import zenoh
 
 from hilrt.bus import keys
+from hilrt.bus.record_files import (
+    FORMAT_VERSION,
+    FORMATS,
+    Format,
+    RecordError,
+    format_of,
+    open_writer,
+    read_records,
+)
 from hilrt.bus.session import BusSession
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
-
-
-class RecordError(ValueError):
-    """A file that is not a readable bus recording."""
+__all__ = [
+    "FORMATS",
+    "FORMAT_VERSION",
+    "RecordError",
+    "Recorder",
+    "Replayer",
+    "extract_run",
+    "read_recording",
+]
 
 
 class Recorder:
-    """Write every sample under ``key`` (default ``hilrt/**``) to ``out``, until :meth:`close`."""
+    """Write every sample under ``key`` (default ``hilrt/**``) to ``out``, until :meth:`close`.
 
-    def __init__(self, bus: BusSession, out: Path | IO[bytes], key: str = f"{keys.ROOT}/**") -> None:
+    ``fmt``: ``"mcap"`` or ``"jsonl"``; by default from ``out``'s suffix (``.jsonl`` → JSON lines, else MCAP).
+    """
+
+    def __init__(
+        self, bus: BusSession, out: Path | IO[bytes], key: str = f"{keys.ROOT}/**", fmt: Format | None = None
+    ) -> None:
         self.bus = bus
         self._own = not hasattr(out, "write")
+        if fmt is None:
+            fmt = format_of(Path(out)) if self._own else "mcap"
+        self.format = fmt
         self._f: IO[bytes] = open(out, "wb") if self._own else out  # type: ignore[arg-type]  # noqa: SIM115
         self._lock = threading.Lock()
         self.samples = 0
@@ -54,7 +74,7 @@ class Recorder:
         self._runs: set[str] = set()
         self._closed = False
         self._queries: queue.Queue[str | None] = queue.Queue()
-        self._write({"hilrt_bus_record": FORMAT_VERSION, "started": time.time(), "endpoints": bus.endpoints})
+        self._out = open_writer(self._f, fmt, {"started": time.time(), "endpoints": bus.endpoints})
         self._querier = threading.Thread(target=self._query_loop, name="hilrt-bus-record-query", daemon=True)
         self._querier.start()
         bus.subscribe_raw(key, self._on_sample)
@@ -63,10 +83,9 @@ class Recorder:
         )
 
     def _write(self, obj: dict[str, Any]) -> None:
-        line = orjson.dumps(obj) + b"\n"
         with self._lock:
             if not self._closed:
-                self._f.write(line)
+                self._out.write(obj)
 
     @staticmethod
     def _payload(data: bytes) -> dict[str, Any]:
@@ -125,41 +144,29 @@ class Recorder:
     def flush(self) -> None:
         with self._lock:
             if not self._closed:
-                self._f.flush()
+                self._out.flush()
 
     def close(self) -> None:
         self._queries.put(None)
         self._querier.join(timeout=3.0)
         with self._lock:
+            if self._closed:
+                return
             self._closed = True
-            self._f.flush()
+            self._out.close()  # MCAP writes its summary and footer here
             if self._own:
                 self._f.close()
 
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 def read_recording(path: Path) -> Iterator[dict[str, Any]]:
-    """The records of a recording after its header (RecordError on anything malformed)."""
-    path = Path(path)
-    if not path.is_file():
-        raise RecordError(f"{path}: no such file")
-    with open(path, "rb") as f:
-        first = f.readline()
-        try:
-            head = orjson.loads(first)
-        except orjson.JSONDecodeError:
-            head = None
-        if not isinstance(head, dict) or head.get("hilrt_bus_record") != FORMAT_VERSION:
-            raise RecordError(f"{path}: not a hilrt bus recording (line 1 is no v{FORMAT_VERSION} header)")
-        for n, line in enumerate(f, start=2):
-            if not line.strip():
-                continue
-            try:
-                rec = orjson.loads(line)
-            except orjson.JSONDecodeError as exc:
-                raise RecordError(f"{path}:{n}: not JSON ({exc})") from None
-            if not isinstance(rec, dict) or "key" not in rec or not isinstance(rec.get("t"), int | float):
-                raise RecordError(f"{path}:{n}: a record needs 'key' and 't'")
-            yield rec
+    """The records of a recording (MCAP or JSON lines) after its header (RecordError on anything malformed)."""
+    return read_records(path)
 
 
 def _data(rec: dict[str, Any]) -> bytes:

@@ -1,6 +1,7 @@
 """``hilrt bus``: record and replay the Zenoh bus, and create the certificates for authenticated commands.
 
-- ``hilrt bus record --out FILE [--connect EP] [--duration S]``: every sample (key, time, payload) as JSON lines.
+- ``hilrt bus record --out FILE [--format mcap|jsonl] [--connect EP] [--duration S]``: every sample (key, time,
+  payload) as MCAP (default; Foxglove opens it) or JSON lines.
 - ``hilrt bus replay FILE [--speed X] [--listen EP | --connect EP]``: republish with the original timing.
 - ``hilrt bus export FILE --out DIR``: the recorded run as a run directory, for ``hilrt report``.
 - ``hilrt bus certs --out DIR [--host NAME]``: a CA, the hub's and the operator's certificates (cryptography).
@@ -22,12 +23,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bus",
         help="record and replay the Zenoh bus; certificates for commands",
-        description="Record the bus to JSON lines, replay a recording, create TLS certificates (docs/bus.md).",
+        description="Record the bus to MCAP or JSON lines, replay or export a recording (either format), create "
+        "TLS certificates (docs/bus.md).",
     )
     bs = p.add_subparsers(dest="bus_command", metavar="SUBCOMMAND")
 
-    r = bs.add_parser("record", help="record every sample on the bus to JSON lines")
-    r.add_argument("--out", type=Path, required=True, metavar="FILE", help="recording to write (JSON lines)")
+    r = bs.add_parser("record", help="record every sample on the bus to MCAP (default) or JSON lines")
+    r.add_argument("--out", type=Path, required=True, metavar="FILE", help="recording to write")
+    r.add_argument(
+        "--format",
+        choices=("mcap", "jsonl"),
+        help="file format (default: jsonl for a .jsonl FILE, else mcap: one channel per key with its JSON schema)",
+    )
     r.add_argument(
         "--connect", action="append", default=[], metavar="ENDPOINT", help="hub (default tcp/127.0.0.1:7447)"
     )
@@ -132,11 +139,11 @@ def _record(args: argparse.Namespace) -> int:
     bus = _open_client(args.connect, args.namespace, args.timeout, "recorder")
     try:
         try:
-            rec = Recorder(bus, args.out, key=args.key)
+            rec = Recorder(bus, args.out, key=args.key, fmt=args.format)
         except (ValueError, OSError) as exc:
             raise CLIError(f"cannot record {args.key!r} to {args.out}: {exc}") from None
         print(
-            f"recording {args.key} from {', '.join(bus.endpoints)} to {args.out} (Ctrl-C to stop)",
+            f"recording {args.key} from {', '.join(bus.endpoints)} to {args.out} ({rec.format}; Ctrl-C to stop)",
             file=sys.stderr,
         )
         try:

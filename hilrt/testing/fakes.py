@@ -110,7 +110,9 @@ class FakeRuntime:
         # beyond ±0.5 on the right), so a test of their totals cannot pass on a constant.
         end = {s: np.asarray(plan.q[s][-1]) for s in SIDES}
         overruns = {"left": int(np.sum(end["left"] > 0)), "right": int(np.sum(np.abs(end["right"]) > 0.5))}
-        timing = {"arms": {s: {"period": {"p50": 0.004, "p99": 0.004}, "overruns": overruns[s]} for s in SIDES}}
+        timing = {
+            "arms": {s: {"period": {"p50": 0.004, "p99": 0.004}, "overruns": overruns[s]} for s in SIDES}
+        }
         return FakeExecution(True, trajs, timing)
 
 
