@@ -63,3 +63,37 @@ def eval_coefficients(c: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.nd
     q = c0 + tau * (c1 + tau * (c2 + tau * c3))
     qd = c1 + tau * (2.0 * c2 + tau * (3.0 * c3))
     return q, qd
+
+
+def segment_bounds(c: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact range of position and speed on every segment (the extrema of the cubic and of its derivative).
+
+    Args:
+        c: array, shape (n_segments, 4, n_joints): :func:`hermite_coefficients`.
+        h: array, shape (n_segments,): segment durations, s.
+
+    Returns:
+        (q_min, q_max, speed_max), each shape (n_segments, n_joints): min and max of ``q(τ)`` and max of
+        ``|qd(τ)|`` over ``τ ∈ [0, h]`` (the candidates are both ends and the roots of the derivative).
+    """
+    c0, c1, c2, c3 = (c[:, i] for i in range(4))
+    hh = np.broadcast_to(np.asarray(h, dtype=float)[:, None], c0.shape)
+    # q'(τ) = c1 + 2 c2 τ + 3 c3 τ² = 0
+    a, b = 3.0 * c3, 2.0 * c2
+    disc = b * b - 4.0 * a * c1
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    quad = a != 0.0
+    safe_a = np.where(quad, a, 1.0)
+    r1 = np.where(quad, (-b - sq) / (2.0 * safe_a), np.where(b != 0.0, -c1 / np.where(b != 0.0, b, 1.0), 0.0))
+    r2 = np.where(quad, (-b + sq) / (2.0 * safe_a), 0.0)
+    ok = (disc >= 0.0) | ~quad
+    cands = [np.zeros_like(hh), hh]
+    for r in (r1, r2):
+        cands.append(np.where(ok & (r > 0.0) & (r < hh), r, 0.0))
+    tau = np.stack(cands)  # (4, n_segments, n_joints)
+    q = c0 + tau * (c1 + tau * (c2 + tau * c3))
+    # qd'(τ) = 2 c2 + 6 c3 τ = 0
+    tv = np.where(c3 != 0.0, -c2 / np.where(c3 != 0.0, 3.0 * c3, 1.0), 0.0)
+    tauv = np.stack([np.zeros_like(hh), hh, np.where((tv > 0.0) & (tv < hh), tv, 0.0)])
+    qd = c1 + tauv * (2.0 * c2 + tauv * (3.0 * c3))
+    return q.min(axis=0), q.max(axis=0), np.abs(qd).max(axis=0)

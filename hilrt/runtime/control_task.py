@@ -32,7 +32,7 @@ from hilrt.runtime.estop import EStop
 from hilrt.runtime.execution import Execution
 from hilrt.runtime.hardware import HardwareInterface
 from hilrt.runtime.observers import ObserverSet
-from hilrt.runtime.safety import CommandClamp
+from hilrt.runtime.safety import TickGuard
 from hilrt.runtime.stats import LoopStats
 from hilrt.runtime.trajectory_controller import JointTrajectoryController
 from hilrt.types import JointCommand, JointState
@@ -73,8 +73,8 @@ class ControlTask:
         self.config, self.estop, self.observers = config, estop, observers
         self.period = ex.period
         self.stats = LoopStats(self.period)
-        self.clamp = CommandClamp(arm.limits)
-        self.q_prev = q_start
+        self.guard = TickGuard(arm.limits, ctrl.tol.path)
+        self.guard.start(q_start)
         self.sleeping = False
         self.progress = 0
         self.done = False
@@ -101,13 +101,13 @@ class ControlTask:
     async def _loop(self) -> None:
         side, arm, clock, ex, ctrl, cfg = self.side, self.arm, self.clock, self.ex, self.ctrl, self.config
         period, t0, arbiter, estop = self.period, ex.t0, ex.stop, self.estop
-        st, observers, clamp = self.stats, self.observers, self.clamp.clamp
+        st, observers, check = self.stats, self.observers, self.guard.check
         now, sleep_until, perf = clock.now, clock.sleep_until, time.perf_counter
         wake_l, late_l, read_l, write_l, busy_l = st.wake, st.lateness, st.read, st.write, st.busy
         rec_t, rec_q, cmd_t, cmd_q = self.rec_t, self.rec_q, self.cmd_t, self.cmd_q
         stale_limit, missed_limit = cfg.watchdog_stale_reads, cfg.watchdog_missed_deadlines
         barrier_timeout = cfg.barrier_timeout
-        q_prev, t_prev = self.q_prev, t0 - period
+        t_prev = t0 - period
         deadline, n_tick = t0, 0
         last_read_t = -math.inf
         stale = missed_row = 0
@@ -153,11 +153,11 @@ class ControlTask:
 
             # -- update: barrier, then the controller ----------------------------------------------------
             released = False
-            if ctrl.waiting or ctrl.due(wake, q_meas):
+            if ctrl.waiting or (wake >= ctrl.seg_end and ctrl.due(wake, q_meas)):
                 released = await self._waypoints(wake, q_meas)
                 if released is None:
                     return
-            elif not ctrl.settling and wake - ctrl.segment_end() > barrier_timeout:
+            elif not ctrl.settling and wake - ctrl.seg_end > barrier_timeout:
                 # This arm cannot finish its waypoint (waypoint tolerance): it is the late one.
                 ex.late_arm = side
                 self.stop("barrier_timeout", f"could not reach waypoint {ctrl.next_waypoint} in time", side)
@@ -165,34 +165,33 @@ class ControlTask:
 
             t_cmd = now() if released else wake
             qq = ctrl.desired_stack(t_cmd)
-            q_des = qq[0]
             done = False
-            if ctrl.settling:
+            settling = ctrl.settling
+            if settling:
                 if ctrl.goal_reached(q_meas):
                     done = True
                 elif ctrl.goal_overdue(wake):
                     self._goal_fault(q_meas)
                     return
-            else:
-                j = ctrl.path_violation(q_meas, q_des)
-                if j is not None:
-                    self.stop(
-                        "path_tolerance",
-                        f"{arm.joint_names[j]} is {abs(q_meas[j] - q_des[j]):.3f} rad off the path",
-                        side,
-                    )
-                    return
-
-            # -- write -----------------------------------------------------------------------------------
-            qc, qdc, clamped = clamp(q_des, qq[1], q_prev, t_cmd - t_prev)
+            # -- safety: path tolerance and the clamp -----------------------------------------------------
+            j, qc, qdc, clamped = check(q_meas, qq, t_cmd - t_prev, ctrl.inside_limits, not settling)
+            if j is not None:
+                self.stop(
+                    "path_tolerance",
+                    f"{arm.joint_names[j]} is {abs(q_meas[j] - qq[0, j]):.3f} rad off the path",
+                    side,
+                )
+                return
             if clamped:
                 st.clamped += 1
+
+            # -- write -----------------------------------------------------------------------------------
             p2 = perf()
             await arm.write(JointCommand(qc, qdc))
             p3 = perf()
             self.progress += 1
             write_l.append(p3 - p2)
-            q_prev, t_prev = qc, t_cmd
+            t_prev = t_cmd
             cmd_t.append(t_cmd - t0)
             cmd_q.append(qc)
             if self._started:

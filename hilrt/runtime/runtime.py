@@ -244,7 +244,7 @@ class Runtime:
         )
         for s in sides:
             arm = self.arms[s]
-            ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)))
+            ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)), arm.limits)
             ctrl.begin(t0)
             q_first = arm.limits.clip(q_start[s])  # the clamp's first q_prev: inside the position limits
             ex.tasks[s] = ControlTask(
@@ -318,10 +318,10 @@ class Runtime:
             names = tuple(self.arms[s].joint_names)
             n = len(names)
             trajectories[s] = Trajectory(
-                np.array(t.rec_t, dtype=float), np.vstack(t.rec_q) if t.rec_q else np.zeros((0, n)), names
+                np.array(t.rec_t, dtype=float), np.array(t.rec_q, dtype=float) if t.rec_q else np.zeros((0, n)), names
             )
             commanded[s] = Trajectory(
-                np.array(t.cmd_t, dtype=float), np.vstack(t.cmd_q) if t.cmd_q else np.zeros((0, n)), names
+                np.array(t.cmd_t, dtype=float), np.array(t.cmd_q, dtype=float) if t.cmd_q else np.zeros((0, n)), names
             )
         stop = ex.stop.request
         ok = stop is None and all(t.done for t in ex.tasks.values())

@@ -1,4 +1,7 @@
-"""Command clamping: every command written goes through :class:`CommandClamp` (or :func:`clamp_command`).
+"""The per-tick safety of one arm: :class:`TickGuard` (path tolerance + command clamp), :class:`CommandClamp`.
+
+Every command written goes through :class:`CommandClamp` (:func:`clamp_command` once); every measurement is
+checked against the path tolerance. :class:`TickGuard` does both in one vector pass in the common case.
 
 The e-stop latch is :mod:`hilrt.runtime.estop`, the stop arbitration :mod:`hilrt.runtime.stop`, the watchdog
 and the hung-I/O supervisor :mod:`hilrt.runtime.supervisor`; this module holds what acts on one arm's numbers.
@@ -32,7 +35,7 @@ class CommandClamp:
         self._step = np.zeros_like(self._v)
 
     def clamp(
-        self, q: np.ndarray, qd: np.ndarray | None, q_prev: np.ndarray, dt: float
+        self, q: np.ndarray, qd: np.ndarray | None, q_prev: np.ndarray, dt: float, inside: bool = False
     ) -> tuple[np.ndarray, np.ndarray | None, bool]:
         """The safe command ``(q, qd, clamped)``; ``clamped``: the position command was changed.
 
@@ -42,11 +45,19 @@ class CommandClamp:
             q_prev: array, shape (n_joints,), the previous command (or the measured position, clipped into
                 the position limits, before the first).
             dt: time since the previous command, s.
+            inside: the caller knows ``q`` lies within the position limits and ``qd`` within the velocity
+                limits (the trajectory controller's exact segment bounds): then a command that steps at most
+                ``velocity * dt`` from ``q_prev`` in every joint is returned as it is (four ufuncs, not nine),
+                else it is clamped in full.
         """
         if dt != self._dt:
             self._step = self._v * (dt if dt > 0.0 else 0.0)
             self._dt = dt
         step = self._step
+        if inside:
+            d = np.subtract(q, q_prev)
+            if np.maximum.reduce(np.abs(d, out=d) - step) <= 0.0:  # every joint within its step
+                return q, qd, False
         # With q_prev inside the position limits (the runtime guarantees it), lo <= q_prev <= hi always holds.
         lo = np.maximum(q_prev - step, self._lower)
         hi = np.minimum(q_prev + step, self._upper)
@@ -56,6 +67,72 @@ class CommandClamp:
             # Feed-forward velocity: clipped, not counted (the position command is what the servo executes).
             qd = np.minimum(np.maximum(qd, self._neg_v), self._v)
         return qc, qd, clamped
+
+
+class TickGuard:
+    """One arm's per-tick safety: the measured position within the path tolerance of the desired one, and the
+    command clamped (:class:`CommandClamp`).
+
+    In the common case — the controller says the segment lies within the limits, and every joint moves less
+    than ``velocity * dt`` since the previous command — the command needs no clamping, and both checks are
+    one pass over a 2×n buffer ``|[q_meas - q_des, q_des - q_prev]| - [path_tolerance, step]`` (four ufuncs and
+    three row copies instead of eight ufuncs on 6-vectors: each call costs ≈ 0.5-0.8 µs whatever its size).
+    Otherwise the full clamp runs. The previous command is kept here (:meth:`start` sets the first).
+
+    Args:
+        limits: the arm's limits. path_tolerance: array, shape (n_joints,), rad.
+    """
+
+    def __init__(self, limits: JointLimits, path_tolerance: np.ndarray) -> None:
+        self.clamp = CommandClamp(limits)
+        self._v = np.asarray(limits.velocity, dtype=float)
+        n = self._v.shape[0]
+        self._m = np.zeros((3, n))  # rows: measured, desired, previous command
+        self._meas, self._des, self._prev = self._m[0], self._m[1], self._m[2]
+        self._a, self._b = self._m[:2], self._m[1:]  # (measured, desired) - (desired, previous)
+        self._lim = np.zeros((2, n))  # rows: path tolerance, step allowed in dt
+        self._lim[0] = path_tolerance
+        self._step = self._lim[1]
+        self._dt = -1.0
+        self._d = np.empty((2, n))
+        self._path_tol = self._lim[0]
+
+    def start(self, q_prev: np.ndarray) -> None:
+        """The first "previous command": the measured start, clipped into the position limits."""
+        self._prev[:] = q_prev
+
+    def check(
+        self, q_meas: np.ndarray, qq: np.ndarray, dt: float, inside: bool, path: bool
+    ) -> tuple[int | None, np.ndarray, np.ndarray | None, bool]:
+        """``(bad_joint, q, qd, clamped)`` for this tick.
+
+        Args:
+            q_meas: array, shape (n_joints,): the reading. qq: array, shape (2, n_joints): desired position
+                and velocity. dt: time since the previous command, s. inside: the controller's word that the
+                segment lies within the position and velocity limits. path: check the path tolerance (not
+                while settling at the goal).
+
+        Returns:
+            ``bad_joint``: the first joint outside the path tolerance (or not a number), else None — then
+            nothing is to be written; otherwise the safe command and whether it had to be clamped.
+        """
+        q_des, qd_des = qq[0], qq[1]
+        if dt != self._dt:
+            np.multiply(self._v, dt if dt > 0.0 else 0.0, out=self._step)
+            self._dt = dt
+        self._meas[:] = q_meas if path else q_des
+        self._des[:] = q_des
+        d = np.subtract(self._a, self._b, out=self._d)
+        np.abs(d, out=d)
+        np.subtract(d, self._lim, out=d)
+        if inside and np.maximum.reduce(d, axis=None) <= 0.0:
+            self._prev[:] = q_des
+            return None, q_des, qd_des, False
+        if path and not np.maximum.reduce(d[0]) <= 0.0:  # written so that a NaN counts as outside
+            return int(np.argmax(~(d[0] <= 0.0))), q_des, qd_des, False
+        qc, qdc, clamped = self.clamp.clamp(q_des, qd_des, self._prev, dt)
+        self._prev[:] = qc
+        return None, qc, qdc, clamped
 
 
 def clamp_command(

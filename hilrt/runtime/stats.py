@@ -14,17 +14,34 @@ from typing import Any
 import numpy as np
 
 
+def percentiles(sorted_a: np.ndarray, qs: tuple[float, ...]) -> list[float]:
+    """Percentiles ``qs`` (0-100) of a sorted, non-empty sample, as ``np.percentile`` computes them (linear).
+
+    One sort and a few index operations: ``np.percentile`` costs ≈ 30 µs a call in Python overhead, and an
+    execution's summary needs about twenty.
+    """
+    n = sorted_a.shape[0]
+    out = []
+    for q in qs:
+        pos = (n - 1) * q / 100.0
+        lo = int(pos)
+        hi = lo + 1 if lo + 1 < n else lo
+        a_lo, a_hi = float(sorted_a[lo]), float(sorted_a[hi])
+        out.append(a_lo + (a_hi - a_lo) * (pos - lo))
+    return out
+
+
 def summarize(x: list[float] | array[float] | np.ndarray) -> dict[str, float]:
     """p50/p99/max/mean of a sample (zeros for an empty one)."""
-    a = np.array(x, dtype=float)  # a copy: never a view that pins an array.array buffer being appended to
+    a = np.sort(np.array(x, dtype=float))  # a copy: never a view that pins an array.array being appended to
     if a.size == 0:
         return {"n": 0, "p50": 0.0, "p99": 0.0, "max": 0.0, "mean": 0.0}
-    p50, p99 = np.percentile(a, [50.0, 99.0])
+    p50, p99 = percentiles(a, (50.0, 99.0))
     return {
         "n": int(a.size),
-        "p50": float(p50),
-        "p99": float(p99),
-        "max": float(a.max()),
+        "p50": p50,
+        "p99": p99,
+        "max": float(a[-1]),
         "mean": float(a.mean()),
     }
 
@@ -67,7 +84,7 @@ class LoopStats:
             "period": summarize(period) | {"min": float(period.min()) if period.size else 0.0},
             "jitter": {
                 "std": float(dev.std()) if dev.size else 0.0,
-                "p99_abs": float(np.percentile(np.abs(dev), 99.0)) if dev.size else 0.0,
+                "p99_abs": percentiles(np.sort(np.abs(dev)), (99.0,))[0] if dev.size else 0.0,
             },
             "lateness": summarize(self.lateness[start:]),
             "read_latency": summarize(self.read[start:]),

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.motion.hermite import hermite_coefficients
-from hilrt.types import WaypointPlan
+from hilrt.motion.hermite import hermite_coefficients, segment_bounds
+from hilrt.types import JointLimits, WaypointPlan
 
 
 @dataclass(frozen=True)
@@ -60,9 +60,15 @@ class JointTrajectoryController:
     Args:
         plan: the plan; side: which arm's part.
         tolerances: see :class:`Tolerances`.
+        limits: the arm's limits, if known: then :attr:`inside_limits` tells, for the last desired sample,
+            whether its whole segment (or the held waypoint) lies within the position and velocity limits
+            (exact extrema of the cubic, :func:`hilrt.motion.hermite.segment_bounds`), so the command clamp
+            may skip the limit clips (it still limits the step from the previous command).
     """
 
-    def __init__(self, plan: WaypointPlan, side: str, tolerances: Tolerances) -> None:
+    def __init__(
+        self, plan: WaypointPlan, side: str, tolerances: Tolerances, limits: JointLimits | None = None
+    ) -> None:
         self.side = side
         self.tol = tolerances
         self.q_wp = np.asarray(plan.q[side], dtype=float)
@@ -75,8 +81,20 @@ class JointTrajectoryController:
         # The basis rows [[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]], filled in place each tick (no allocation).
         self._basis = np.zeros((2, 4))
         self._basis[0, 0] = self._basis[1, 1] = 1.0
+        self._seg_inside = [False] * self.n_segments
+        self._wp_inside = [False] * self.q_wp.shape[0]
+        if limits is not None:
+            lo, hi, speed = segment_bounds(self.coeffs, np.asarray(self.h))
+            lower, upper, v = limits.lower, limits.upper, limits.velocity
+            self._seg_inside = (
+                np.all(lo >= lower, axis=1) & np.all(hi <= upper, axis=1) & np.all(speed <= v, axis=1)
+            ).tolist()
+            self._wp_inside = np.all((self.q_wp >= lower) & (self.q_wp <= upper), axis=1).tolist()
+        self.inside_limits = False
+        """The last :meth:`desired_stack` sample's segment lies within the limits (see ``limits``)."""
         self.k = 0
         self.seg_start = 0.0
+        self.seg_end = self.h[0]
         self.waiting = False
         self.settling = False
         self.t_end: float | None = None
@@ -84,6 +102,7 @@ class JointTrajectoryController:
     def begin(self, t0: float) -> None:
         """Start segment 0 at clock time ``t0``."""
         self.k, self.seg_start, self.waiting, self.settling, self.t_end = 0, float(t0), False, False, None
+        self.seg_end = self.seg_start + self.h[0]
 
     @property
     def next_waypoint(self) -> int:
@@ -91,12 +110,12 @@ class JointTrajectoryController:
         return self.k + 1
 
     def segment_end(self) -> float:
-        """Nominal clock time at which the current segment ends."""
-        return self.seg_start + self.h[self.k]
+        """Nominal clock time at which the current segment ends (also the attribute ``seg_end``)."""
+        return self.seg_end
 
     def due(self, t: float, q_measured: np.ndarray) -> bool:
         """True when the arm has finished the current segment at time ``t`` (and is not yet waiting)."""
-        if self.waiting or self.settling or t < self.segment_end():
+        if self.waiting or self.settling or t < self.seg_end:
             return False
         if self.tol.waypoint is not None:
             return bool(np.all(np.abs(q_measured - self.q_wp[self.k + 1]) <= self.tol.waypoint))
@@ -117,6 +136,7 @@ class JointTrajectoryController:
             self.t_end = float(t_start)
         else:
             self.seg_start = float(t_start)
+            self.seg_end = self.seg_start + self.h[self.k]
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired (position, velocity), shape (n_joints,) each, at clock time ``t``."""
@@ -130,9 +150,12 @@ class JointTrajectoryController:
         while waiting or settling the held waypoint with zero velocity.
         """
         if self.settling or self.waiting:
+            i = -1 if self.settling else self.k + 1
             hold = self._hold
-            hold[0] = self.q_wp[-1] if self.settling else self.q_wp[self.k + 1]
+            hold[0] = self.q_wp[i]
+            self.inside_limits = self._wp_inside[i]
             return hold.copy()
+        self.inside_limits = self._seg_inside[self.k]
         h = self.h[self.k]
         tau = t - self.seg_start
         tau = 0.0 if tau < 0.0 else (h if tau > h else tau)
@@ -143,12 +166,7 @@ class JointTrajectoryController:
         b[0, 3] = t2 * tau
         b[1, 2] = 2.0 * tau
         b[1, 3] = 3.0 * t2
-        return b @ self._segments[self.k]
-
-    def path_violation(self, q_measured: np.ndarray, q_desired: np.ndarray) -> int | None:
-        """Index of the first joint outside the path tolerance, or None."""
-        bad = np.abs(q_measured - q_desired) > self.tol.path
-        return int(np.argmax(bad)) if np.count_nonzero(bad) else None
+        return np.dot(b, self._segments[self.k])  # np.dot: a third cheaper than @ on these small arrays
 
     def goal_reached(self, q_measured: np.ndarray) -> bool:
         return bool(np.all(np.abs(q_measured - self.q_wp[-1]) <= self.tol.goal))
