@@ -139,3 +139,23 @@ def test_top_speed_part_runs_at_the_cap_with_a_ramp_and_a_hard_stop():
     i_rest = np.nonzero(v < 0.05 * v.max())[0]
     i_rest = i_rest[i_rest > i_top][0]
     assert t[i_rest] - t[i_top] < 0.06
+
+
+def test_segment_bounds_are_the_exact_extrema():
+    from hilrt.motion.hermite import segment_bounds
+
+    rng = np.random.default_rng(3)
+    tk = np.cumsum(rng.uniform(0.005, 0.05, 60))
+    q, v = rng.normal(size=(60, 6)), rng.normal(size=(60, 6)) * 5
+    v[::7] = 0.0
+    q[5], v[4], v[5] = q[4], 0.0, 0.0  # a constant segment
+    c, h = hermite_coefficients(tk, q, v), np.diff(tk)
+    lo, hi, speed = segment_bounds(c, h)
+    s = np.linspace(0.0, 1.0, 20001)
+    for k in range(h.size):
+        qq, qd = eval_coefficients(np.repeat(c[k : k + 1], s.size, axis=0), s * h[k])
+        assert np.all(qq.min(axis=0) >= lo[k] - 1e-12) and np.all(qq.max(axis=0) <= hi[k] + 1e-12)
+        np.testing.assert_allclose(qq.min(axis=0), lo[k], atol=1e-6)
+        np.testing.assert_allclose(qq.max(axis=0), hi[k], atol=1e-6)
+        assert np.all(np.abs(qd).max(axis=0) <= speed[k] + 1e-9)
+        np.testing.assert_allclose(np.abs(qd).max(axis=0), speed[k], rtol=1e-4, atol=1e-9)

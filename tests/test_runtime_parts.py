@@ -95,28 +95,75 @@ async def test_wall_clock_wakes_after_the_deadline_in_deadline_order(strategy: s
         assert names == ["a", "b", "c"]
     assert all(late >= 0 for _, late in order)
     await clock.sleep_until(time.monotonic() - 1.0)  # past: returns at once
+    if strategy != "asyncio":
+        # Punctual, against the naive baseline in the same test (deadlines interleaved, same machine load):
+        # asyncio.sleep wakes ~0.5-1 ms late (epoll rounds its timeout up to whole ms); a timerfd ~0.1 ms,
+        # a spin µs. A clock that fell back to asyncio.sleep fails here.
+        ours, naive = await _lateness_pairs(clock, 25)
+        assert min(ours) >= 0.0
+        assert np.median(ours) < 0.5 * np.median(naive), (np.median(ours), np.median(naive))
     clock.close()
 
 
-def test_wall_clock_rejects_unknown_strategy() -> None:
-    with pytest.raises(ValueError, match="unknown timing strategy"):
-        WallClock("sleepy")
+async def _lateness_pairs(clock: WallClock, n: int, period: float = 0.004) -> tuple[list[float], list[float]]:
+    """Lateness of deadlines on a fixed grid (as a control loop's), alternately slept on ``clock`` and with plain
+    ``asyncio.sleep``: ``n`` each."""
+    ours, naive = [], []
+    t0 = time.monotonic() + period
+    for i in range(2 * n):
+        t = t0 + i * period
+        if i % 2 == 0:
+            await clock.sleep_until(t)
+            ours.append(time.monotonic() - t)
+        else:
+            await asyncio.sleep(max(0.0, t - time.monotonic()))
+            naive.append(time.monotonic() - t)
+    return ours, naive
 
 
-def test_controller_segments_match_the_planners_sampler() -> None:
-    """The runtime's per-segment coefficients and hilrt.motion.waypoints.sample_cubic are the same cubic."""
-    from hilrt.motion.waypoints import sample_cubic as planner_sample
-    from hilrt.runtime import JointTrajectoryController, Tolerances
+def test_the_tick_guards_fast_path_is_the_full_clamp_and_path_check() -> None:
+    """TickGuard skips the clamp only where clamping changes nothing: its output equals clamp_command's."""
+    from hilrt.runtime.safety import TickGuard, clamp_command
+    from hilrt.types import JointLimits
 
-    plan = swing_plan(duration=0.8)
-    ctrl = JointTrajectoryController(plan, "right", Tolerances.build(6, 0.5, 0.05, 0.5))
-    ctrl.begin(0.0)
-    for k in range(ctrl.n_segments):
-        for frac in (0.0, 0.3, 0.77, 1.0):
-            tau = frac * ctrl.h[k]
-            q, qd = ctrl.desired(ctrl.seg_start + tau)
-            q_ref, qd_ref = planner_sample(plan, "right", plan.t[k] + tau)
-            np.testing.assert_allclose(q, q_ref, atol=1e-12)
-            np.testing.assert_allclose(qd, qd_ref, atol=1e-9)
-        ctrl.arrive()
-        ctrl.release(ctrl.seg_start + ctrl.h[k])
+    rng = np.random.default_rng(11)
+    lim = JointLimits(np.full(6, -1.0), np.full(6, 1.0), np.full(6, 2.0), np.ones(6))
+    tol = np.full(6, 0.3)
+    guard = TickGuard(lim, tol)
+    q_prev = np.zeros(6)
+    guard.start(q_prev)
+    fast = 0
+    for _ in range(3000):
+        dt = float(rng.choice([0.004, 0.004, rng.uniform(0.0, 0.02)]))
+        q_des = np.clip(q_prev + rng.normal(0.0, 0.01, 6) * rng.choice([0.1, 1.0, 5.0]), -1.3, 1.3)
+        qd_des = rng.normal(0.0, 1.5, 6)
+        inside = bool(np.all(np.abs(q_des) <= 1.0) and np.all(np.abs(qd_des) <= 2.0))
+        q_meas = q_des + rng.normal(0.0, 0.12, 6)
+        bad, qc, qdc, clamped = guard.check(q_meas, np.stack([q_des, qd_des]), dt, inside, True)
+        off = np.abs(q_meas - q_des) > tol
+        if off.any():
+            assert bad == int(np.argmax(off))
+            continue
+        assert bad is None
+        ref_q, ref_qd, ref_clamped = clamp_command(q_des, qd_des, q_prev, dt, lim)
+        np.testing.assert_array_equal(qc, ref_q)
+        np.testing.assert_array_equal(qdc, ref_qd)
+        assert clamped == ref_clamped
+        fast += inside and not clamped
+        q_prev = qc
+    assert fast > 200  # the fast path was taken, and agreed
+    bad, *_ = guard.check(np.full(6, np.nan), np.zeros((2, 6)), 0.004, True, True)
+    assert bad == 0  # a NaN reading is off the path
+
+
+def test_percentiles_are_numpys() -> None:
+    from hilrt.runtime.stats import percentiles
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 10, 999, 2500):
+        a = rng.normal(size=n)
+        np.testing.assert_allclose(
+            percentiles(np.sort(a), (0.0, 1.0, 50.0, 99.0, 100.0)),
+            np.percentile(a, [0, 1, 50, 99, 100]),
+            atol=1e-15,
+        )

@@ -14,7 +14,7 @@ In one run:
 - ``machine``: load average and CPU steal over the run, and how many ticks of each phase were more than 1 ms
   late (on a shared VM these stalls hit every phase alike: they are the host's, not the loop's).
 
-Goals (issue 4): p99 lateness ≤ 300 µs, zero overruns, barrier skew < one period, ≤ 10 % of a core per arm,
+Goals (issues 4 and 15): p99 lateness ≤ 300 µs, zero overruns, barrier skew < one period, ≤ 10 % of a core per arm,
 ≥ 20 000 virtual arm-ticks/s. This is a benchmark, not a test: figures depend on the machine and its load.
 """
 
@@ -38,7 +38,14 @@ from hilrt.runtime.plans import swing_plan
 from hilrt.runtime.wall_clock import STRATEGIES
 from hilrt.types import SIDES, JointCommand, JointState
 
-GOALS = {"p99_lateness_us": 300.0, "overruns": 0, "cpu_per_arm_pct": 10.0, "virtual_arm_ticks_per_s": 20000.0}
+GOALS = {
+    "p99_lateness_us": 300.0,
+    "overruns": 0,
+    "cpu_per_arm_pct": 10.0,
+    "virtual_arm_ticks_per_s": 40000.0,
+    "p99_thread_over_runtime": 1.0,
+    "p50_naive_over_runtime": 4.0,
+}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -337,22 +344,59 @@ class _NullArm:
         return []
 
 
-async def _null_arm_rate(seconds: float, rate: float) -> float:
+async def _null_arm_rates(seconds: float, rate: float) -> tuple[list[float], list[float]]:
+    """Per rollout: arm-ticks per wall second and per CPU second of the runtime with null arms."""
     clock = VirtualClock()
     plan = swing_plan(duration=2.0, amplitude=0.6)
     arms = {s: _NullArm(s, clock, plan.start(s)) for s in SIDES}
     rt = Runtime(arms, clock, RuntimeConfig(rate_hz=rate))
-    rates = []
+    wall, cpu = [], []
     while clock.now() < seconds:
         for s in SIDES:
             arms[s].q = plan.start(s).copy()
-        r0 = time.perf_counter()
+        r0, c0 = time.perf_counter(), time.process_time()
         r = await rt.execute(plan)
-        rates.append(sum(r.timing["arms"][s]["ticks"] for s in SIDES) / (time.perf_counter() - r0))
-    return float(np.median(rates))
+        w, c = time.perf_counter() - r0, time.process_time() - c0
+        if not r.ok:
+            raise CLIError(f"virtual rollout (null arms) failed: {r.stop_reason} {r.faults}", exit_code=1)
+        n = sum(r.timing["arms"][s]["ticks"] for s in SIDES)
+        wall.append(n / w)
+        cpu.append(n / max(c, 1e-9))
+    return wall, cpu
+
+
+async def _bare_clock_rates(n: int, period: float) -> tuple[float, float]:
+    """The bare clock: two tasks doing nothing but sleeping on it; arm-ticks per wall and per CPU second."""
+    bare = VirtualClock()
+
+    async def loop(clock: VirtualClock = bare) -> None:
+        for i in range(1, n + 1):
+            await clock.sleep_until(i * period)
+
+    b0, c0 = time.perf_counter(), time.process_time()
+    await asyncio.gather(loop(), loop())
+    return 2 * n / (time.perf_counter() - b0), 2 * n / max(time.process_time() - c0, 1e-9)
 
 
 async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
+    """The runtime's own cost on the virtual clock (null arms), beside the bare clock, rounds interleaved.
+
+    ``arm_ticks_per_s`` is the runtime with null arms (arms that cost nothing): the median rollout of the best
+    of three rounds, each round a runtime phase and a bare-clock phase back to back, so both meet the same
+    machine. Per CPU second as well (``*_per_cpu_s``): on a loaded machine the process loses the CPU now and
+    then, which wall time counts and CPU time does not. Then the same runtime with ideal arms (the servo model
+    integrated every tick) for the real-time factor.
+    """
+    period = 1.0 / rate
+    n_bare = max(int(seconds * rate / 3), 5000)
+    rounds = []
+    for _ in range(3):
+        wall, cpu = await _null_arm_rates(max(seconds / 3, 2.0), rate)
+        rounds.append(
+            (float(np.median(wall)), float(np.median(cpu)), *await _bare_clock_rates(n_bare, period))
+        )
+    null_wall, null_cpu, bare_wall, bare_cpu = (max(r[i] for r in rounds) for i in range(4))
+
     clock = VirtualClock()
     plan = swing_plan(duration=2.0, amplitude=0.6)
     arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
@@ -372,34 +416,22 @@ async def _virtual_phase(seconds: float, rate: float) -> dict[str, Any]:
         rollouts += 1
     wall = time.perf_counter() - w0
     virt = clock.now() - v0
-
-    # Baseline: the bare clock, two tasks doing nothing but sleeping on it (best of 3: a host stall in a
-    # run this short would otherwise decide the figure).
-    period = 1.0 / rate
-    n = max(int(seconds * rate), 5000)
-    bare_rates = []
-    for _ in range(3):
-        bare = VirtualClock()
-
-        async def loop(clock: VirtualClock = bare) -> None:
-            for i in range(1, n + 1):
-                await clock.sleep_until(i * period)
-
-        b0 = time.perf_counter()
-        await asyncio.gather(loop(), loop())
-        bare_rates.append(2 * n / (time.perf_counter() - b0))
-    bare_rate = max(bare_rates)
-    null_rate = await _null_arm_rate(min(seconds, 20.0), rate)
     return {
-        "rollouts": rollouts,
-        "virtual_s": round(virt, 3),
-        "wall_s": round(wall, 3),
-        "arm_ticks_per_s": round(ticks / wall),
-        "arm_ticks_per_s_median_rollout": round(float(np.median(rates))),
-        "realtime_factor": round(virt / wall, 1),
-        "null_arm_arm_ticks_per_s_median_rollout": round(null_rate),
-        "bare_clock_arm_ticks_per_s": round(bare_rate),
-        "bare_clock_over_runtime": round(bare_rate / float(np.median(rates)), 2),
+        "arm_ticks_per_s": round(null_wall),
+        "arm_ticks_per_cpu_s": round(null_cpu),
+        "bare_clock_arm_ticks_per_s": round(bare_wall),
+        "bare_clock_arm_ticks_per_cpu_s": round(bare_cpu),
+        "bare_clock_over_runtime": round(bare_wall / null_wall, 2),
+        "bare_clock_over_runtime_cpu": round(bare_cpu / null_cpu, 2),
+        "runtime_us_per_arm_tick_cpu": round(1e6 / null_cpu - 1e6 / bare_cpu, 2),
+        "ideal_arms": {
+            "rollouts": rollouts,
+            "virtual_s": round(virt, 3),
+            "wall_s": round(wall, 3),
+            "arm_ticks_per_s": round(ticks / wall),
+            "arm_ticks_per_s_median_rollout": round(float(np.median(rates))),
+            "realtime_factor": round(virt / wall, 1),
+        },
     }
 
 
@@ -459,9 +491,22 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "zero_overruns": runtime["overruns"] == 0,
         "skew_lt_period": runtime["barrier"]["skew_max_us"] < period_us,
         "cpu_per_arm_le_10pct": runtime["cpu_per_arm_pct"] <= GOALS["cpu_per_arm_pct"],
-        "virtual_ge_20k_arm_ticks": virtual["arm_ticks_per_s"] >= GOALS["virtual_arm_ticks_per_s"],
+        "virtual_ge_40k_arm_ticks": virtual["arm_ticks_per_s"] >= GOALS["virtual_arm_ticks_per_s"],
     }
     nv, th = base["naive_asyncio"], base["thread_sleep"]
+    ratios = {
+        "p50_lateness_naive_over_runtime": _ratio(nv["p50_us"], runtime["p50_lateness_us"]),
+        "p99_lateness_naive_over_runtime": _ratio(nv["p99_us"], runtime["p99_lateness_us"]),
+        "p50_lateness_thread_over_runtime": _ratio(th["p50_us"], runtime["p50_lateness_us"]),
+        "p99_lateness_thread_over_runtime": _ratio(th["p99_us"], runtime["p99_lateness_us"]),
+        "p50_lateness_naive_over_runtime_first_woken": _ratio(nv["p50_us"], runtime["first_woken"]["p50_us"]),
+    }
+    goals["p99_thread_over_runtime_ge_1"] = (ratios["p99_lateness_thread_over_runtime"] or 0.0) >= GOALS[
+        "p99_thread_over_runtime"
+    ]
+    goals["p50_naive_over_runtime_ge_4"] = (ratios["p50_lateness_naive_over_runtime"] or 0.0) >= GOALS[
+        "p50_naive_over_runtime"
+    ]
     return {
         "benchmark": "loop",
         "rate_hz": args.rate,
@@ -470,15 +515,7 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "slices": n_slices,
         "runtime": runtime,
         "baselines": base,
-        "ratios": {
-            "p50_lateness_naive_over_runtime": _ratio(nv["p50_us"], runtime["p50_lateness_us"]),
-            "p99_lateness_naive_over_runtime": _ratio(nv["p99_us"], runtime["p99_lateness_us"]),
-            "p50_lateness_thread_over_runtime": _ratio(th["p50_us"], runtime["p50_lateness_us"]),
-            "p99_lateness_thread_over_runtime": _ratio(th["p99_us"], runtime["p99_lateness_us"]),
-            "p50_lateness_naive_over_runtime_first_woken": _ratio(
-                nv["p50_us"], runtime["first_woken"]["p50_us"]
-            ),
-        },
+        "ratios": ratios,
         "virtual": virtual,
         "with_sensor": with_sensor,
         "strategies": strategies,
@@ -527,10 +564,10 @@ def _print(res: dict[str, Any]) -> None:
         f" max {bb['skew_max_us']} µs, late releases {bb['late_releases']}; spin {rt['spin_pct_of_core']} % of a core"
     )
     print(
-        f"  virtual: {v['arm_ticks_per_s']} arm-ticks/s (median rollout {v['arm_ticks_per_s_median_rollout']};"
-        f" {v['realtime_factor']}x real time, {v['rollouts']} rollouts);"
-        f" runtime alone (null arms) {v['null_arm_arm_ticks_per_s_median_rollout']};"
-        f" bare clock {v['bare_clock_arm_ticks_per_s']} arm-ticks/s"
+        f"  virtual: runtime (null arms) {v['arm_ticks_per_s']} arm-ticks/s ({v['arm_ticks_per_cpu_s']} per CPU s),"
+        f" bare clock {v['bare_clock_arm_ticks_per_s']} ({v['bare_clock_arm_ticks_per_cpu_s']} per CPU s):"
+        f" bare/runtime {v['bare_clock_over_runtime']}x; ideal arms {v['ideal_arms']['arm_ticks_per_s']}"
+        f" arm-ticks/s ({v['ideal_arms']['realtime_factor']}x real time)"
     )
     ws = res["with_sensor"]
     if ws:

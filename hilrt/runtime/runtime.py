@@ -91,6 +91,7 @@ class Runtime:
         """The e-stop latch: ``runtime.estop.trigger(reason)`` from anywhere stops every arm; ``reset()``."""
         self._arbiter = StopArbiter(clock, self.observers.emit)
         self._sensors: list[SensorTask] = []
+        self._tol_cache: dict[int, Tolerances] = {}
         self._signals: list[int] = []
         self.last_result: ExecutionResult | None = None
         self.last_barrier: WaypointBarrier | None = None
@@ -167,10 +168,14 @@ class Runtime:
                 raise ValueError(f"{side}: plan contains non-finite values")
 
     def _tolerances(self, n_joints: int) -> Tolerances:
-        c = self.config
-        return Tolerances.build(
-            n_joints, c.path_tolerance, c.goal_tolerance, c.goal_time_tolerance, c.waypoint_tolerance
-        )
+        tol = self._tol_cache.get(n_joints)
+        if tol is None:  # the config does not change: built once per joint count
+            c = self.config
+            tol = Tolerances.build(
+                n_joints, c.path_tolerance, c.goal_tolerance, c.goal_time_tolerance, c.waypoint_tolerance
+            )
+            self._tol_cache[n_joints] = tol
+        return tol
 
     async def execute(self, plan: WaypointPlan) -> ExecutionResult:
         """Execute ``plan`` on all arms; returns when every arm holds again (see :class:`ExecutionResult`)."""

@@ -50,7 +50,7 @@ class CommandClamp:
                 ``velocity * dt`` from ``q_prev`` in every joint is returned as it is (four ufuncs, not nine),
                 else it is clamped in full.
         """
-        if dt != self._dt:
+        if not -1e-9 <= dt - self._dt <= 1e-9:  # see TickGuard.check
             self._step = self._v * (dt if dt > 0.0 else 0.0)
             self._dt = dt
         step = self._step
@@ -117,7 +117,9 @@ class TickGuard:
             nothing is to be written; otherwise the safe command and whether it had to be clamped.
         """
         q_des, qd_des = qq[0], qq[1]
-        if dt != self._dt:
+        # Grid times t0 + n·period differ by one period only to the last bit: compare with a tolerance so the
+        # step is not recomputed every tick (1 ns is a step of nanoradians, far below any servo's resolution).
+        if not -1e-9 <= dt - self._dt <= 1e-9:
             np.multiply(self._v, dt if dt > 0.0 else 0.0, out=self._step)
             self._dt = dt
         self._meas[:] = q_meas if path else q_des
