@@ -7,7 +7,6 @@ import asyncio
 import time
 
 import numpy as np
-
 import pytest
 
 from hilrt.config.schema import RuntimeConfig

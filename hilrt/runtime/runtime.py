@@ -323,10 +323,14 @@ class Runtime:
             names = tuple(self.arms[s].joint_names)
             n = len(names)
             trajectories[s] = Trajectory(
-                np.array(t.rec_t, dtype=float), np.array(t.rec_q, dtype=float) if t.rec_q else np.zeros((0, n)), names
+                np.array(t.rec_t, dtype=float),
+                np.array(t.rec_q, dtype=float) if t.rec_q else np.zeros((0, n)),
+                names,
             )
             commanded[s] = Trajectory(
-                np.array(t.cmd_t, dtype=float), np.array(t.cmd_q, dtype=float) if t.cmd_q else np.zeros((0, n)), names
+                np.array(t.cmd_t, dtype=float),
+                np.array(t.cmd_q, dtype=float) if t.cmd_q else np.zeros((0, n)),
+                names,
             )
         stop = ex.stop.request
         ok = stop is None and all(t.done for t in ex.tasks.values())
