@@ -18,13 +18,20 @@ def test_bench_loop_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert res["slices"] == 2 and rt["rollouts"] == 2 and rt["failed_rollouts"] == 0
     assert rt["ticks"] > 0 and rt["first_woken"]["n"] > 0 and rt["barrier"]["waypoints"] > 0
     assert {"naive_asyncio", "thread_sleep"} == set(res["baselines"])
-    assert res["virtual"]["arm_ticks_per_s"] > 0 and res["with_sensor"]["frames"] > 0
+    v = res["virtual"]
+    assert v["arm_ticks_per_s"] > 0 and v["arm_ticks_per_cpu_s"] > 0 and v["ideal_arms"]["rollouts"] > 0
+    # The bare clock only sleeps: the runtime doing a tick's work can never be faster than it.
+    assert v["bare_clock_arm_ticks_per_cpu_s"] > v["arm_ticks_per_cpu_s"]
+    assert res["with_sensor"]["frames"] > 0
+    assert {"p50_lateness_naive_over_runtime", "p99_lateness_thread_over_runtime"} <= set(res["ratios"])
     assert set(res["goals"]) == {
         "p99_lateness_le_300us",
         "zero_overruns",
         "skew_lt_period",
         "cpu_per_arm_le_10pct",
-        "virtual_ge_20k_arm_ticks",
+        "virtual_ge_40k_arm_ticks",
+        "p99_thread_over_runtime_ge_1",
+        "p50_naive_over_runtime_ge_4",
     }
 
 
