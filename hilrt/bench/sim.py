@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -170,19 +171,28 @@ def run(
         for _ in range(repeats):
             backend.motor_log = []
             steps0 = backend.stepped_total
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result, trail = loop.run_until_complete(_hilrt_rollout(backend, plan, cfg.runtime))
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             steps = backend.stepped_total - steps0
             sim = steps / physics_hz
-            ours.append({"wall_s": wall, "sim_s": sim, "steps": steps, "trail": trail, "ok": bool(result.ok)})
+            ours.append(
+                {
+                    "wall_s": wall,
+                    "cpu_s": cpu,
+                    "sim_s": sim,
+                    "steps": steps,
+                    "trail": trail,
+                    "ok": bool(result.ok),
+                }
+            )
             log, backend.motor_log = backend.motor_log, None
             spawn = np.asarray(backend.spawn_point)
-            bwall, bsteps, final = bare.replay(plan, spawn, log)
-            base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
+            b = bare.replay(plan, spawn, log)
+            base.append({**b, "sim_s": b["steps"] / physics_hz})
             # The same steps with the ball far away, untouched, and the arms stepped all along.
-            fwall, fsteps, _ = bare.replay(plan, spawn, log, ball_far=True)
-            free.append({"wall_s": fwall, "sim_s": fsteps / physics_hz, "steps": fsteps})
+            f = bare.replay(plan, spawn, log, ball_far=True)
+            free.append({**f, "sim_s": f["steps"] / physics_hz})
     finally:
         loop.close()
         backend.close()
@@ -190,8 +200,12 @@ def run(
 
     def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         w = np.array([r["wall_s"] for r in rows])
+        c = np.array([r["cpu_s"] for r in rows])
         sim = rows[0]["sim_s"]
         return {
+            # CPU time of this process: what a rollout costs, whatever else the machine runs meanwhile.
+            "cpu_s_median": round(float(np.median(c)), 5),
+            "realtime_factor_cpu_median": round(sim / float(np.median(c)), 1),
             "wall_s_median": round(float(np.median(w)), 5),
             "wall_s_min": round(float(w.min()), 5),
             "sim_s": round(sim, 4),
@@ -204,6 +218,7 @@ def run(
     s_ours, s_bare = summary(ours), summary(base)
     trail = ours[-1]["trail"]
     overhead = [o["wall_s"] / b["wall_s"] - 1.0 for o, b in zip(ours, base, strict=True)]
+    overhead_cpu = [o["cpu_s"] / b["cpu_s"] - 1.0 for o, b in zip(ours, base, strict=True)]
     return {
         "benchmark": "sim",
         "physics_hz": physics_hz,
@@ -225,6 +240,8 @@ def run(
         "bare_ball_untouched": summary(free),
         "overhead_pct_median": round(100 * float(np.median(overhead)), 1),
         "overhead_pct_best": round(100 * float(min(overhead)), 1),
+        "overhead_pct_cpu_median": round(100 * float(np.median(overhead_cpu)), 1),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
         "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},
     }  # fmt: skip
 

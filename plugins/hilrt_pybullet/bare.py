@@ -41,12 +41,13 @@ class BareReplay:
 
     def replay(
         self, plan: WaypointPlan, spawn: np.ndarray, log: list[Any], ball_far: bool = False
-    ) -> tuple[float, int, list[float]]:
+    ) -> dict[str, Any]:
         """Replay ``log`` from the plan's start pose with the ball at ``spawn`` (or, with ``ball_far``, far
         away, untouched, and the arms stepped all along: what the arms alone cost).
 
         Returns:
-            (wall time of the stepping, s; physics steps; the ball's final position (3,)).
+            ``wall_s`` and ``cpu_s`` (this process's CPU time) of the stepping, ``steps``, ``final``: the ball's
+            final position (3,).
         """
         w, flight = self.world, self.flight
         cid, robot, ball, joints, effort = w.cid, w.robot, w.ball, w.all_joints, self.effort
@@ -68,7 +69,7 @@ class BareReplay:
         steps = 0
         flying = False
         step, motors, vc = p.stepSimulation, p.setJointMotorControlArray, p.VELOCITY_CONTROL
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for v, n in log:
             if v is None:
                 if not flying:
@@ -84,9 +85,10 @@ class BareReplay:
                 for _ in range(n):
                     step(physicsClientId=cid)
             steps += n
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         c, b = (fcid, flight.ball) if flying else (cid, ball)
-        return wall, steps, list(p.getBasePositionAndOrientation(b, physicsClientId=c)[0])
+        final = list(p.getBasePositionAndOrientation(b, physicsClientId=c)[0])
+        return {"wall_s": wall, "cpu_s": cpu, "steps": steps, "final": final}
 
     def close(self) -> None:
         self.world.close()
