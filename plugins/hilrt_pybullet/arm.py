@@ -7,15 +7,26 @@ per control tick) lives in :func:`servo_velocity`, applied by the backend before
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from hilrt.motion import robot_model as rm
+from hilrt.runtime.clock import Clock
 from hilrt.types import Fault, JointCommand, JointState
 
-if TYPE_CHECKING:
-    from hilrt_pybullet.backend import PyBulletBackend
+
+class ServoArrays(Protocol):
+    """What a :class:`SimArm` views: both arms' servo state, arrays of shape (12,) (left then right), and the
+    clock. The backend provides it; the arm does not know the backend."""
+
+    clock: Clock
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    target: np.ndarray
+    ff: np.ndarray
+    torque: np.ndarray
 
 
 def servo_velocity(
@@ -41,7 +52,7 @@ def servo_velocity(
 
 
 class SimArm:
-    """One simulated arm (6 joints) of a :class:`~hilrt_pybullet.backend.PyBulletBackend`.
+    """One simulated arm (6 joints): a view on the servo arrays of a backend (:class:`ServoArrays`).
 
     Attributes:
         side: "left" or "right".
@@ -49,7 +60,7 @@ class SimArm:
         limits: the Manipulator-H limits.
     """
 
-    def __init__(self, backend: PyBulletBackend, side: str, sl: slice) -> None:
+    def __init__(self, backend: ServoArrays, side: str, sl: slice) -> None:
         self.side = side
         self.joint_names = rm.joint_names(side)
         self.limits = rm.joint_limits()

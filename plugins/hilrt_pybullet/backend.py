@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
@@ -26,11 +25,9 @@ from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
 from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
 from hilrt_pybullet.arm import SimArm, servo_velocity
+from hilrt_pybullet.bare import BareReplay
 from hilrt_pybullet.options import PyBulletOptions
-
-if TYPE_CHECKING:
-    from hilrt_pybullet.bare import BareReplay
-
+from hilrt_pybullet.render import check_mp4, render_view, write_video
 from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_contact, set_ball_state
 
 try:
@@ -107,9 +104,6 @@ class PyBulletBackend:
         """The box around the resting robot grown by the ball's radius, while the ball flies."""
         self._ball_r = experiment.task.ball.radius
         self._read_joints()
-        from hilrt_pybullet.camera import set_active_backend
-
-        set_active_backend(self)
 
     # -- perturbations (``perturb:``; hilrt.learn.perturb draws them) -------------------------------------
     _perturbation: Perturbation | None = None
@@ -252,8 +246,6 @@ class PyBulletBackend:
         self._prepared = False
         trail = self._trail()
         if o.video_path is not None:
-            from hilrt_pybullet.video import write_video
-
             write_video(self._frames, o.video_path, o.video_fps)
         return trail
 
@@ -302,8 +294,6 @@ class PyBulletBackend:
 
     def bare_baseline(self) -> BareReplay:
         """The same scene in plain pybullet, to replay :attr:`motor_log` (``hilrt bench sim``)."""
-        from hilrt_pybullet.bare import BareReplay
-
         return BareReplay(self.experiment, self.options)
 
     def __enter__(self) -> PyBulletBackend:
@@ -358,8 +348,6 @@ class PyBulletBackend:
             if lag > 0:
                 time.sleep(lag)
         if record and self.options.video_path is not None and self.steps / self.hz >= self._next_frame_t:
-            from hilrt_pybullet.video import render_view
-
             self._frames.append(render_view(w, self.options.view))
             self._next_frame_t += 1.0 / self.options.video_fps
 
@@ -443,8 +431,6 @@ class PyBulletBackend:
 def make_backend(options: PyBulletOptions, *, experiment: ExperimentConfig, seed: int = 0) -> PyBulletBackend:
     """The plugin factory (``backend: {name: pybullet, …}``)."""
     if options.video_path is not None and options.video_path.suffix.lower() == ".mp4":
-        from hilrt_pybullet.video import check_mp4
-
         check_mp4()
     return PyBulletBackend(options, experiment, seed)
 

@@ -11,7 +11,6 @@ The camera renders the world of the most recent ``pybullet`` backend of this pro
 
 from __future__ import annotations
 
-import weakref
 from typing import Any
 
 import numpy as np
@@ -21,14 +20,8 @@ from hilrt.config import ExperimentConfig
 from hilrt.runtime.rgbd import RGBDCamera
 from hilrt.runtime.sensors import Frame, Intrinsics
 from hilrt_pybullet.camera_options import KINECT_V2_COLOR, SimCameraOptions
-
-_ACTIVE: weakref.ref[Any] | None = None
-
-
-def set_active_backend(backend: Any) -> None:
-    """Remember the latest backend (cameras created afterwards render its world)."""
-    global _ACTIVE
-    _ACTIVE = weakref.ref(backend)
+from hilrt_pybullet.options import PyBulletOptions
+from hilrt_pybullet.world import World
 
 
 def scaled_intrinsics(scale: float) -> Intrinsics:
@@ -113,15 +106,8 @@ class SimRGBDCamera:
         self.options = options
         if options.far <= options.near:
             raise ValueError("camera far must exceed near")
-        if backend is None and _ACTIVE is not None:
-            backend = _ACTIVE()
-            if backend is not None and backend.world.cid < 0:  # closed since
-                backend = None
         self._own_world = None
         if backend is None:
-            from hilrt_pybullet.options import PyBulletOptions
-            from hilrt_pybullet.world import World
-
             self._own_world = World(experiment, PyBulletOptions())
         self._backend = backend
         self.intrinsics = scaled_intrinsics(options.scale)
@@ -166,6 +152,12 @@ class SimRGBDCamera:
         if self._own_world is not None:
             self._own_world.close()
             self._own_world = None
+
+    def __enter__(self) -> SimRGBDCamera:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def make_camera(
