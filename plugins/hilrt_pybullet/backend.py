@@ -23,8 +23,9 @@ import pybullet as p
 
 from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
+from hilrt.runtime.ball_trail import TrailRecorder
+from hilrt.runtime.sim_arm import SimArm, servo_velocity
 from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
-from hilrt_pybullet.arm import SimArm, servo_velocity
 from hilrt_pybullet.bare import BareReplay
 from hilrt_pybullet.options import PyBulletOptions
 from hilrt_pybullet.render import check_mp4, render_view, write_video
@@ -224,15 +225,15 @@ class PyBulletBackend:
         t_end = self.steps / self.hz
         rest_ticks_needed = max(1, round(o.rest_time * self.hz / self.substeps))
         rest_ticks = 0
-        while self._landing is None:
+        while self._rec.landing is None:
             t = self.steps / self.hz
-            released = not self._contact[-1]
+            released = not self._rec.contact[-1]
             if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
                 break
-            x, y, z = self._xyz[-1]
+            x, y, z = self._rec.xyz[-1]
             if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
                 break
-            vx, vy, vz = self._vel[-1]
+            vx, vy, vz = self._rec.vel[-1]
             rest_ticks = rest_ticks + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
             if released and rest_ticks >= rest_ticks_needed:
                 break
@@ -263,7 +264,7 @@ class PyBulletBackend:
             not released or float(np.abs(self.qd).max()) > self.options.rest_joint_speed
         ):
             return
-        v = self._vel[-1]
+        v = self._rec.vel[-1]
         reach = 0.01 + 2.0 * self.substeps / self.hz * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
         if not self._flying:
             if p.getClosestPoints(w.ball, w.robot, 2.0 * reach, physicsClientId=w.cid):
@@ -277,7 +278,7 @@ class PyBulletBackend:
             self._robot_box = (lo - self._ball_r, hi + self._ball_r)
             self._flying = True
             return
-        x, (lo, hi) = self._xyz[-1], self._robot_box
+        x, (lo, hi) = self._rec.xyz[-1], self._robot_box
         if all(lo[i] - reach < x[i] < hi[i] + reach for i in range(3)):
             f = self._flight
             state = ball_state(f.cid, f.ball)
@@ -368,11 +369,7 @@ class PyBulletBackend:
 
     # -- the ball's trail ----------------------------------------------------------------------------------
     def _reset_trail(self) -> None:
-        self._t: list[float] = []
-        self._xyz: list[tuple[float, float, float]] = []
-        self._vel: list[tuple[float, float, float]] = []
-        self._contact: list[bool] = []
-        self._landing: np.ndarray | None = None
+        self._rec = TrailRecorder(self.experiment.task.ball.radius)
 
     def _record(self) -> None:
         w = self.world
@@ -388,44 +385,15 @@ class PyBulletBackend:
             pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
             vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
             touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
-        t = self.steps / self.hz
-        r = self.experiment.task.ball.radius
-        if self._landing is None and pos[2] <= r and self._xyz and self._xyz[-1][2] > r:
-            # First touch of the floor: interpolate to the instant the centre was one radius up.
-            z0, z1 = self._xyz[-1][2], pos[2]
-            a = (z0 - r) / (z0 - z1)
-            xyz = np.asarray(self._xyz[-1]) + a * (np.asarray(pos) - np.asarray(self._xyz[-1]))
-            self._landing = np.array([xyz[0], xyz[1], 0.0])
-        self._t.append(t)
-        self._xyz.append(pos)
-        self._vel.append(vel)
-        self._contact.append(touching)
+        self._rec.record(self.steps / self.hz, pos, vel, touching)
 
     def _trail(self) -> BallTrail:
-        t = np.asarray(self._t)
-        xyz = np.asarray(self._xyz, dtype=float).reshape(-1, 3)
-        vel = np.asarray(self._vel, dtype=float).reshape(-1, 3)
-        contact = np.asarray(self._contact, dtype=bool)
-        release_time = None
-        release_velocity = None
-        if contact.any():
-            last = int(np.flatnonzero(contact)[-1])
-            if last + 1 < len(t):
-                release_time = float(t[last + 1])
-                release_velocity = vel[last + 1].copy()
-        return BallTrail(
-            t=t,
-            xyz=xyz,
-            velocity=vel,
-            release_time=release_time,
-            release_velocity=release_velocity,
-            landing_point=None if self._landing is None else self._landing.copy(),
-        )
+        return self._rec.trail()
 
     @property
     def in_contact(self) -> bool:
         """Whether the ball touched the robot at the last trail sample."""
-        return bool(self._contact and self._contact[-1])
+        return bool(self._rec.contact and self._rec.contact[-1])
 
 
 def make_backend(options: PyBulletOptions, *, experiment: ExperimentConfig, seed: int = 0) -> PyBulletBackend:

@@ -1,8 +1,10 @@
-"""A simulated Manipulator-H arm: :class:`SimArm`, the :class:`~hilrt.runtime.hardware.HardwareInterface`.
+"""A simulated Manipulator-H arm: :class:`SimArm`, the :class:`~hilrt.runtime.hardware.HardwareInterface` of
+every simulator backend (``hilrt_pybullet``, ``hilrt_mujoco``), and the servo law they share.
 
-The arm is a view on the backend's servo arrays: ``write`` stores a target, ``read`` returns the state the
-backend measured after its last physics tick. The servo law itself (one vectorised update for both arms
-per control tick) lives in :func:`servo_velocity`, applied by the backend before it steps the physics.
+The arm is a view on the backend's servo arrays (:class:`ServoArrays`): ``write`` stores a target, ``read``
+returns the state the backend measured after its last physics tick. The servo law itself (one vectorised
+update for both arms per control tick) is :func:`servo_velocity`, applied by the backend before it steps the
+physics; the engine's velocity servo then reaches it within the joint's torque limit.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def servo_velocity(
 ) -> np.ndarray:
     """The servos' position loop: velocity command ``clip(ff + kp (target − q), ±v_max)``.
 
-    Bullet's velocity motor then reaches it within the joint's torque limit in every physics step, so a
+    The engine's velocity servo then reaches it within the joint's torque limit in every physics step, so a
     joint follows like a Dynamixel PRO in position mode: a profile velocity limit (π rad/s here), a stiff
     inner loop, and a torque limit that real loads (the other arm, the ball, gravity) can saturate.
 

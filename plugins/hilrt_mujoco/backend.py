@@ -1,0 +1,269 @@
+"""The ``mujoco`` backend: the same robot, cradle, soft ball and hoop as ``pybullet``, in MuJoCo.
+
+One episode, exactly as with ``pybullet`` (docs/simulation.md)::
+
+    await backend.prepare(plan)      # arms reset to the start pose, ball spawned between the grippers, settled
+    await Runtime(backend.arms, backend.clock, cfg.runtime).execute(plan)   # physics steps in on_advance
+    trail = await backend.finish()   # arms hold; the ball flies until it lands, rests or leaves the scene
+
+The servos are the shared :class:`~hilrt.runtime.sim_arm.SimArm` and :func:`~hilrt.runtime.sim_arm.servo_velocity`
+(velocity ``clip(ff + kp·error, ±π rad/s)``, sent to MuJoCo's velocity actuators once per control tick), the
+trail the shared :class:`~hilrt.runtime.ball_trail.TrailRecorder`, the model :func:`hilrt_mujoco.model.build_model`.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from hilrt.config import ConfigError, ExperimentConfig
+from hilrt.motion import kinematics
+from hilrt.motion import robot_model as rm
+from hilrt.runtime.ball_trail import TrailRecorder
+from hilrt.runtime.sim_arm import SimArm, servo_velocity
+from hilrt.runtime.virtual_clock import VirtualClock
+from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt_mujoco.bare import BareReplay
+from hilrt_mujoco.model import build_model
+from hilrt_mujoco.options import MuJoCoOptions
+
+
+def _ratio(a: float, b: float, what: str) -> int:
+    n = round(a / b)
+    if n < 1 or abs(n * b - a) > 1e-6 * a:
+        raise ConfigError(f"backend: {what} ({a:g} / {b:g}) must be a whole number")
+    return int(n)
+
+
+class Scene:
+    """The compiled model, its data and the addresses the backend reads and writes."""
+
+    def __init__(self, experiment: ExperimentConfig, options: MuJoCoOptions) -> None:
+        self.model = m = build_model(experiment, options)
+        self.data = mujoco.MjData(m)
+        names = [f"{s}_{j}" for s in SIDES for j in rm.JOINTS]
+        self.qadr = np.array([m.joint(n).qposadr[0] for n in names])
+        self.dadr = np.array([m.joint(n).dofadr[0] for n in names])
+        self.act = np.array([m.actuator(n).id for n in names])
+        ball = m.joint(m.body("ball").jntadr[0])
+        self.ball_q = int(ball.qposadr[0])
+        self.ball_v = int(ball.dofadr[0])
+        self.ball_geom = m.geom("ball").id
+        self.robot_bodies = {i for i in range(1, m.nbody) if m.body(i).name != "ball"}
+        self.geom_body = m.geom_bodyid.copy()
+        self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
+
+    def reset(self, q: np.ndarray, ball_xyz: np.ndarray, ball_vel: np.ndarray | None = None) -> None:
+        """Arms at ``q`` (12,) at rest, the ball at ``ball_xyz`` with ``ball_vel``; nothing kept from before."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.qadr] = q
+        d.qpos[self.ball_q : self.ball_q + 3] = ball_xyz
+        d.qpos[self.ball_q + 3 : self.ball_q + 7] = (1.0, 0.0, 0.0, 0.0)
+        if ball_vel is not None:
+            d.qvel[self.ball_v : self.ball_v + 3] = ball_vel
+        d.ctrl[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def touching(self) -> bool:
+        """Whether the ball touches the robot now."""
+        d = self.data
+        if d.ncon == 0:
+            return False
+        geoms = d.contact.geom[: d.ncon]
+        bg = self.ball_geom
+        other = np.where(geoms[:, 0] == bg, geoms[:, 1], np.where(geoms[:, 1] == bg, geoms[:, 0], -1))
+        other = other[other >= 0]
+        return any(int(self.geom_body[g]) in self.robot_bodies for g in other)
+
+
+class MuJoCoBackend:
+    """The simulated dual-arm robot, ball and hoop in MuJoCo (see the module docstring).
+
+    Args:
+        options: :class:`~hilrt_mujoco.options.MuJoCoOptions`.
+        experiment: the experiment (robot mounting, task: hoop and ball, runtime rate).
+        seed: seeds the spawn noise; :meth:`reseed` sets it per rollout.
+    """
+
+    name = "mujoco"
+    realtime = False
+
+    def __init__(self, options: MuJoCoOptions, experiment: ExperimentConfig, seed: int = 0) -> None:
+        self.options = options
+        self.experiment = experiment
+        self.hz = float(options.physics_hz)
+        self.substeps = _ratio(self.hz, experiment.runtime.rate_hz, "physics_hz / runtime.rate_hz")
+        self.trail_every = _ratio(self.hz, options.trail_hz, "physics_hz / trail_hz")
+        self.scene = Scene(experiment, options)
+        self.q = np.zeros(12)
+        self.qd = np.zeros(12)
+        self.tau = np.zeros(12)
+        self.target = np.zeros(12)
+        self.ff = np.zeros(12)
+        self.torque = np.ones(12, dtype=bool)
+        self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
+        self.arms: dict[str, SimArm] = {
+            "left": SimArm(self, "left", slice(0, 6)),
+            "right": SimArm(self, "right", slice(6, 12)),
+        }
+        self.clock = VirtualClock(0.0, on_advance=self._on_advance)
+        self._rng = np.random.default_rng(seed)
+        self.steps = 0
+        self.stepped_total = 0
+        self._prepared = False
+        self._rec = TrailRecorder(experiment.task.ball.radius)
+        self.spawn_point = np.zeros(3)
+        self.motor_log: list[tuple[list[float], int]] | None = None
+        """Set to a list to record every tick's servo velocities and step count (``hilrt bench sim``)."""
+        self._read_joints()
+
+    # -- the Backend protocol ------------------------------------------------------------------------------
+    def reseed(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def hold_point(self, side: str, q: np.ndarray | None = None) -> np.ndarray:
+        """Where that gripper holds the ball's centre, robot frame, shape (3,) (from the joints ``q`` (12,),
+        default the present ones)."""
+        q = self.q if q is None else q
+        sl = slice(0, 6) if side == "left" else slice(6, 12)
+        pose = kinematics.fk(q[sl], side=side, robot_cfg=self.experiment.robot)
+        return pose[:3, 3] + pose[:3, :3] @ rm.gripper_hold_point(side)
+
+    async def prepare(self, plan: WaypointPlan) -> None:
+        """Arms at the plan's start pose, the ball spawned between the grippers, settled for ``settle_time``."""
+        for s in SIDES:
+            names = tuple(plan.joint_names[s])
+            if names != rm.joint_names(s):
+                raise ValueError(f"plan joints for {s} are {names}, expected {rm.joint_names(s)}")
+        q0 = np.concatenate([np.asarray(plan.start(s), dtype=float) for s in SIDES])
+        spawn = 0.5 * (self.hold_point("left", q0) + self.hold_point("right", q0))
+        if self.options.spawn_noise > 0:
+            spawn = spawn + self._rng.normal(0.0, self.options.spawn_noise, 3)
+        self.scene.reset(q0, spawn)
+        self.spawn_point = spawn
+        self.target[:] = q0
+        self.ff[:] = 0.0
+        self.torque[:] = True
+        for arm in self.arms.values():
+            arm.reset()
+        self._read_joints()
+        self.steps = 0
+        for _ in range(round(self.options.settle_time * self.hz / self.substeps)):
+            self._tick(self.substeps, record=False)
+        self._start_throw()
+
+    async def launch(
+        self, xyz: np.ndarray, velocity: np.ndarray | None = None, q: dict[str, np.ndarray] | None = None
+    ) -> None:
+        """Instead of :meth:`prepare`: the ball free at ``xyz`` with ``velocity``, the arms holding ``q``."""
+        q = q or {s: np.zeros(6) for s in SIDES}
+        q12 = np.concatenate([q["left"], q["right"]])
+        self.scene.reset(
+            q12, np.asarray(xyz, dtype=float), None if velocity is None else np.asarray(velocity)
+        )
+        self.spawn_point = np.asarray(xyz, dtype=float)
+        self.target[:] = q12
+        self.ff[:] = 0.0
+        self.torque[:] = True
+        self._read_joints()
+        self._start_throw()
+
+    def _start_throw(self) -> None:
+        self.steps = 0
+        self._rec = TrailRecorder(self.experiment.task.ball.radius)
+        self.clock = VirtualClock(0.0, on_advance=self._on_advance)
+        self._record()
+        self._prepared = True
+
+    async def finish(self) -> BallTrail:
+        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out."""
+        if not self._prepared:
+            raise RuntimeError("finish() before prepare()")
+        o, rec = self.options, self._rec
+        self.ff[:] = 0.0
+        t_end = self.steps / self.hz
+        rest_needed = max(1, round(o.rest_time * self.hz / self.substeps))
+        rest = 0
+        while rec.landing is None:
+            t = self.steps / self.hz
+            released = not rec.contact[-1]
+            if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
+                break
+            x, y, z = rec.xyz[-1]
+            if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
+                break
+            vx, vy, vz = rec.vel[-1]
+            rest = rest + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
+            if released and rest >= rest_needed:
+                break
+            self._tick(self.substeps, record=True)
+        self._prepared = False
+        return rec.trail()
+
+    def close(self) -> None:
+        """Nothing to disconnect (MuJoCo's model and data are plain objects); for ``with`` and symmetry."""
+
+    def __enter__(self) -> MuJoCoBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def bare_baseline(self) -> BareReplay:
+        """The same model stepped by plain ``mujoco`` calls, to replay :attr:`motor_log` (``hilrt bench sim``)."""
+        return BareReplay(self.experiment, self.options)
+
+    @property
+    def in_contact(self) -> bool:
+        return bool(self._rec.contact and self._rec.contact[-1])
+
+    # -- stepping ------------------------------------------------------------------------------------------
+    def _on_advance(self, t_from: float, t_to: float) -> None:
+        n = round(t_to * self.hz) - self.steps
+        while n > 0:
+            k = min(n, self.substeps)
+            self._tick(k, record=True)
+            n -= k
+
+    def _tick(self, n: int, record: bool) -> None:
+        """One servo update, then ``n`` physics steps."""
+        sc = self.scene
+        m, d = sc.model, sc.data
+        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
+        if self.motor_log is not None:
+            self.motor_log.append((v.tolist(), n))
+        d.ctrl[sc.act] = v
+        # A disabled (limp) joint: no torque from its servo.
+        m.actuator_forcerange[sc.act, 1] = np.where(self.torque, sc.effort, 0.0)
+        m.actuator_forcerange[sc.act, 0] = -m.actuator_forcerange[sc.act, 1]
+        every = self.trail_every
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+            self.steps += 1
+            if record and self.steps % every == 0:
+                self._record()
+        self.stepped_total += n
+        self._read_joints()
+
+    def _read_joints(self) -> None:
+        sc = self.scene
+        d = sc.data
+        self.q[:] = d.qpos[sc.qadr]
+        self.qd[:] = d.qvel[sc.dadr]
+        self.tau[:] = d.actuator_force[sc.act]
+
+    def _record(self) -> None:
+        sc = self.scene
+        d = sc.data
+        xyz = tuple(d.qpos[sc.ball_q : sc.ball_q + 3])
+        vel = tuple(d.qvel[sc.ball_v : sc.ball_v + 3])
+        self._rec.record(self.steps / self.hz, xyz, vel, sc.touching())
+
+
+def make_backend(options: MuJoCoOptions, *, experiment: ExperimentConfig, seed: int = 0) -> MuJoCoBackend:
+    """The plugin factory (``backend: {name: mujoco, …}``)."""
+    return MuJoCoBackend(options, experiment, seed)
+
+
+__all__ = ["MuJoCoBackend", "make_backend"]
