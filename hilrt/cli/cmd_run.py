@@ -14,9 +14,6 @@ from pathlib import Path
 from hilrt.cli import CLIError
 from hilrt.cli.common import add_config_args
 
-PARTS = None
-"""The :class:`hilrt.learn.episode.Parts` to run with; None for the real policy and runtime."""
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -37,6 +34,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="answer every operator prompt (ball on the stand, first motion, failed pick) with Enter: the twin "
+        "and tests; on a real robot nobody is asked",
+    )
     p.add_argument(
         "--dry-run",
         action="store_true",
@@ -125,6 +128,16 @@ def _with_gui(cfg, pm):  # type: ignore[no-untyped-def]
     return cfg
 
 
+def _with_yes(cfg, pm):  # type: ignore[no-untyped-def]
+    """--yes: the backend answers its own operator prompts (a backend without prompts needs nothing)."""
+    from hilrt.config import PluginSection
+
+    model = pm.get("backend", cfg.backend.name).config_model
+    if model is not None and "assume_yes" in model.model_fields:
+        cfg.backend = PluginSection(name=cfg.backend.name, **{**cfg.backend.options, "assume_yes": True})
+    return cfg
+
+
 def _dry_run(cfg, pm, args: argparse.Namespace, parts) -> int:  # type: ignore[no-untyped-def]
     from hilrt.learn.dry_run import dry_run
     from hilrt.learn.episode import Parts
@@ -159,12 +172,11 @@ def _show_plans(cfg, pm, report, parts) -> None:  # type: ignore[no-untyped-def]
 
 
 def main(args: argparse.Namespace) -> int:
-    from hilrt.cli.common import load_experiment
+    from hilrt.cli.common import load_experiment, plugin_manager
     from hilrt.learn.evaluator import EvaluatorError
     from hilrt.learn.progress import Progress
     from hilrt.learn.rundir import RunDirBusy
     from hilrt.learn.runner import Runner, prepare_config
-    from hilrt.plugins import PluginManager
 
     _setup_logging(args.quiet)
     for flag in ("generations", "workers", "seed"):
@@ -176,8 +188,7 @@ def main(args: argparse.Namespace) -> int:
             if "/" not in e:
                 raise CLIError(f"--{flag} {e!r}: an endpoint looks like tcp/HOST:PORT")
     progress = Progress(quiet=args.quiet)
-    # Programs that embed the CLI with their own policy/runtime (tests) set args.parts or PARTS.
-    parts = getattr(args, "parts", None) or PARTS
+    parts = getattr(args, "parts", None)  # injected by hilrt.cli.main(..., parts=); None: the real ones
     if args.resume is not None:
         if args.config is not None or args.overrides or args.seed is not None or args.out is not None:
             raise CLIError(
@@ -186,7 +197,7 @@ def main(args: argparse.Namespace) -> int:
             )
         if not (args.resume / "config.yaml").exists():
             raise CLIError(f"--resume {args.resume}: not a run directory (no config.yaml)")
-        pm = PluginManager.default()
+        pm = plugin_manager(args)
         try:
             runner = Runner.resume(
                 args.resume,
@@ -203,6 +214,8 @@ def main(args: argparse.Namespace) -> int:
             raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
         cfg, pm = load_experiment(args)
         cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
+        if getattr(args, "yes", False):
+            cfg = _with_yes(cfg, pm)
         if getattr(args, "dry_run", False):
             return _dry_run(cfg, pm, args, parts)
         if args.gui:
