@@ -220,3 +220,27 @@ def test_waypoint_timing_modes(demo):
     fast = p.plan(p.x0).plan
     slow = ThrowPolicy(demo, policy_cfg=PolicyConfig(waypoint_timing="dmp")).plan(p.x0).plan
     assert fast.t[-1] < slow.t[-1]
+
+
+def test_offsets_codec_shares_the_mirrored_motion_and_offsets_move_one_arm(demo, mirrored):
+    p = ThrowPolicy(demo, policy_cfg=PolicyConfig(codec="offsets"))
+    assert p.dim == 3 * mirrored.dim
+    k = mirrored.dim
+    # the shared block is the mirrored codec, scaled the same; offsets start at zero
+    assert np.array_equal(p.scales[:k], mirrored.scales) and np.array_equal(p.x0[:k], mirrored.x0)
+    assert not p.x0[k:].any()
+    a, b = p.decode(p.x0), mirrored.decode(mirrored.x0)
+    assert all(np.allclose(a[s].q, b[s].q) for s in a)
+    # an offset of the left arm's elbow end moves the left arm only; the shared one moves both (mirrored)
+    x = p.x0.copy()
+    x[p.slices["left.offset.end.joint3"]] += 5.0
+    moved = p.decode(x)
+    assert not np.allclose(moved["left"].q, a["left"].q) and np.allclose(moved["right"].q, a["right"].q)
+    # offsets are a small correction: one unit moves the joint less than one unit of the shared slice does
+    assert p.scales[p.slices["left.offset.end.joint3"]][0] < 0.5 * p.scales[p.slices["end.joint3"]][0]
+    # groups by arm and joint (shared joints, then each arm's)
+    assert {"joint2", "left.joint2", "right.joint2"} <= set(p.groups_by("joint"))
+    # named values: each arm's own (shared + offset) first, then the codec's slices; encode round-trips
+    params = p.params(x)
+    assert params["left.end.joint3"] == pytest.approx(params["end.joint3"] + params["left.offset.end.joint3"])
+    assert np.allclose(p.encode({s.name: params[s.name] for s in p.layout.specs}), x)

@@ -299,7 +299,25 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="plot GrouPS's α / W per generation of this run directory",
     )
+    ap.add_argument(
+        "--experiment",
+        default=None,
+        help="a chapter-5 experiment of tools/chapter5.py (kept run directories)",
+    )
+    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "ch5", help="with --experiment/--tables")
+    ap.add_argument(
+        "--replays", type=int, default=0, help="with --experiment: perturbed replays of each final mean"
+    )
+    ap.add_argument("--set", action="append", help="with --experiment: extra config overrides (KEY=VALUE)")
+    ap.add_argument("--perturb-set", action="append", help="with --replays: perturb: overrides (KEY=VALUE)")
+    ap.add_argument("--tables", action="store_true", help="print the chapter-5 tables of --runs (markdown)")
     args = ap.parse_args(argv)
+    if args.experiment or args.tables:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import chapter5
+
+        logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+        return chapter5.main(args)
     if args.latent_figure:
         figure = args.figure or ROOT / "docs" / "figures" / "groups_latent.png"
         plot_latent(args.latent_figure, figure)

@@ -106,7 +106,11 @@ class DemonstrationConfig(Section):
 class PolicyConfig(Section):
     """The DMP policy and its codec (seed §4.3: 54 mirrored parameters)."""
 
-    codec: Literal["mirrored", "per_arm"] = "mirrored"
+    codec: Literal["mirrored", "per_arm", "offsets"] = Field(
+        "mirrored",
+        description="mirrored: the seed's 54 (one set, both arms mirrored); per_arm: 108 (one set per arm); "
+        "offsets: 162 (the mirrored 54 shared, plus per-arm offsets from them, small by default)",
+    )
     n_basis: int = Field(15, ge=2, le=200)
     fit: Literal["lwr", "ridge"] = "lwr"
     ridge: float = Field(1e-8, ge=0.0, description="regularisation of the ridge fit")

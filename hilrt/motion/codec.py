@@ -5,6 +5,11 @@ an arm (``both``, ``left``, ``right``) and a joint. The optimiser sees the *norm
 x = p / scale (p: physical values, rad, s, DMP weights), so one unit of x is a sensible exploration step for
 every slice; bounds come from the joint limits.
 
+The ``offsets`` layout is the mirrored block (shared by both arms) followed by one block of offsets per arm
+(``left.offset.…``, ``right.offset.…``): each arm's parameters are the shared ones plus its offsets, in the
+mirrored (left arm's) frame, so the shared motion stays shared and an arm's offsets are a small asymmetric
+correction.
+
 Order of the mirrored layout (the seed's list): delays of the later throwing joints relative to the first
 (``delay.joint3``, ``delay.joint4``), ``pan``, then ``start.jointK``/``end.jointK`` per throwing joint, then
 ``weights.jointK`` (n_basis each). The per-arm layout is the same block twice, prefixed ``left.`` and
@@ -89,11 +94,17 @@ class Layout:
         return {g: np.array(v, dtype=int) for g, v in groups.items()}
 
 
-def build_layout(throwing: list[str], n_basis: int, arms: tuple[str, ...]) -> Layout:
-    """The layout for these throwing joints; ``arms`` is ``("both",)`` (mirrored) or ``("left", "right")``."""
+OFFSET_PREFIX = "offset."
+"""Infix of the per-arm offset slices of the ``offsets`` codec: ``left.offset.start.joint2``."""
+
+
+def build_layout(throwing: list[str], n_basis: int, arms: tuple[str, ...], offsets: bool = False) -> Layout:
+    """The layout for these throwing joints; ``arms`` is ``("both",)`` (mirrored), ``("left", "right")``
+    (per arm) or ``("both", "left", "right")`` with ``offsets`` (the shared block, then each arm's offsets
+    from it, named ``left.offset.…``)."""
     lay = Layout()
     for arm in arms:
-        pre = "" if arm == "both" else f"{arm}."
+        pre = "" if arm == "both" else (f"{arm}.{OFFSET_PREFIX}" if offsets else f"{arm}.")
         for j in throwing[1:]:
             lay.add(f"{pre}delay.{j}", "delay", arm, j, 1)
         if "joint1" not in throwing:

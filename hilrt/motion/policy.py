@@ -29,39 +29,19 @@ import numpy as np
 
 from hilrt.config.schema import ExperimentConfig, PolicyConfig, RobotConfig
 from hilrt.motion import robot_model as rm
-from hilrt.motion.codec import Layout, build_layout, check_scale_keys, resolve_scale
+from hilrt.motion.codec import OFFSET_PREFIX, Layout, SliceSpec, build_layout, check_scale_keys
 from hilrt.motion.demonstration import Demonstration, load_demonstration
 from hilrt.motion.dmp import DMP, Operator, rollout_batch
-from hilrt.motion.validation import UNITS, Violation, hold_points, release_index, validate
+from hilrt.motion.fitting import JointFit, fit_joint, onset_index, smooth
+
+# The normalisation's constants live in hilrt.motion.scaling; re-exported for callers of this module.
+from hilrt.motion.scaling import (
+    DELAY_BOUNDS,
+    normalisation,
+)
+from hilrt.motion.validation import UNITS, Violation, validate
 from hilrt.motion.waypoints import plan_waypoints
 from hilrt.types import SIDES, Trajectory, WaypointPlan
-
-SCALES = {"delay": 0.02, "pan": 0.003, "start": 0.05, "end": 0.05}
-WEIGHT_STEP = 0.02
-"""rad: one normalised unit of a weight moves its joint's path by at most this much."""
-PER_ARM_DELAY_FACTOR = 0.25
-"""Per-arm delays explore a quarter as far: one arm starting a joint 5 ms late already shifts its gripper."""
-HOLD_BUDGET = 0.5
-"""Fraction of ``robot.hold_tolerance`` that a σ = 1 step of all hold-sensitive parameters together may use: each
-of the n parameters that move the grippers apart gets a per-unit budget of that / √n (independent steps add in
-quadrature), so its scale moves the hold points at most that far."""
-DELAY_BOUNDS = (-0.25, 0.5)
-ONSET_FRACTION = 0.05
-ONSET_MIN = 0.005
-"""A joint's movement starts where it first leaves its initial angle by 5 % of its range (≥ 5 mrad)."""
-
-
-@dataclass(frozen=True)
-class JointFit:
-    """The DMP of one throwing joint of one arm (or of the mirrored pair), fitted to the demonstration."""
-
-    joint: str
-    onset: float  # s from the demo's start
-    tau: float  # s
-    y0: float
-    goal: float
-    weights: np.ndarray  # (n_basis,)
-    goal_scaled: bool
 
 
 @dataclass(frozen=True)
@@ -83,67 +63,6 @@ class PlanResult:
         return self.violation is None
 
 
-def onset_index(y: np.ndarray) -> int:
-    """First sample where ``y`` leaves its initial angle (median of the first 5 samples) by 5 % of its range."""
-    y0 = float(np.median(y[:5]))
-    thr = max(ONSET_FRACTION * float(np.ptp(y)), ONSET_MIN)
-    moved = np.abs(y - y0) > thr
-    if not np.any(moved):
-        return 0
-    i = int(np.argmax(moved))
-    # back up to where it was still within a fifth of the threshold: the DMP should start at rest
-    still = np.abs(y[:i] - y0) <= thr / 5
-    return int(np.nonzero(still)[0][-1]) if np.any(still) else 0
-
-
-SMOOTH_SIGMA = 0.008
-"""s: the demonstration is low-pass filtered (zero-phase Gaussian) before fitting, so encoder noise does not
-enter the second derivative in f_target (seed eq. 2.9) nor the start angle."""
-
-
-def smooth(t: np.ndarray, y: np.ndarray, sigma: float = SMOOTH_SIGMA) -> np.ndarray:
-    """Zero-phase Gaussian low-pass of ``y`` (shape (n,)) sampled at ``t``; edges reflected."""
-    dt = float(np.median(np.diff(t)))
-    k = sigma / dt
-    if k < 0.5:
-        return np.asarray(y, dtype=float).copy()
-    r = int(np.ceil(3 * k))
-    w = np.exp(-0.5 * (np.arange(-r, r + 1) / k) ** 2)
-    w /= w.sum()
-    pad = np.concatenate([2 * y[0] - y[r:0:-1], y, 2 * y[-1] - y[-2 : -r - 2 : -1]])
-    return np.convolve(pad, w, mode="valid")
-
-
-def fit_joint(
-    t: np.ndarray,
-    y: np.ndarray,
-    joint: str,
-    template: DMP,
-    duration_scale: float = 1.0,
-    i0: int | None = None,
-) -> JointFit:
-    """Fit one joint's DMP from its movement onset (sample ``i0``, detected when None) to the demo's end."""
-    i0 = onset_index(y) if i0 is None else int(i0)
-    if t.size - i0 < 5:
-        i0 = max(0, t.size - 5)
-    ts = (t[i0:] - t[i0]) * duration_scale
-    ys = smooth(t, y)[i0:]
-    goal = float(np.mean(y[-5:]))
-    d = DMP(
-        template.n_basis,
-        template.alpha_z,
-        template.beta_z,
-        template.x_end,
-        template.overlap,
-        template.method,
-        template.ridge,
-        template.scaling,
-    ).fit(ts, ys, goal=goal)
-    return JointFit(
-        joint, float(t[i0]) * duration_scale, d.tau, d.y0, d.goal, d.weights.copy(), d.goal_scaled
-    )
-
-
 class ThrowPolicy:
     """Codec and decoder of the bimanual throw (see the module doc)."""
 
@@ -163,9 +82,17 @@ class ThrowPolicy:
         self.throwing = list(dict.fromkeys(self.robot_cfg.throwing_joints))
         if not self.throwing:
             raise ValueError("robot.throwing_joints is empty")
-        self.arms: tuple[str, ...] = ("both",) if self.codec == "mirrored" else ("left", "right")
+        self.arms: tuple[str, ...] = {
+            "mirrored": ("both",),
+            "per_arm": ("left", "right"),
+            "offsets": ("both", "left", "right"),
+        }[self.codec]
         self.template = DMP(self.policy_cfg.n_basis, method=self.policy_cfg.fit, ridge=self.policy_cfg.ridge)
-        self.layout: Layout = build_layout(self.throwing, self.template.n_basis, self.arms)
+        self.layout: Layout = build_layout(
+            self.throwing, self.template.n_basis, self.arms, offsets=self.codec == "offsets"
+        )
+        # One arm's block (the mirrored layout): the order of every per-arm or offset block too.
+        self.block: Layout = build_layout(self.throwing, self.template.n_basis, ("both",))
         check_scale_keys(self.layout, self.policy_cfg.scales)
         self.fixed = {
             "left": np.asarray(self.robot_cfg.fixed_pose, dtype=float),
@@ -181,7 +108,7 @@ class ThrowPolicy:
         # time span (their first joints both start at t = 0; the arms' asymmetry is in angles and weights).
         avg = 0.5 * (demo.q["left"] + rm.mirror(demo.q["right"]))
         onsets = {j: onset_index(avg[:, rm.JOINTS.index(j)]) for j in self.throwing}
-        for arm in self.arms:
+        for arm in ("both",) if self.codec == "offsets" else self.arms:  # offsets: fitted to the shared block
             q = avg if arm == "both" else demo.q[arm]
             self.fits[arm] = {
                 j: fit_joint(demo.t, q[:, rm.JOINTS.index(j)], j, self.template, scale_t, onsets[j])
@@ -189,8 +116,13 @@ class ThrowPolicy:
             }
             self.demo_pan[arm] = float(np.median(q[:, 0]))
         self._ops: dict[tuple[str, str], tuple[Operator, int]] = {}
-        self._build_scales_bounds()
-        self.x0 = self.encode(self._p0)
+        norm = normalisation(self)
+        self.hold_sensitivity = norm.hold_sensitivity
+        self.hold_step = norm.hold_step
+        self.hold_step_offsets = norm.hold_step_offsets
+        self.scales = norm.scale
+        self.lower, self.upper = norm.lower, norm.upper
+        self.x0 = self.encode(norm.p0)
 
     # -- construction ------------------------------------------------------------------------------
     @classmethod
@@ -201,7 +133,8 @@ class ThrowPolicy:
             demo = load_demonstration(cfg.resolve_path(cfg.demonstration.path), units=cfg.demonstration.units)
         return cls(demo, cfg.robot, cfg.policy, ball_radius=cfg.task.ball.radius, rate=cfg.runtime.rate_hz)
 
-    def _operator(self, arm: str, joint: str) -> tuple[Operator, int]:
+    def operator(self, arm: str, joint: str) -> tuple[Operator, int]:
+        """The batched DMP rollout operator of one fitted (arm, joint) and its length in samples."""
         key = (arm, joint)
         if key not in self._ops:
             f = self.fits[arm][joint]
@@ -210,92 +143,16 @@ class ThrowPolicy:
             self._ops[key] = (self.template.operator(n, 1.0 / self.rate, f.tau), n)
         return self._ops[key]
 
-    def _build_scales_bounds(self) -> None:
-        dim = self.layout.dim
-        p0, scale = np.zeros(dim), np.ones(dim)
-        lo, hi = np.zeros(dim), np.zeros(dim)
-        overrides = self.policy_cfg.scales
-        for s in self.layout.specs:
-            arm = s.arm
-            sl = s.slice
-            if s.kind == "delay":
-                f, first = self.fits[arm][s.joint], self.fits[arm][self.throwing[0]]
-                p0[sl] = f.onset - first.onset
-                default = SCALES["delay"]
-                lo[sl], hi[sl] = DELAY_BOUNDS
-            elif s.kind == "pan":
-                p0[sl] = self.demo_pan[arm]
-                lo[sl], hi[sl] = rm.LOWER[0], rm.UPPER[0]
-            elif s.kind in ("start", "end"):
-                f = self.fits[arm][s.joint]
-                p0[sl] = f.y0 if s.kind == "start" else f.goal
-                k = rm.JOINTS.index(s.joint)
-                lo[sl], hi[sl] = rm.LOWER[k], rm.UPPER[k]
-            else:  # weights
-                p0[sl] = self.fits[arm][s.joint].weights
-        # How far one radian of each joint (both arms mirrored, or one arm alone) moves the two grippers' hold
-        # points apart while the ball is held: the scales keep a unit step within the hold budget of that.
-        self.hold_sensitivity = self._hold_sensitivity(p0)
-        n_sensitive = sum(
-            s.size
-            for s in self.layout.specs
-            if s.kind != "delay" and self.hold_sensitivity[(s.arm, s.joint)] > 1e-3
-        )
-        self.hold_step = HOLD_BUDGET * self.robot_cfg.hold_tolerance / np.sqrt(max(n_sensitive, 1))
-        for s in self.layout.specs:
-            sl = s.slice
-            if s.kind == "delay":
-                default = SCALES["delay"] * (PER_ARM_DELAY_FACTOR if self.codec == "per_arm" else 1.0)
-            else:
-                sens = self.hold_sensitivity[(s.arm, s.joint)]
-                step = min(
-                    SCALES[s.kind] if s.kind != "weights" else WEIGHT_STEP, self.hold_step / max(sens, 1e-9)
-                )
-                if s.kind == "weights":
-                    f = self.fits[s.arm][s.joint]
-                    op, _ = self._operator(s.arm, s.joint)
-                    amp = abs(f.goal - f.y0) if f.goal_scaled else 1.0
-                    reach = float(np.median(np.abs(op.C).max(axis=0)))
-                    default = step / max(amp * reach, 1e-9)
-                else:
-                    default = step
-            sc = resolve_scale(s, default, overrides)
-            scale[sl] = sc
-            if s.kind == "weights":
-                w = 3.0 * float(np.abs(p0[sl]).max()) + 20.0 * sc
-                lo[sl], hi[sl] = -w, w
-        self._p0 = p0
-        self.scales = scale
-        self.lower = lo / scale
-        self.upper = hi / scale
+    def is_offset(self, spec: SliceSpec) -> bool:
+        """True for an arm's offset slice of the ``offsets`` codec."""
+        return self.codec == "offsets" and spec.arm != "both"
 
-    def _hold_sensitivity(self, p0: np.ndarray) -> dict[tuple[str, str], float]:
-        """m of hold-point separation per rad of each (arm, joint), worst over the demo's hold phase."""
-        self.scales = np.ones(self.dim)
-        t, q, n = self.decode_arrays(p0[None, :])
-        ql, qr = q["left"][0, : n[0]], q["right"][0, : n[0]]
-        k_rel = release_index(t[: n[0]], {"left": ql, "right": qr}, self.robot_cfg)
-        idx = np.unique(np.linspace(0, max(k_rel, 1), 25).astype(int))
-        ql, qr = ql[idx], qr[idx]
-
-        def sep(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            hl, hr, _ = hold_points(a, b, self.robot_cfg)
-            return hl - hr
-
-        base = sep(ql, qr)
-        eps = 1e-4
-        out = {}
-        joints = list(dict.fromkeys(["joint1", *self.throwing]))
-        for arm in self.arms:
-            for j in joints:
-                k = rm.JOINTS.index(j)
-                a, b = ql.copy(), qr.copy()
-                if arm in ("both", "left"):
-                    a[:, k] += eps
-                if arm in ("both", "right"):
-                    b[:, k] += eps * (rm.MIRROR[k] if arm == "both" else 1.0)
-                out[(arm, j)] = float(np.linalg.norm(sep(a, b) - base, axis=1).max() / eps)
-        return out
+    def shared_name(self, spec: SliceSpec) -> str:
+        """The slice's name within one arm's block (``left.offset.start.joint2`` → ``start.joint2``)."""
+        if spec.arm == "both":
+            return spec.name
+        rest = spec.name.split(".", 1)[1]
+        return rest[len(OFFSET_PREFIX) :] if rest.startswith(OFFSET_PREFIX) else rest
 
     # -- the codec ---------------------------------------------------------------------------------
     @property
@@ -334,7 +191,19 @@ class ThrowPolicy:
     def params(self, x: np.ndarray) -> dict[str, float | np.ndarray]:
         """Named physical values of one vector: ``{"delay.joint3": 0.05, "weights.joint2": array(15), ...}``."""
         p = self.physical(x)
-        return {s.name: (float(p[s.start]) if s.size == 1 else p[s.slice].copy()) for s in self.layout.specs}
+        out: dict[str, float | np.ndarray] = {}
+        if self.codec == "offsets":
+            # Each arm's own values first (shared + its offsets, mirrored frame): what the figures per arm plot.
+            for (side, _, _), B in zip(
+                self._decode_blocks(p[None, :]), self._blocks_of(p[None, :]), strict=True
+            ):
+                for t in self.block.specs:
+                    v = B[0, t.slice]
+                    out[f"{side}.{t.name}"] = float(v[0]) if t.size == 1 else v.copy()
+        out.update(
+            {s.name: (float(p[s.start]) if s.size == 1 else p[s.slice].copy()) for s in self.layout.specs}
+        )
+        return out
 
     def encode(self, params: dict[str, float | np.ndarray] | np.ndarray) -> np.ndarray:
         """Normalised vector from physical values: a dict as :meth:`params` returns, or a flat vector (dim,)."""
@@ -385,36 +254,59 @@ class ThrowPolicy:
     def decode_arrays(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
         """The batched decoder's raw output: times (m,), side -> q (n, m, 6), and each row's sample count (n,)
         (rows shorter than m hold their last pose)."""
-        P = np.atleast_2d(self.physical(X))
+        return self.decode_physical(np.atleast_2d(self.physical(X)))
+
+    def _decode_blocks(self, P: np.ndarray) -> list[tuple[str, str, str]]:
+        """(output, fit key, frame) per decoded block: output ``both`` (mirrored onto the right arm), ``left`` or
+        ``right``; frame ``own`` (the arm's own angles) or ``mirrored`` (the left arm's frame)."""
+        if self.codec == "mirrored":
+            return [("both", "both", "mirrored")]
+        if self.codec == "per_arm":
+            return [("left", "left", "own"), ("right", "right", "own")]
+        return [("left", "both", "mirrored"), ("right", "both", "mirrored")]
+
+    def _blocks_of(self, P: np.ndarray) -> list[np.ndarray]:
+        """The physical parameters of each decoded block, each (n, block dim) in :attr:`block`'s order."""
+        k = self.block.dim
+        if self.codec == "mirrored":
+            return [P]
+        if self.codec == "per_arm":
+            return [P[:, :k], P[:, k : 2 * k]]
+        shared = P[:, :k]
+        return [shared + P[:, k : 2 * k], shared + P[:, 2 * k : 3 * k]]
+
+    def decode_physical(self, P: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        """:meth:`decode_arrays` of physical parameters ``P`` (n, dim)."""
+        P = np.atleast_2d(np.asarray(P, dtype=float))
         n_pop = P.shape[0]
-        sp = {s.name: s for s in self.layout.specs}
+        sp = {s.name: s for s in self.block.specs}
         rate = self.rate
-        per_arm: dict[str, dict] = {}
+        blocks = list(zip(self._decode_blocks(P), self._blocks_of(P), strict=True))
+        starts_of: list[np.ndarray] = []
         ends = np.zeros(n_pop)
-        for arm in self.arms:
-            pre = "" if arm == "both" else f"{arm}."
+        for (_, fit_key, _), B in blocks:
             delays = np.zeros((n_pop, len(self.throwing)))
             for k, j in enumerate(self.throwing[1:], start=1):
-                delays[:, k] = P[:, sp[f"{pre}delay.{j}"].start]
+                delays[:, k] = B[:, sp[f"delay.{j}"].start]
             starts = delays - np.minimum(delays.min(axis=1, keepdims=True), 0.0)
-            taus = np.array([self.fits[arm][j].tau for j in self.throwing])
+            taus = np.array([self.fits[fit_key][j].tau for j in self.throwing])
             ends = np.maximum(ends, (starts + taus).max(axis=1))
-            per_arm[arm] = {"starts": starts, "pre": pre}
+            starts_of.append(starts)
         n_steps = np.round(ends * rate).astype(int) + 1
         m = int(n_steps.max())
         tk = np.arange(m) / rate
         q = {s: np.empty((n_pop, m, 6)) for s in SIDES}
-        for arm in self.arms:
-            pre, starts = per_arm[arm]["pre"], per_arm[arm]["starts"]
-            base = np.broadcast_to(self.fixed["left" if arm == "both" else arm], (n_pop, m, 6)).copy()
+        for ((out, fit_key, frame), B), starts in zip(blocks, starts_of, strict=True):
+            fixed = self.fixed["left" if frame == "mirrored" else out]
+            base = np.broadcast_to(fixed, (n_pop, m, 6)).copy()
             if "joint1" not in self.throwing:
-                base[:, :, 0] = P[:, sp[f"{pre}pan"].start][:, None]
+                base[:, :, 0] = B[:, sp["pan"].start][:, None]
             for k, j in enumerate(self.throwing):
-                op, n_op = self._operator(arm, j)
-                y0 = P[:, sp[f"{pre}start.{j}"].start]
-                g = P[:, sp[f"{pre}end.{j}"].start]
-                w = P[:, sp[f"{pre}weights.{j}"].slice]
-                y = rollout_batch(op, w, y0, g, self.fits[arm][j].goal_scaled)  # (n, n_op)
+                op, n_op = self.operator(fit_key, j)
+                y0 = B[:, sp[f"start.{j}"].start]
+                g = B[:, sp[f"end.{j}"].start]
+                w = B[:, sp[f"weights.{j}"].slice]
+                y = rollout_batch(op, w, y0, g, self.fits[fit_key][j].goal_scaled)  # (n, n_op)
                 u = (tk[None, :] - starts[:, k : k + 1]) * rate  # fractional index into y
                 i0 = np.clip(np.floor(u).astype(int), 0, n_op - 2)
                 fr = np.clip(u - i0, 0.0, 1.0)
@@ -423,11 +315,13 @@ class ThrowPolicy:
                 base[:, :, rm.JOINTS.index(j)] = np.where(u < 0, y0[:, None], val)
             for i in range(n_pop):  # hold the last pose after this row's end
                 base[i, n_steps[i] :] = base[i, n_steps[i] - 1]
-            if arm == "both":
+            if out == "both":
                 q["left"] = base
                 q["right"] = base * rm.MIRROR
+            elif frame == "mirrored":
+                q[out] = base * rm.MIRROR if out == "right" else base
             else:
-                q[arm] = base
+                q[out] = base
         return tk, q, n_steps
 
     # -- planning ----------------------------------------------------------------------------------
@@ -480,4 +374,4 @@ class ThrowPolicy:
         return f"ThrowPolicy(codec={self.codec!r}, dim={self.dim}, joints={self.throwing}, n_basis={self.template.n_basis})"
 
 
-__all__ = ["UNITS", "JointFit", "PlanResult", "ThrowPolicy", "onset_index"]
+__all__ = ["UNITS", "JointFit", "PlanResult", "ThrowPolicy", "onset_index", "smooth"]
