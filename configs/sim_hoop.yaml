@@ -16,6 +16,14 @@ policy:
   codec: mirrored
   n_basis: 15
   fit: lwr
+# What varies between real throws (docs/learning.md "Perturbations"; the amounts and why: docs/results.md
+# "Perturbations"): used by `hilrt evaluate --perturb`, and by training when `train: true`.
+perturb:
+  train: false
+  ball_offset: 0.005
+  servo_gain: 0.1
+  latency: 0.008
+  contact: 0.1
 optimizer:
   name: cmaes
   sigma0: 1.0

@@ -9,7 +9,7 @@ import hilrt_cmaes
 import hilrt_groups
 from hilrt.plugins import PluginManager
 
-OPTIMIZERS = ["cmaes", "groups", "power", "random"]
+OPTIMIZERS = ["cmaes", "groups", "power", "random", "rwa"]
 
 
 def manager() -> PluginManager:

@@ -14,7 +14,7 @@ from hilrt.learn.optimizer import Optimizer
 from hilrt.plugins import NotBuiltError  # noqa: F401  (the plugins must not raise it any more)
 
 # Rollout budgets: roughly equal across optimisers (CMA-ES's popsize is 6 at d = 2, GrouPS's 20).
-BUDGET = {"cmaes": 60, "groups": 20, "power": 20, "random": 60}
+BUDGET = {"cmaes": 60, "groups": 20, "power": 27, "random": 60, "rwa": 20}
 
 
 def test_entry_points_register_the_optimisers():
@@ -42,7 +42,7 @@ def test_improves_known_problem_within_budget(name, f):
     assert cost == pytest.approx(float(f(x[None])[0]))
     # CMA-ES converges; GrouPS/PoWER keep exploring at std ≈ 1.2 (by design) but find the valley; random
     # search is the floor and must still beat the start.
-    limit = {"cmaes": 1e-3, "groups": 0.1 * c0, "power": 0.1 * c0, "random": 0.5 * c0}[name]
+    limit = {"cmaes": 1e-3, "groups": 0.1 * c0, "power": 0.1 * c0, "random": 0.5 * c0, "rwa": 0.1 * c0}[name]
     assert cost < limit
 
 
@@ -91,7 +91,7 @@ def test_state_round_trip_continues_identically(name, where):
     assert json.dumps(uninterrupted.diagnostics()) == json.dumps(resumed.diagnostics())
 
 
-@pytest.mark.parametrize("name", ["groups", "power", "random"])
+@pytest.mark.parametrize("name", ["groups", "power", "random", "rwa"])
 def test_state_is_json_able_too(name):
     opt = make(name, seed=2)
     run(opt, quadratic, 2)

@@ -126,8 +126,8 @@ def test_groups_with_w_zero_is_the_power_return_weighted_update():
     # (σ_M² → ∞: exactly Σ w_n a_n) and with the default σ_M² = 100 (a 1 % pull towards the old mean).
     for sigma_m2 in (1e12, 100.0):
         opt = make(
-            "power",
-            {"sigma_m2": sigma_m2, "max_inner": 5, "tol": 0.0},
+            "rwa",
+            {"sigma_m2": sigma_m2, "max_inner": 5, "tol": 0.0, "weights": "reward"},
             d=4,
             seed=11,
             x0=np.zeros(4),
@@ -153,7 +153,7 @@ def test_groups_with_w_zero_is_the_power_return_weighted_update():
 
 def test_groups_with_latent_dim_zero_is_power():
     g = make("groups", {"latent_dim": 0}, seed=4)
-    p = make("power", seed=4)
+    p = make("rwa", seed=4)
     for _ in range(4):
         xg, xp = g.ask(), p.ask()
         assert np.array_equal(xg, xp)
@@ -193,7 +193,7 @@ def test_ask_samples_theta_as_m_plus_wz_plus_noise():
 
 
 def test_copy_back_applies_the_anti_convergence_factor():
-    opt = make("groups", {"anti_convergence": 2.0, "latent_dim": 2}, seed=5)
+    opt = make("groups", {"anti_convergence": 2.0, "latent_dim": 2, "weights": "reward"}, seed=5)
     x = opt.ask()
     Z = opt._pending_Z.copy()
     costs = rosenbrock(x)
@@ -251,7 +251,7 @@ def test_config_defaults_are_the_ports():
     with pytest.raises(ValidationError, match="elites"):
         GroupsConfig(rollouts=5, elites=6)
     with pytest.raises(ValidationError):
-        make("power", {"latent_dim": 2})  # PoWER has no latent space
+        make("rwa", {"latent_dim": 2})  # PoWER has no latent space
 
 
 def test_groups_by_arm_and_by_joint():
@@ -296,7 +296,7 @@ def test_scales_scale_the_exploration():
     d = 2
     scales = np.array([0.1, 10.0])
     x = make(
-        "power",
+        "rwa",
         {"rollouts": 2000, "elites": 10, "bounds": False},
         d=d,
         x0=np.zeros(d),
@@ -306,7 +306,7 @@ def test_scales_scale_the_exploration():
     ).ask()
     assert x.std(axis=0) == pytest.approx(scales * 10**0.75, rel=0.1)
     y = make(
-        "power",
+        "rwa",
         {"rollouts": 2000, "elites": 10, "bounds": False, "scale": 0.5},
         d=d,
         x0=np.zeros(d),
@@ -315,3 +315,22 @@ def test_scales_scale_the_exploration():
         scales=scales,
     ).ask()
     assert y.std(axis=0) == pytest.approx(0.5 * scales * 10**0.75, rel=0.1)
+
+
+def test_rank_weights_ignore_the_non_elite_costs():
+    # The same batch with its non-elites made much worse (rejected plans' penalties) gives the same update with
+    # rank weights (the default); with reward weights over the batch's range, it flattens the elites' weights.
+    def update(weights: str, worse: float) -> np.ndarray:
+        opt = make("groups", {"weights": weights, "cost_scale": "range"}, seed=6)
+        x = opt.ask()
+        c = rosenbrock(x)
+        c[np.argsort(c)[10:]] += worse
+        opt.tell(x, c)
+        return opt.diagnostics()["elite_ess"], opt.M.copy()
+
+    ess_a, m_a = update("rank", 0.0)
+    ess_b, m_b = update("rank", 1e9)
+    assert ess_a == ess_b and np.array_equal(m_a, m_b)
+    ess_c, _ = update("reward", 0.0)
+    ess_d, _ = update("reward", 1e9)
+    assert ess_d > ess_c + 1.0  # the baseline: flattened towards equal weights (ESS → 10)

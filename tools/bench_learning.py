@@ -311,8 +311,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", help="with --experiment: extra config overrides (KEY=VALUE)")
     ap.add_argument("--perturb-set", action="append", help="with --replays: perturb: overrides (KEY=VALUE)")
     ap.add_argument("--tables", action="store_true", help="print the chapter-5 tables of --runs (markdown)")
+    ap.add_argument(
+        "--sensitivity",
+        type=Path,
+        default=None,
+        help="hit rate of RUN_DIR's final mean under each perturbation",
+    )
     args = ap.parse_args(argv)
-    if args.experiment or args.tables:
+    if args.experiment or args.tables or args.sensitivity:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         import chapter5
 

@@ -42,6 +42,11 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": MEAN_STOP,
     },
+    "hoop_cmaes_robust": {
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, trained with the perturbations on (perturb.train)",
+        "config": "configs/sim_hoop.yaml",
+        "sets": [*MEAN_STOP, "perturb.train=true"],
+    },
     "hoop_groups_offsets": {
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
         "config": "configs/sim_hoop_groups.yaml",
@@ -314,6 +319,9 @@ def tables(runs: Path) -> str:
 
 def main(args: Any) -> int:
     runs = Path(args.runs)
+    if getattr(args, "sensitivity", None):
+        print(sensitivity(Path(args.sensitivity), args.replays or 20))
+        return 0
     if args.tables:
         print(tables(runs))
         return 0
@@ -340,3 +348,36 @@ def main(args: Any) -> int:
         f"replays {s['replay_hits']}/{s['replay_repeats']}"
     )
     return 0
+
+
+SENSITIVITY: dict[str, list[float]] = {
+    "ball_offset": [0.005, 0.01, 0.02],
+    "servo_gain": [0.05, 0.1, 0.2],
+    "latency": [0.004, 0.008, 0.016],
+    "contact": [0.1, 0.2, 0.4],
+}
+"""Amounts of each perturbation, one at a time, for :func:`sensitivity` (the defaults are chosen from it)."""
+
+
+def sensitivity(run: Path, repeats: int) -> str:
+    """Hit rate of the run's final mean under each perturbation alone, at each amount of :data:`SENSITIVITY`, and
+    under the experiment's perturb: defaults together (markdown)."""
+    from hilrt.config import load_config
+    from hilrt.learn.replay import replay, vector_from
+    from hilrt.motion.policy import ThrowPolicy
+
+    base = load_config(run / "config.yaml", ["evaluator={name: inline}"])
+    policy = ThrowPolicy.from_config(base)
+    x, what = vector_from(policy, run=run, which="mean")
+    zero = [f"perturb.{k}=0" for k in ("ball_offset", "servo_gain", "latency", "contact", "camera_noise")]
+    rows = [
+        f"Final mean of {what}, {repeats} perturbed replays per row (commit {_commit()}, load {_load():.1f}):\n"
+    ]
+    rows += ["| perturbation | amount | hits | median cost, m |", "|---|---|---|---|"]
+    for key, amounts in SENSITIVITY.items():
+        for a in amounts:
+            cfg = load_config(run / "config.yaml", ["evaluator={name: inline}", *zero, f"perturb.{key}={a}"])
+            out = replay(cfg, x, repeats=repeats, perturb=True)
+            rows.append(f"| {key} | {a:g} | {out['successes']}/{repeats} | {_f(out['cost_median'])} |")
+            print(rows[-1], flush=True)
+    return "\n".join(rows) + "\n"

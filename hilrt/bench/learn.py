@@ -53,7 +53,19 @@ def main(args: argparse.Namespace) -> int:
     x0, lower, upper = np.full(d, 0.5), np.full(d, -5.0), np.full(d, 5.0)
     groups = {"left": np.arange(d // 2), "right": np.arange(d // 2, d)}
 
-    es = cma.CMAEvolutionStrategy(x0, 1.0, {"verbose": -9, "verb_log": 0, "verb_disp": 0, "seed": 1})
+    # The same bounds the plugin gets (pycma's BoundTransform), so the ratio is the wrapper's cost alone.
+    es = cma.CMAEvolutionStrategy(
+        x0,
+        1.0,
+        {
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "seed": 1,
+            "bounds": [lower.tolist(), upper.tolist()],
+            "BoundaryHandler": cma.BoundTransform,
+        },
+    )
     bare, bare_n = _time_generations(es.ask, lambda x, c: es.tell(list(x), list(c)), args.generations)
 
     pm = PluginManager.default()

@@ -1,4 +1,4 @@
-"""GrouPS (group factor policy search) and its PoWER reduction.
+"""GrouPS (group factor policy search), its W = 0 reduction (``rwa``) and PoWER.
 
 Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`). The update is in
 :mod:`hilrt_groups.vb`, the optimiser in :mod:`hilrt_groups.optimizer`, the group structure in
@@ -14,7 +14,8 @@ __version__ = "0.1.0"
 
 @hookimpl
 def hilrt_optimizers() -> list[PluginSpec]:
-    from hilrt_groups.optimizer import GroupsConfig, PowerConfig, make_groups, make_power
+    from hilrt_groups.optimizer import GroupsConfig, PowerConfig, make_groups, make_rwa
+    from hilrt_groups.power import PoWERConfig, make_power
 
     return [
         PluginSpec(
@@ -28,7 +29,14 @@ def hilrt_optimizers() -> list[PluginSpec]:
             kind="optimizer",
             name="power",
             factory=make_power,
+            config_model=PoWERConfig,
+            description="PoWER: importance-sampled memory of the best rollouts, per-parameter exploration that adapts",
+        ),
+        PluginSpec(
+            kind="optimizer",
+            name="rwa",
+            factory=make_rwa,
             config_model=PowerConfig,
-            description="PoWER: return-weighted averaging of the elites (GrouPS with W = 0)",
+            description="reward-weighted averaging of one batch's elites at fixed exploration (GrouPS with W = 0)",
         ),
     ]

@@ -5,8 +5,8 @@ with precision τ_m). ``tell(x, costs)`` turns costs into positive rewards, keep
 them by reward (Σw = 1) and runs the variational-Bayes update of :func:`hilrt_groups.vb.vb_update`, then
 copies back with the anti-convergence factor c: ``M ← μ_M, W ← c μ_W, τ ← E[τ]/c``.
 
-``power`` is the same optimiser with latent dimension 0 (W = 0): a return-weighted average of the elites with
-a weak prior on the mean (σ_M²) and the same noise-precision update.
+``rwa`` is the same optimiser with latent dimension 0 (W = 0): a return-weighted average of the elites with
+a weak prior on the mean (σ_M²) and the same noise-precision update (real PoWER is :mod:`hilrt_groups.power`).
 
 Reward transform (our choice; the spec asks for any strictly positive one): with ``cost_scale: range``
 (default) ``R = exp(-β (c - c_min) / (c_max - c_min))`` over the batch, so β is independent of the cost's
@@ -32,7 +32,15 @@ from hilrt.learn.ask_tell import BestSoFar, Problem, check_tell, finite_costs
 from hilrt_groups.grouping import GroupMode, resolve_groups
 from hilrt_groups.vb import Priors, VBResult, vb_update
 
-__all__ = ["GrouPS", "GroupsConfig", "PowerConfig", "make_groups", "make_power", "positive_rewards"]
+__all__ = [
+    "GrouPS",
+    "GroupsConfig",
+    "PowerConfig",
+    "make_groups",
+    "make_rwa",
+    "positive_rewards",
+    "rank_weights",
+]
 
 
 class PowerConfig(BaseModel):
@@ -50,6 +58,11 @@ class PowerConfig(BaseModel):
     max_inner: int = Field(20, ge=0, description="inner VB passes beyond the first")
     tol: float = Field(0.01, ge=0.0, description="stop the inner loop when Σ|Δμ_M| ≤ tol")
     init_tau: float = Field(10**-1.5, gt=0.0, description="initial sampling precision τ (variance 1/τ)")
+    weights: Literal["rank", "reward"] = Field(
+        "rank",
+        description="elite weights: rank (w_i ∝ ln(K + ½) − ln i, i = 1..K by cost: independent of every cost's "
+        "value, so rejected or failed rollouts cannot flatten them) or reward (R/ΣR of the transform below)",
+    )
     beta: float = Field(10.0, gt=0.0, description="reward transform R = exp(-β (c - c_min) / scale)")
     cost_scale: Literal["range", "elites", "none"] = Field(
         "range", description="scale of the reward transform: the batch's cost range, the elites' range, or 1"
@@ -95,6 +108,16 @@ def positive_rewards(
         span = float(top.max())
         u = u / span if span > 0 else np.zeros_like(u)
     return np.exp(-beta * u)
+
+
+def rank_weights(k: int) -> np.ndarray:
+    """CMA-ES's positive recombination weights for the k best, best first, Σw = 1, shape (k,).
+
+    >>> rank_weights(3).round(3).tolist()
+    [0.637, 0.285, 0.078]
+    """
+    w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
+    return w / w.sum()
 
 
 class GrouPS:
@@ -157,9 +180,12 @@ class GrouPS:
         x, costs = check_tell(x, costs, self.problem.dim, len(self._pending_Z))
         costs, n_bad = finite_costs(costs)
         K = min(self.config.elites, len(costs))
-        rewards = positive_rewards(costs, self.config.beta, self.config.cost_scale, K)
         elite = np.argsort(costs, kind="stable")[:K]
-        w = rewards[elite] / rewards[elite].sum()
+        if self.config.weights == "rank":
+            w = rank_weights(K)
+        else:
+            rewards = positive_rewards(costs, self.config.beta, self.config.cost_scale, K)
+            w = rewards[elite] / rewards[elite].sum()
         y = x / self._unit
         res = vb_update(y[elite], self._pending_Z[elite], w, self.M, self.W, self.groups, self.priors)
         c = self.config.anti_convergence
@@ -272,6 +298,8 @@ def make_groups(options: GroupsConfig, **context: Any) -> GrouPS:
     return GrouPS(options, Problem.from_context(**context), name="groups")
 
 
-def make_power(options: PowerConfig, **context: Any) -> GrouPS:
-    """Factory of the ``power`` optimiser plugin (GrouPS with latent dimension 0, i.e. W = 0)."""
-    return GrouPS(options, Problem.from_context(**context), name="power")
+def make_rwa(options: PowerConfig, **context: Any) -> GrouPS:
+    """Factory of the ``rwa`` optimiser plugin: GrouPS with latent dimension 0 (W = 0), i.e. reward-weighted
+    averaging of one batch's elites with the noise precision of the VB update (this was ``power`` before the real
+    PoWER of :mod:`hilrt_groups.power`)."""
+    return GrouPS(options, Problem.from_context(**context), name="rwa")
