@@ -112,3 +112,25 @@ def test_diagnostics_report_sigma_and_condition():
     assert d["generation"] == 40 and d["evaluations"] == 40 * opt.popsize
     assert d["condition"] > 100  # the covariance must have learnt the ellipsoid's axes (1e4 at the limit)
     assert len(d["mean"]) == 2
+
+
+@pytest.mark.parametrize("mode", ["ipop", "bipop"])
+def test_restarts_grow_the_population_when_pycma_stalls(mode):
+    # A flat function stalls pycma at once (tolfun): without restarts it keeps asking the stalled strategy;
+    # with ipop/bipop a new strategy from x0 takes over, the large regime with a doubled population.
+    def flat(x: np.ndarray) -> np.ndarray:
+        return np.zeros(len(x))
+
+    plain, restarting = make("cmaes", seed=3), make("cmaes", {"restarts": mode, "max_restarts": 3}, seed=3)
+    for opt in (plain, restarting):
+        for _ in range(40):
+            x = opt.ask()
+            opt.tell(x, flat(x))
+    assert plain.diagnostics()["restarts"] == 0 and plain.popsize == 6
+    d = restarting.diagnostics()
+    assert d["restarts"] == 3 and d["stop"] is not None
+    assert restarting._restart_log[0]["popsize"] == 12 and restarting._restart_log[0]["regime"] == "large"
+    # the state round-trips with its restarts
+    other = make("cmaes", {"restarts": mode, "max_restarts": 3}, seed=99)
+    other.load_state_dict(restarting.state_dict())
+    assert np.array_equal(other.ask(), restarting.ask())

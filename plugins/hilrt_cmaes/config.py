@@ -3,7 +3,7 @@ experiment does not import pycma (which pulls in scipy.stats and matplotlib: ≈
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -33,6 +33,13 @@ class CMAESConfig(BaseModel):
     popsize: int | None = Field(None, ge=2, description="rollouts per generation; default 4 + ⌊3 ln d⌋")
     bounds: bool = Field(True, description="respect the codec's bounds (pycma's BoundTransform)")
     active: bool = Field(True, description="active CMA (negative covariance update)")
+    restarts: Literal["none", "ipop", "bipop"] = Field(
+        "none",
+        description="when pycma signals a stall (tolfun, tolx, …): restart from x0 with a doubled population (ipop), "
+        "or alternate that with small-population, small-σ runs (bipop); none: keep asking the stalled strategy",
+    )
+    max_restarts: int = Field(9, ge=0, description="restarts at most")
+    incpopsize: float = Field(2.0, gt=1.0, description="population factor of each large-regime restart")
     verbose: bool = Field(False, description="print pycma's one-line progress every generation")
     log_dir: str | None = Field(None, description="write pycma's data files (outcmaes) here; none by default")
     cma_options: dict[str, Any] = Field(

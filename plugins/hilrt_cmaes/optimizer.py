@@ -127,13 +127,69 @@ class CMAES:
         if not np.all(problem.scales == 1.0):
             opts["CMA_stds"] = problem.scales.tolist()
         opts.update(config.cma_options)
+        self._opts = opts
         # pycma's constructor seeds numpy's global generator: inside the swap that seeds the private state.
         with _private_global_rng(self):
             self.es = cma.CMAEvolutionStrategy(problem.x0.tolist(), config.sigma0, opts)
         self.popsize = int(self.es.popsize)
+        self._default_popsize = self.popsize
+        self._large_popsize = self.popsize
+        self._restarts = 0
+        self._regime = "default"
+        self._budget = {"large": 0, "small": 0}  # evaluations spent in each BIPOP regime
+        self._restart_log: list[dict[str, Any]] = []
+
+    # -- restarts (IPOP / BIPOP) ------------------------------------------------------------------------
+    def _stalled(self) -> dict[str, Any]:
+        """pycma's termination conditions met now (reading them with check=True, as pycma's own fmin does)."""
+        if self.es.countiter == 0:
+            return {}
+        with _private_global_rng(self):
+            return dict(self.es.stop())
+
+    def _restart(self, why: dict[str, Any]) -> None:
+        """A new strategy from x0: IPOP doubles the population; BIPOP runs the regime that has used less budget,
+        the large one (population × incpopsize, σ0) or a small one (λ_def·(λ_large/λ_def)^(U²), σ0·10^(−2U))."""
+        cfg = self.config
+        self._budget["large" if self._regime in ("default", "large") else "small"] += int(self.es.countevals)
+        rng = np.random.default_rng([int(self.problem.seed) & 0xFFFFFFFF, self._restarts, 7])
+        sigma = cfg.sigma0
+        if cfg.restarts == "bipop" and self._restarts > 0 and self._budget["small"] < self._budget["large"]:
+            u = float(rng.uniform())
+            ratio = self._large_popsize / self._default_popsize
+            popsize = max(2, int(self._default_popsize * ratio ** (u * u)))
+            sigma = cfg.sigma0 * 10 ** (-2 * u)
+            self._regime = "small"
+        else:
+            self._large_popsize = round(self._large_popsize * cfg.incpopsize)
+            popsize = self._large_popsize
+            self._regime = "large"
+        self._restarts += 1
+        opts = dict(self._opts, popsize=popsize, seed=_cma_seed(self.problem.seed + 7919 * self._restarts))
+        with _private_global_rng(self):
+            self.es = cma.CMAEvolutionStrategy(self.problem.x0.tolist(), sigma, opts)
+        self.popsize = int(self.es.popsize)
+        self._restart_log.append(
+            {
+                "restart": self._restarts,
+                "regime": self._regime,
+                "popsize": self.popsize,
+                "sigma0": sigma,
+                "why": sorted(why),
+            }
+        )
 
     def ask(self) -> np.ndarray:
-        """Array, shape (popsize, d), inside the bounds when ``bounds`` is on."""
+        """Array, shape (popsize, d), inside the bounds when ``bounds`` is on. With ``restarts`` a stalled strategy
+        is replaced first (``popsize`` may change)."""
+        if (
+            self.config.restarts != "none"
+            and self._pending == 0
+            and self._restarts < self.config.max_restarts
+        ):
+            why = self._stalled()
+            if why:
+                self._restart(why)
         with _private_global_rng(self):
             xs = self.es.ask()
         self._pending = len(xs)
@@ -171,6 +227,13 @@ class CMAES:
             "np_state": self._np_state,
             "best": self._best.state_dict(),
             "pending": self._pending,
+            "restarts": {
+                "n": self._restarts,
+                "regime": self._regime,
+                "budget": dict(self._budget),
+                "large_popsize": self._large_popsize,
+                "log": list(self._restart_log),
+            },
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -184,6 +247,11 @@ class CMAES:
         self._np_state = state["np_state"]
         self._best.load_state_dict(state["best"])
         self._pending = int(state["pending"])
+        r = state.get("restarts")
+        if r is not None:
+            self._restarts, self._regime = int(r["n"]), str(r["regime"])
+            self._budget, self._large_popsize = dict(r["budget"]), int(r["large_popsize"])
+            self._restart_log = list(r["log"])
 
     def diagnostics(self) -> dict[str, Any]:
         es = self.es
@@ -204,6 +272,9 @@ class CMAES:
             "batch_median_cost": float(np.median(c)) if c else None,
             "nonfinite_costs": self._n_nonfinite,
             "stop": stop,
+            "popsize": self.popsize,
+            "restarts": self._restarts,
+            "regime": self._regime,
         }
 
 
