@@ -136,7 +136,7 @@ def fig_fitness(run: RunData, out: Path) -> Path:
     g = np.array([r["generation"] + 1 for r in run.generations])
     fig, ax = plt.subplots(figsize=(7, 4))
     if g.size:
-        ax.plot(g, [r["cost_mean"] for r in run.generations], label="mean", color="0.6")
+        ax.plot(g, [r["cost_mean"] for r in run.generations], label="generation mean cost", color="0.6")
         ax.plot(g, [r["cost_median"] for r in run.generations], label="median", color="tab:blue")
         ax.plot(
             g,
@@ -147,6 +147,16 @@ def fig_fitness(run: RunData, out: Path) -> Path:
         )
         so_far = np.minimum.accumulate([r["cost_best"] for r in run.generations])
         ax.plot(g, so_far, label="best so far", color="black", lw=2)
+        mean = [
+            (r["generation"] + 1, r["mean_cost"]) for r in run.generations if r.get("mean_cost") is not None
+        ]
+        if mean:  # the deployed policy: the optimiser's mean, run each generation (never told)
+            ax.plot(*zip(*mean, strict=True), label="the mean (deployed policy)", color="tab:red", lw=1.5)
+            mhits = [(r["generation"] + 1, r["mean_cost"]) for r in run.generations if r.get("mean_success")]
+            if mhits:
+                ax.scatter(
+                    *zip(*mhits, strict=True), marker="o", s=40, color="tab:red", zorder=6, label="mean hits"
+                )
         hits = [(r["generation"] + 1, r["cost_best"]) for r in run.generations if r.get("successes")]
         if hits:
             ax.scatter(
@@ -347,14 +357,22 @@ def summary(run: RunData) -> dict[str, Any]:
         "best rollout": f"{run.best['rollout_id']} (generation {run.best['generation'] + 1})"
         if run.best
         else None,
-        "first success": f"generation {first['generation'] + 1}, rollout {first['rollout_id']}"
+        "first success (a lucky sample)": f"generation {first['generation'] + 1}, rollout {first['rollout_id']}"
         if first
         else "none",
+        "learned (the first generation whose mean hits)": _learned(gens),
         "successes": sum(bool(r.get("success")) for r in run.rollouts),
         "invalid plans": sum(not r.get("valid", True) for r in run.rollouts),
         "wall time of the generations, s": round(float(elapsed), 2),
         "rollouts/s": round(len(run.rollouts) / elapsed, 2) if elapsed else None,
     }
+
+
+def _learned(gens: list[dict[str, Any]]) -> str:
+    g = next((r for r in gens if r.get("mean_success")), None)
+    if g is not None:
+        return f"generation {g['generation'] + 1} (after {g['first_rollout_id']} rollouts)"
+    return "not yet" if any("mean_success" in r for r in gens) else "no mean rollouts in this run"
 
 
 CAPTIONS = {
