@@ -149,3 +149,11 @@ def test_stop_on_mean_success_streak(tmp_path: Path, pm: PluginManager) -> None:
     gens = RunDir.open(tmp_path / "s").generations()
     assert r.counters.generation < 40 and gens[-1]["mean_success"] and gens[-2]["mean_success"]
     assert RunDir.open(tmp_path / "s").status()["reason"] == "mean_success_streak"
+    # the policy is the mean that just hit (verified), not one more update of it
+    policy = RunDir.open(tmp_path / "s").policy()
+    assert (
+        policy["x"] == gens[-1]["x_mean_policy"]
+        and policy["success"]
+        and policy["cost"] == gens[-1]["mean_cost"]
+    )
+    assert len(RunDir.open(tmp_path / "s").means()) == len(gens)  # no extra final rollout

@@ -416,6 +416,7 @@ class Runner:
         self.optimizer.tell(x, costs)
         c.failed += sum(r.failed for r in results)
         if mean_result is not None:
+            self._last_mean = mean_result
             c.mean_rollouts += 1
             hit = bool(mean_result.success)
             c.mean_streak = c.mean_streak + 1 if hit else 0
@@ -490,15 +491,22 @@ class Runner:
         self._publish("generation", rec)
         return rec
 
-    def _write_policy(self, result: RolloutResult | None) -> None:
-        """``policy.json``: the optimiser's current mean (the run's policy), with its rollout when run."""
-        m = optimizer_mean(self.optimizer, self.policy.lower, self.policy.upper)
+    def _write_policy(self, result: RolloutResult | None, verified: bool = False) -> None:
+        """``policy.json``: the optimiser's current mean (the run's policy), with its rollout when run; with
+        ``verified``, ``result`` is the last generation's mean rollout and that mean is the policy."""
+        m = (
+            np.asarray(result.x, dtype=float)
+            if verified and result is not None
+            else optimizer_mean(self.optimizer, self.policy.lower, self.policy.upper)
+        )
         if m is None:
             return
         c = self.counters
         rec: dict[str, Any] = {
-            "what": "the optimiser's mean after the last finished generation (the deployed policy)",
-            "after_generations": c.generation,
+            "what": "the mean of the last generation, which hit (stop.mean_success_streak): the deployed policy"
+            if verified
+            else "the optimiser's mean after the last finished generation (the deployed policy)",
+            "after_generations": c.generation - 1 if verified else c.generation,
             "rollouts": c.rollouts,
             "optimizer": self.cfg.optimizer.name,
             "x": to_jsonable(m),
@@ -517,8 +525,16 @@ class Runner:
             )
         self.run_dir.write_policy(rec)
 
-    def _final_mean(self) -> None:
-        """Run the final mean once (recorded in means.jsonl and policy.json); a failure is logged, not raised."""
+    _last_mean: RolloutResult | None = None
+
+    def _final_mean(self, reason: str) -> None:
+        """Run the final mean once (recorded in means.jsonl and policy.json); a failure is logged, not raised.
+
+        A run stopped by ``stop.mean_success_streak`` keeps the mean that just hit (its last generation's) as
+        its policy instead: that is the policy the stop rule verified, and one more update could move it off."""
+        if reason == "mean_success_streak" and self._last_mean is not None:
+            self._write_policy(self._last_mean, verified=True)
+            return
         task = self._mean_task(self.counters.generation)
         if task is None or self.evaluator is None:
             return
@@ -550,7 +566,7 @@ class Runner:
                     break
                 history.append(rec["cost_best"])
             if self.counters.generation > 0 and self._halt is None:
-                self._final_mean()
+                self._final_mean(reason)
             c = self.counters
             self.run_dir.write_status(
                 "finished",
