@@ -7,15 +7,15 @@ from pathlib import Path
 
 import pytest
 
-from hilrt.cli import cmd_evaluate, cmd_run, main
+from hilrt.cli import main as cli_main
 from tests.learn_helpers import PARTS, fake_manager
 
+_PM = fake_manager()
 
-@pytest.fixture(autouse=True)
-def fake_parts(monkeypatch) -> None:
-    fake_manager()
-    monkeypatch.setattr(cmd_run, "PARTS", PARTS)
-    monkeypatch.setattr(cmd_evaluate, "PARTS", PARTS)
+
+def main(argv: list[str]) -> int:
+    """`hilrt ARGV` with the fake policy, runtime and plugins injected."""
+    return cli_main(argv, manager=_PM, parts=PARTS)
 
 
 @pytest.fixture
