@@ -3,13 +3,17 @@
 
 Per control tick the runtime calls ``read`` (one SYNC_READ of Present Position + Present Velocity, 8 bytes
 from address 611, from all six servos) and ``write`` (one SYNC_WRITE of Goal Position, no reply). A bus that
-does not answer after the driver's retries, a reply with a bad CRC that the retry did not fix, or a status
-with the Alert bit become :class:`~hilrt.types.Fault` s for ``faults()``; the reading is then the previous
-one (same ``t``: stale), so the runtime's watchdog sees it too.
+does not answer after the driver's retries (timeouts, bad CRCs, replies that do not fit) becomes a
+``bus_timeout`` :class:`~hilrt.types.Fault` for ``faults()``; the reading is then the previous one (same ``t``:
+stale), so the runtime's watchdog sees it too. A status with the Alert bit makes the arm read that servo's
+Hardware Error Status (892) once and report a ``hardware_error`` fault naming arm, joint, servo id and the
+decoded bits; the servo has dropped its torque, and :meth:`enable` refuses to run it again
+(:class:`ServoHardwareError`) until ``hilrt dxl reboot``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 from collections.abc import Sequence
@@ -21,12 +25,22 @@ from hilrt.runtime import manipulator_h_limits
 from hilrt.runtime.clock import Clock
 from hilrt.types import Fault, JointCommand, JointLimits, JointState
 from hilrt_dynamixel import control_table as ct
-from hilrt_dynamixel.driver import BusError, DynamixelBus, StatusError
+from hilrt_dynamixel import protocol as pr
+from hilrt_dynamixel.driver import BusError, DynamixelBus, PreemptedError, StatusError
 
 log = logging.getLogger("hilrt.dynamixel")
 
 _READ_ADDR = ct.PRESENT_POSITION[0]
 _READ_LEN = ct.PRESENT_POSITION[1] + ct.PRESENT_VELOCITY[1]
+
+
+class ServoHardwareError(RuntimeError):
+    """A servo is in hardware error (it dropped its torque); it needs the cause fixed and a REBOOT.
+    ``str()`` is meant for users; ``errors`` maps servo id → Hardware Error Status bits."""
+
+    def __init__(self, message: str, errors: dict[int, int]) -> None:
+        super().__init__(message)
+        self.errors = errors
 
 
 class DynamixelArm:
@@ -60,6 +74,10 @@ class DynamixelArm:
         self._faults: list[Fault] = []
         self.last: JointState | None = None
         self.enabled = False
+        self.hardware_errors: dict[int, int] = {}
+        """servo id → Hardware Error Status bits, for servos that reported one (cleared by :meth:`connect`)."""
+        self.last_torque_off = None
+        """The :class:`~hilrt_dynamixel.driver.TorqueOff` of the last :meth:`disable`."""
 
     # -- setup ----------------------------------------------------------------------------------------------
     async def connect(self) -> None:
@@ -74,6 +92,13 @@ class DynamixelArm:
         self.models = models
         self._ppr = np.array([m.pulses_per_rad for m in models])
         self._vpr = np.array([m.velocity_raw_per_rad_s for m in models])
+        self.hardware_errors = {}
+        for i in self.ids:
+            bits = await self.bus.read(i, ct.HARDWARE_ERROR_STATUS)
+            if bits:
+                self.hardware_errors[i] = bits
+        if self.hardware_errors:
+            raise ServoHardwareError(self._hw_message(), dict(self.hardware_errors))
         for i in self.ids:
             if await self.bus.read(i, ct.RETURN_DELAY_TIME) != self.return_delay:
                 await self.bus.write(i, ct.TORQUE_ENABLE, 0)  # EEPROM: only with torque off
@@ -81,17 +106,32 @@ class DynamixelArm:
         self.last = None
         await self.read()
 
+    def joint_of(self, dxl_id: int) -> str:
+        return self.joint_names[self.ids.index(dxl_id)]
+
+    def _hw_message(self) -> str:
+        parts = [
+            f"{self.side} arm, joint {self.joint_of(i)} (servo {i}): hardware error "
+            f"{pr.describe_hardware_error(bits) or 'unknown bits'} (Hardware Error Status {bits:#04x})"
+            for i, bits in sorted(self.hardware_errors.items())
+        ]
+        ids = ",".join(str(i) for i in sorted(self.hardware_errors))
+        return (
+            "; ".join(parts)
+            + f"; the servo dropped its torque. Fix the cause, then `hilrt dxl reboot --port {self.bus.port} "
+            f"--ids {ids}`"
+        )
+
     # -- conversions ----------------------------------------------------------------------------------------
     def to_pulses(self, q: np.ndarray) -> dict[int, int]:
         p = np.rint(np.asarray(q, dtype=float) * self._ppr).astype(np.int64)
         return dict(zip(self.ids, p.tolist(), strict=True))
 
-    def _decode(self, replies: dict) -> tuple[np.ndarray, np.ndarray, int]:
-        raw = np.array([struct.unpack("<ii", replies[i].data[:8]) for i in self.ids], dtype=float)
-        alert = 0
-        for i in self.ids:
-            alert |= replies[i].error
-        return raw[:, 0] / self._ppr, raw[:, 1] / self._vpr, alert
+    def _decode(self, replies: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (rad) and velocities (rad/s), shape (6,), from replies of 8 data bytes each (the driver
+        accepts no other length)."""
+        raw = np.array([struct.unpack_from("<ii", replies[i].data) for i in self.ids], dtype=float)
+        return raw[:, 0] / self._ppr, raw[:, 1] / self._vpr
 
     def _fault(self, kind: str, message: str) -> None:
         self._faults.append(Fault(kind, message, t=self.clock.now(), side=self.side))
@@ -101,22 +141,41 @@ class DynamixelArm:
         try:
             replies = await self.bus.sync_read(_READ_ADDR, _READ_LEN, self.ids)
         except BusError as exc:
-            self._fault("bus_timeout", str(exc))
-            if self.last is None:
-                raise
-            return self.last
-        return self._accept(replies)
+            return self._failed_read(exc)
+        return await self._accept(replies)
 
-    def _accept(self, replies: dict) -> JointState:
-        q, qd, err = self._decode(replies)
-        if err:
-            self._fault("servo_error", f"{self.side} arm status error: {err:#04x}")
-        self.last = JointState(t=self.clock.now(), position=q, velocity=qd)
+    def _failed_read(self, exc: BusError) -> JointState:
+        if not isinstance(exc, PreemptedError):  # a torque-off took the bus: not a fault of its own
+            self._fault("bus_timeout", f"{self.side} arm: {exc}")
+        if self.last is None:
+            raise exc
         return self.last
+
+    async def _accept(self, replies: dict) -> JointState:
+        q, qd = self._decode(replies)
+        self.last = JointState(t=self.clock.now(), position=q, velocity=qd)
+        alerts = [i for i in self.ids if replies[i].error & pr.ALERT and i not in self.hardware_errors]
+        if alerts:
+            await self._read_hardware_errors(alerts)
+        return self.last
+
+    async def _read_hardware_errors(self, ids: list[int]) -> None:
+        """Read and report Hardware Error Status of servos that raised Alert (once per servo until reboot)."""
+        for i in ids:
+            try:
+                bits = await self.bus.read(i, ct.HARDWARE_ERROR_STATUS, timeout=max(self.bus.timeout, 0.02))
+            except (BusError, StatusError) as exc:
+                bits = -1
+                log.error(
+                    "%s arm servo %d: Alert, and Hardware Error Status unreadable: %s", self.side, i, exc
+                )
+            self.hardware_errors[i] = bits if bits > 0 else 0xFF
+        self._fault("hardware_error", self._hw_message())
 
     async def write(self, command: JointCommand) -> None:
         q = np.minimum(np.maximum(command.position, self.limits.lower), self.limits.upper)
-        self.bus.sync_write(ct.GOAL_POSITION, self.to_pulses(q))
+        with contextlib.suppress(PreemptedError):  # a torque-off took the bus: this goal must not follow it
+            await self.bus.sync_write(ct.GOAL_POSITION, self.to_pulses(q))
 
     async def exchange(self, q: np.ndarray | None) -> JointState:
         """Goals (or none) and a reading in one bus transaction (``prepare`` and the benchmark use it)."""
@@ -124,14 +183,15 @@ class DynamixelArm:
         try:
             replies = await self.bus.exchange(ct.GOAL_POSITION, goals, _READ_ADDR, _READ_LEN, self.ids)
         except BusError as exc:
-            self._fault("bus_timeout", str(exc))
-            if self.last is None:
-                raise
-            return self.last
-        return self._accept(replies)
+            return self._failed_read(exc)
+        return await self._accept(replies)
 
     async def enable(self) -> None:
-        """Torque on, servo by servo (each confirmed); the servos hold where they are."""
+        """Torque on, servo by servo (each confirmed); the servos hold where they are.
+
+        :class:`ServoHardwareError` if a servo reported a hardware error: it is not retried until rebooted."""
+        if self.hardware_errors:
+            raise ServoHardwareError(self._hw_message(), dict(self.hardware_errors))
         for i in self.ids:
             try:
                 await self.bus.write(i, ct.TORQUE_ENABLE, 1)
@@ -140,12 +200,24 @@ class DynamixelArm:
                 return
         self.enabled = True
 
-    async def disable(self) -> None:
-        """Torque off by one broadcast WRITE: no reply needed, so it works on a bus that stopped answering."""
+    async def disable(self, t_event: float | None = None) -> None:
+        """Torque off, ahead of anything queued on the bus (one broadcast WRITE: it needs no reply), then
+        confirmed by reading Torque Enable back; servos that do not confirm are a ``torque_off_unconfirmed``
+        fault (and an error in the log). ``t_event``: ``perf_counter()`` of the triggering event (latency)."""
         try:
-            self.bus.broadcast_write(ct.TORQUE_ENABLE, 0)
+            res = await self.bus.torque_off(self.ids, t_event)
         except BusError as exc:
-            log.error("%s arm: torque off failed: %s", self.side, exc)
+            log.error("%s arm: TORQUE OFF FAILED: %s", self.side, exc)
+            self._fault("torque_off_unconfirmed", f"{self.side} arm: torque off failed: {exc}")
+            self.enabled = False
+            return
+        self.last_torque_off = res
+        if not res.ok:
+            joints = ", ".join(f"{self.joint_of(i)} (servo {i})" for i in res.unconfirmed)
+            self._fault(
+                "torque_off_unconfirmed",
+                f"{self.side} arm: torque off not confirmed by {joints} after {res.sent} packet(s)",
+            )
         self.enabled = False
 
     async def hold(self) -> None:
@@ -153,12 +225,13 @@ class DynamixelArm:
         state = self.last
         try:
             replies = await self.bus.sync_read(_READ_ADDR, _READ_LEN, self.ids)
-            state = self._accept(replies)
-        except BusError:
-            pass
+            q, qd = self._decode(replies)
+            state = self.last = JointState(t=self.clock.now(), position=q, velocity=qd)
+        except BusError as exc:
+            log.warning("%s arm: hold uses the last reading (%s)", self.side, exc)
         if state is not None:
             try:
-                self.bus.sync_write(ct.GOAL_POSITION, self.to_pulses(state.position))
+                await self.bus.sync_write(ct.GOAL_POSITION, self.to_pulses(state.position))
             except BusError as exc:
                 log.error("%s arm: hold failed: %s", self.side, exc)
 
@@ -167,4 +240,4 @@ class DynamixelArm:
         return out
 
 
-__all__ = ["DynamixelArm"]
+__all__ = ["DynamixelArm", "ServoHardwareError"]
