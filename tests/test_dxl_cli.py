@@ -94,3 +94,15 @@ def test_emulate_refuses_bad_faults_and_baud(capsys: pytest.CaptureFixture[str])
     assert "late takes 2 argument(s)" in capsys.readouterr().err
     assert main(["dxl", "emulate", "--baud", "300000"]) == 2
     assert "not a Dynamixel PRO rate" in capsys.readouterr().err
+
+
+def test_reboot_clears_a_hardware_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with ServoBusEmulator([1, 2, 3], faults=["hwerror:3:overload"]) as emu:
+        args = ["dxl", "reboot", "--port", emu.path, "--ids", "2-3", "--wait", "0"]
+        assert main(args) == 0
+        assert emu.hardware_errors() == {1: 0, 2: 0, 3: 0}
+        out = capsys.readouterr().out
+        assert "servo   3: rebooted; hardware error before: overload; after: none" in out
+        emu.inject("silent:2")
+        assert main([*args, "--timeout", "0.02"]) == 1
+        assert "servo   2: read 892" in capsys.readouterr().out

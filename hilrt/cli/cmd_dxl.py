@@ -49,6 +49,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-6 (default 0-252)")
     s.add_argument("--timeout", type=float, default=0.02, help="per-ping timeout, s")
     s.add_argument("--json", action="store_true", help="machine-readable output")
+    r = dsub.add_parser(
+        "reboot",
+        help="REBOOT servos (clears a hardware error; torque comes back off) and show their error bits",
+        description="Reads each servo's Hardware Error Status, sends REBOOT, waits, reads it again. "
+        "Fix the cause (load, heat, supply) first: a servo in hardware error has dropped its torque.",
+    )
+    r.add_argument("--port", required=True, help="serial device or emulator pty")
+    r.add_argument("--ids", required=True, help="servo ids, e.g. 3 or 1-6")
+    r.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000)")
+    r.add_argument("--wait", type=float, default=0.5, help="seconds to let the servos boot (default 0.5)")
+    r.add_argument("--timeout", type=float, default=0.1, help="per-request timeout, s")
+    r.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=main, dxl_parser=p)
 
 

@@ -11,6 +11,7 @@ import threading
 
 from hilrt.cli import CLIError
 from hilrt_dynamixel import control_table as ct
+from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.driver import BusError, DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import FaultSpecError, parse_faults
@@ -110,7 +111,54 @@ def scan(args: argparse.Namespace) -> int:
     return 0 if found else 1
 
 
+async def _reboot(args: argparse.Namespace) -> list[dict[str, object]]:
+    bus = DynamixelBus(args.port, args.baud, timeout=args.timeout, retries=1)
+    try:
+        await bus.open()
+    except BusError as exc:
+        raise CLIError(str(exc)) from None
+    out: list[dict[str, object]] = []
+    try:
+        for i in args.ids_list:
+            row: dict[str, object] = {"id": i}
+            try:
+                row["before"] = await bus.read(i, ct.HARDWARE_ERROR_STATUS, timeout=args.timeout)
+                await bus.request(pr.reboot(i), [i], "reboot", args.timeout, 0)
+            except BusError as exc:
+                row["error"] = str(exc)
+            out.append(row)
+        await asyncio.sleep(args.wait)
+        for row in out:
+            if "error" in row:
+                continue
+            try:
+                row["after"] = await bus.read(int(row["id"]), ct.HARDWARE_ERROR_STATUS, timeout=args.timeout)  # type: ignore[call-overload]
+            except BusError as exc:
+                row["error"] = f"no answer after the reboot: {exc}"
+    finally:
+        await bus.close()
+    return out
+
+
+def reboot(args: argparse.Namespace) -> int:
+    _check_baud(args.baud)
+    rows = asyncio.run(_reboot(args))
+    if args.json:
+        print(json.dumps({"port": args.port, "servos": rows}))
+    for r in rows if not args.json else ():
+        if "error" in r:
+            print(f"servo {r['id']:3d}: {r['error']}")
+            continue
+        was = pr.describe_hardware_error(int(r["before"])) or "none"  # type: ignore[call-overload]
+        now = pr.describe_hardware_error(int(r["after"])) or "none"  # type: ignore[call-overload]
+        print(f"servo {r['id']:3d}: rebooted; hardware error before: {was}; after: {now} (torque is off)")
+    ok = all("error" not in r and r.get("after") == 0 for r in rows)
+    return 0 if ok else 1
+
+
 def main(args: argparse.Namespace) -> int:
     if args.dxl_command == "emulate":
         return emulate(args)
+    if args.dxl_command == "reboot":
+        return reboot(args)
     return scan(args)
