@@ -180,6 +180,11 @@ class RolloutResult:
         faults: faults during execution.
         worker: which evaluator worker ran it.
         wall_time: seconds of wall time the rollout took.
+        executed: False for a *failed rollout*: the plan was valid but did not execute as a throw (e-stop,
+            watchdog, hardware or bus fault, failed prepare/pick, …). Its ``cost`` is a placeholder no cheaper
+            than throwing nothing; it must not be told to the optimiser as a throw.
+        failure: for a failed rollout, what failed, human-readable (``"<kind>: <message>"``, naming the arm,
+            joint and servo id when the hardware said so).
     """
 
     rollout_id: int
@@ -196,3 +201,10 @@ class RolloutResult:
     faults: list[Fault] = field(default_factory=list)
     worker: str = ""
     wall_time: float = 0.0
+    executed: bool = True
+    failure: str | None = None
+
+    @property
+    def failed(self) -> bool:
+        """A failed rollout (``executed`` is False)."""
+        return not self.executed

@@ -22,6 +22,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import importlib
+import logging
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +33,32 @@ import numpy as np
 
 from hilrt.config import ExperimentConfig
 from hilrt.plugins import NotBuiltError, PluginManager
-from hilrt.types import Fault, RolloutResult, Trajectory, WaypointPlan
+from hilrt.types import BallTrail, Fault, RolloutResult, Trajectory, WaypointPlan
+
+log = logging.getLogger("hilrt.learn")
+
+FAILED_STOPS = frozenset(
+    {
+        "estop",
+        "watchdog",
+        "hardware_fault",
+        "error",
+        "shutdown",
+        "cancelled",
+        "start_mismatch",
+        "barrier_timeout",
+    }
+)
+"""Runtime stop reasons after which the rollout did not execute as a throw (a *failed rollout*). A tolerance
+stop (``path_tolerance``, ``goal_tolerance``) is scored: the arm moved, only not closely enough."""
+
+
+def _failure_kind(exc: BaseException) -> str | None:
+    """The fault kind of a hardware fault raised by a backend's ``prepare``: its ``fault_kind`` attribute (the
+    dynamixel plugin's ``hardware_error`` — a servo the run must not retry —, ``bus``, …); None for anything
+    else (a bug or a backend that cannot start: the evaluator retries it, then records the error)."""
+    kind = getattr(exc, "fault_kind", None)
+    return kind if isinstance(kind, str) else None
 
 
 class PlanResultLike(Protocol):
@@ -194,27 +221,50 @@ class Episode:
         reseed = getattr(self.backend, "reseed", None)
         if callable(reseed):
             reseed(task.seed)
-        await self.backend.prepare(planned.plan)
+        try:
+            await self.backend.prepare(planned.plan)
+        except Exception as exc:
+            kind = _failure_kind(exc)
+            if kind is None:
+                raise  # not a known fault: the evaluator's retry handles it
+            # A hardware fault before anything was thrown: a failed rollout, never a cost.
+            log.error("rollout %d: prepare failed: %s", task.rollout_id, exc)
+            return self._failed(task, x, t0, f"{kind}: {exc}", [Fault(kind, str(exc))])
         runtime = self.runtime_factory(
             self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
         )
-        for obs in self.observers:  # e.g. the bus observer: lets an authenticated e-stop stop this runtime
-            if callable(attach := getattr(obs, "attach_runtime", None)):
-                attach(runtime)
-        executed = await runtime.execute(planned.plan)
-        for obs in self.observers:
-            if callable(detach := getattr(obs, "detach_runtime", None)):
-                detach(runtime)
-        trail = await self.backend.finish()
-        for obs in self.observers:  # the simulator's ball on the bus
-            if callable(on_trail := getattr(obs, "on_trail", None)):
-                with contextlib.suppress(Exception):
-                    on_trail(trail, task.rollout_id)
-        value = self.reward(trail, self.experiment.task)
+        attached = []
+        try:
+            for obs in self.observers:  # e.g. the bus observer: lets an e-stop stop this runtime
+                if callable(attach := getattr(obs, "attach_runtime", None)):
+                    attach(runtime)
+                    attached.append(obs)
+            executed = await runtime.execute(planned.plan)
+        finally:  # on every path, or a later rollout's e-stop would reach a finished runtime
+            for obs in attached:
+                if callable(detach := getattr(obs, "detach_runtime", None)):
+                    detach(runtime)
         faults = _faults(getattr(executed, "faults", ()))
+        stop = getattr(executed, "stop_reason", "completed")
         trajectories: dict[str, Trajectory] | None = None
         if self.experiment.output.keep_joint_trajectories:
             trajectories = getattr(executed, "trajectories", None)
+        if stop in FAILED_STOPS:
+            # The arms hold (or are torque-off) already; the run's records keep what was measured.
+            detail = next((f.message for f in faults if f.kind not in ("hardware_fault", stop)), None)
+            first = next((f.message for f in faults if f.kind == stop), stop)
+            reason = f"{stop}: {first}" + (f" ({detail})" if detail and detail != first else "")
+            log.error("rollout %d failed: %s", task.rollout_id, reason)
+            timing = _timing(getattr(executed, "timing", None))
+            return self._failed(task, x, t0, reason, faults, timing=timing, trajectories=trajectories)
+        trail = await self.backend.finish()
+        for obs in self.observers:  # the simulator's ball on the bus
+            if callable(on_trail := getattr(obs, "on_trail", None)):
+                try:
+                    on_trail(trail, task.rollout_id)
+                except Exception as exc:  # the bus is never required for a rollout
+                    self._log_once("on_trail", f"bus: the ball's trail was not published ({exc!r})")
+        value = self.reward(trail, self.experiment.task)
         return RolloutResult(
             rollout_id=task.rollout_id,
             generation=task.generation,
@@ -230,6 +280,46 @@ class Episode:
             worker=self.worker,
             wall_time=time.perf_counter() - t0,
         )
+
+    def _failed(
+        self,
+        task: RolloutTask,
+        x: np.ndarray,
+        t0: float,
+        reason: str,
+        faults: list[Fault],
+        timing: dict[str, Any] | None = None,
+        trajectories: dict[str, Trajectory] | None = None,
+    ) -> RolloutResult:
+        """A failed rollout (the contract of :class:`~hilrt.types.RolloutResult`): its cost is what throwing
+        nothing costs (never cheaper than an executed throw), or the invalid-plan penalty if that is higher."""
+        empty = BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+        try:
+            nothing = float(self.reward(empty, self.experiment.task).cost)
+        except Exception:  # a reward that cannot score an empty trail
+            nothing = -math.inf
+        cost = max(nothing, float(self.experiment.policy.invalid_penalty))
+        return RolloutResult(
+            rollout_id=task.rollout_id,
+            generation=task.generation,
+            x=x,
+            cost=cost,
+            valid=True,
+            joint_trajectories=trajectories,
+            timing=timing or {},
+            faults=faults,
+            worker=self.worker,
+            wall_time=time.perf_counter() - t0,
+            executed=False,
+            failure=reason,
+        )
+
+    _logged: set[str] = field(default_factory=set)
+
+    def _log_once(self, key: str, message: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            log.warning("%s (logged once per episode)", message)
 
     def run_sync(self, task: RolloutTask, loop: asyncio.AbstractEventLoop | None = None) -> RolloutResult:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""

@@ -38,6 +38,8 @@ class ServoHardwareError(RuntimeError):
     """A servo is in hardware error (it dropped its torque); it needs the cause fixed and a REBOOT.
     ``str()`` is meant for users; ``errors`` maps servo id → Hardware Error Status bits."""
 
+    fault_kind = "hardware_error"  # how a failed rollout names it (hilrt.learn.episode)
+
     def __init__(self, message: str, errors: dict[int, int]) -> None:
         super().__init__(message)
         self.errors = errors
@@ -190,8 +192,7 @@ class DynamixelArm:
         """Torque on, servo by servo (each confirmed); the servos hold where they are.
 
         :class:`ServoHardwareError` if a servo reported a hardware error: it is not retried until rebooted."""
-        if self.hardware_errors:
-            raise ServoHardwareError(self._hw_message(), dict(self.hardware_errors))
+        self.check_hardware()
         for i in self.ids:
             try:
                 await self.bus.write(i, ct.TORQUE_ENABLE, 1)
@@ -199,6 +200,12 @@ class DynamixelArm:
                 self._fault("enable_failed", str(exc))
                 return
         self.enabled = True
+
+    def check_hardware(self) -> None:
+        """:class:`ServoHardwareError` if a servo of this arm reported a hardware error (until reconnected
+        after ``hilrt dxl reboot``): a run never retries such a servo."""
+        if self.hardware_errors:
+            raise ServoHardwareError(self._hw_message(), dict(self.hardware_errors))
 
     async def disable(self, t_event: float | None = None) -> None:
         """Torque off, ahead of anything queued on the bus (one broadcast WRITE: it needs no reply), then

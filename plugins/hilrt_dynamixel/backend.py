@@ -41,6 +41,15 @@ from hilrt_dynamixel.faults import parse_faults
 log = logging.getLogger("hilrt.dynamixel")
 
 
+class PrepareError(RuntimeError):
+    """A fault while moving to the start pose; ``fault_kind`` is the first fault's kind (``bus_timeout``,
+    ``hardware_error``, …) so the rollout is a failed rollout naming it."""
+
+    def __init__(self, message: str, fault_kind: str = "prepare") -> None:
+        super().__init__(message)
+        self.fault_kind = fault_kind
+
+
 class SideOptions(BaseModel):
     """One arm's bus: a serial ``port``, or ``emulate: true`` for an emulator on a pty."""
 
@@ -196,11 +205,13 @@ class DynamixelBackend:
         await self.connect()
         arms = self.arms
         for a in arms.values():
+            a.check_hardware()  # a servo in hardware error is not retried (a failed rollout, kind hardware_error)
+        for a in arms.values():
             if not a.enabled:
                 await a.enable()
         faults = [f for a in arms.values() for f in a.faults()]
         if faults:
-            raise RuntimeError(f"prepare: {faults[0].message}")
+            raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
         q1 = {s: arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in arms}
@@ -219,14 +230,14 @@ class DynamixelBackend:
             if faults:
                 for arm in arms.values():
                     await arm.hold()
-                raise RuntimeError(f"prepare: {faults[0].message}")
+                raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
             err = max(float(np.max(np.abs(st.position - q1[s]))) for s, st in zip(arms, states, strict=True))
             if a >= 1.0 and err <= self.options.prepare_tolerance:
                 return
             if clock.now() - t0 > duration + self.options.prepare_timeout:
                 for arm in arms.values():
                     await arm.hold()
-                raise RuntimeError(f"prepare: start pose not reached (error {err:.3f} rad)")
+                raise PrepareError(f"prepare: start pose not reached (error {err:.3f} rad)", "start_pose")
 
     async def finish(self) -> BallTrail:
         """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
@@ -275,4 +286,4 @@ def make_backend(
     return DynamixelBackend(options, experiment, seed)
 
 
-__all__ = ["DynamixelBackend", "DynamixelOptions", "SideOptions", "make_backend"]
+__all__ = ["DynamixelBackend", "DynamixelOptions", "PrepareError", "SideOptions", "make_backend"]

@@ -39,6 +39,8 @@ log = logging.getLogger("hilrt.dynamixel")
 class BusError(RuntimeError):
     """No (valid) reply after the retries. ``str()`` is meant for users."""
 
+    fault_kind = "bus"  # how a failed rollout names it (hilrt.learn.episode)
+
 
 class PreemptedError(BusError):
     """A request dropped (or abandoned in flight) because a torque-off took the bus."""
@@ -46,6 +48,8 @@ class PreemptedError(BusError):
 
 class StatusError(RuntimeError):
     """A servo answered with a non-zero error byte."""
+
+    fault_kind = "servo_status"
 
     def __init__(self, dxl_id: int, error: int) -> None:
         super().__init__(f"servo {dxl_id}: {pr.describe_error(error)}")
