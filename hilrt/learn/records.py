@@ -77,14 +77,15 @@ def rollout_record(result: RolloutResult, seed: int, params: dict[str, Any], att
         "success": bool(result.success),
         "valid": bool(result.valid),
         "violation": result.violation,
-        "executed": bool(result.executed),
-        "failure": result.failure,
         "release_time": to_jsonable(trail.release_time) if trail is not None else None,
         "release_velocity": to_jsonable(trail.release_velocity) if trail is not None else None,
         "landing_point": to_jsonable(trail.landing_point) if trail is not None else None,
         "timing": to_jsonable(result.timing),
         "faults": [to_jsonable(f) for f in result.faults],
         "wall_time": round(float(result.wall_time), 6),
+        "executed": bool(result.executed),
+        "failure": result.failure,
+        "perturbation": to_jsonable(result.perturbation),
     }
 
 
@@ -130,7 +131,6 @@ def generation_record(
         "successes_total": successes_total,
         "success_streak": success_streak,
         "invalid": int(sum(not r.valid for r in results)),
-        "failed": int(sum(not r.executed for r in results)),
         "faults": int(sum(len(r.faults) for r in results)),
         "overruns": overruns,
         "best_so_far": best,
