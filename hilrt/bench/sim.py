@@ -1,36 +1,32 @@
-"""``hilrt bench sim``: one full simulated throw through hilrt, beside bare PyBullet stepping the same scene.
+"""``hilrt bench sim``: one full simulated throw through hilrt, beside the bare engine stepping the same scene.
 
-In one process, interleaved ``--repeats`` times:
+In one process, interleaved ``--repeats`` times, on the simulator backend ``--backend`` (``pybullet``, or
+``mujoco`` when the plugin is installed):
 
-- ``hilrt``: a full rollout on the ``pybullet`` backend (created through the plugin manager): ``prepare``
-  (arms to the start pose, ball spawned and settled in the grippers), ``Runtime.execute`` of the plan on the
-  virtual clock (two 250 Hz control tasks, waypoint barrier, the servos updated every tick), ``finish``
-  (arms holding, the ball's flight until it lands). Wall time, simulated time, physics steps.
-- ``bare``: plain ``pybullet`` with the same scene built here from the same numbers (URDF from
-  :mod:`hilrt.motion.urdf` loaded with the same flags, floor, hoop ring, ball with the same contact
-  parameters), the arms reset to the same start pose and the ball put where the backend spawned it; then
-  exactly the backend's servo velocity commands replayed, one ``setJointMotorControlArray`` per tick and the
-  same number of ``stepSimulation`` calls. Same contacts, same simulated time, no runtime around it: the
-  limit. The ball's final position shows both simulated the same throw.
-- ``bare_pybullet_ball_untouched``: the same replay with the ball far away in free fall, i.e. what the arms
-  alone cost (the issue's ≈ 56× reference); the difference to ``bare`` is the price of the soft held ball.
+- ``hilrt``: a full rollout on the backend (created through the plugin manager): ``prepare`` (arms to the
+  start pose, ball spawned and settled in the grippers), ``Runtime.execute`` of the plan on the virtual clock
+  (two 250 Hz control tasks, waypoint barrier, the servos updated every tick), ``finish`` (arms holding, the
+  ball's flight until it lands). Wall time, simulated time, physics steps.
+- ``bare``: the backend's own scene (``backend.bare_baseline()``: built by the same code) stepped by plain
+  engine calls replaying exactly the backend's servo commands (``backend.motor_log``): per tick one motor
+  command and the same physics steps. Same contacts, same simulated time, no runtime around it: the limit.
+  The ball's final position shows both simulated the same throw.
+- ``bare_ball_untouched``: the same replay with the ball far away in free fall and the arms stepped all
+  along, i.e. what the arms alone cost.
 
 The plan (``--plan throw``, default) is :data:`THROW`, a top-speed swing that releases and lands (0.1 s
-settling, 0.3 s swing, ≈ 0.65 s flight); ``--plan policy`` is the DMP policy's x0 (what a run starts from);
-``--plan demo`` the shipped demonstration's path at top speed.
-Goals (issue 5): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz. A benchmark, not a
-test: the machine is shared, so compare the two columns of one run, not runs with each other.
+settling, 0.3 s swing, ≈ 0.65 s flight); ``--plan policy`` is the DMP policy's x0, the demonstration throw
+(what a run starts from); ``--plan demo`` the shipped demonstration's path at top speed.
+Goals (issue 15): overhead ≤ 30 % over bare stepping; ≥ 40× real time per core at 500 Hz (PyBullet). A
+benchmark, not a test: the machine is shared, so compare the columns of one run, not runs with each other.
+The core names no simulator: the backend plugin provides the baseline.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
-import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -39,6 +35,7 @@ import numpy as np
 
 from hilrt.bench.demo import demonstration
 from hilrt.cli import CLIError
+from hilrt.runtime import virtual_loop
 from hilrt.silence import silenced
 
 
@@ -53,6 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "from); demo: the shipped demonstration's path at top speed",
     )
     p.add_argument("--demo", type=Path, default=None, help="demonstration file for --plan demo")
+    p.add_argument(
+        "--backend", default="pybullet", help="simulator backend plugin (pybullet; mujoco when installed)"
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -126,104 +126,6 @@ def policy_plan(demo_file: Path) -> Any:
     return planned.plan
 
 
-def _bare_world(pb: Any, experiment: Any, options: Any) -> tuple[int, int, int, list[int]]:
-    """The backend's scene in plain pybullet: (client, robot, ball, joint indices left then right)."""
-    from hilrt.motion import robot_model as rm
-    from hilrt.motion.urdf import urdf_from_config
-
-    cid = pb.connect(pb.DIRECT)
-    pb.setGravity(0, 0, -9.81, physicsClientId=cid)
-    pb.setPhysicsEngineParameter(
-        fixedTimeStep=1.0 / options.physics_hz,
-        numSolverIterations=options.solver_iterations,
-        deterministicOverlappingPairs=1,
-        physicsClientId=cid,
-    )
-    floor = pb.createMultiBody(
-        0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid), physicsClientId=cid
-    )
-    fd, path = tempfile.mkstemp(suffix=".urdf")
-    with os.fdopen(fd, "w") as f:
-        f.write(urdf_from_config(experiment.robot))
-    try:
-        with silenced(sys.stdout):
-            robot = pb.loadURDF(
-                path,
-                useFixedBase=True,
-                flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_MERGE_FIXED_LINKS,
-                physicsClientId=cid,
-            )
-    finally:
-        os.unlink(path)
-    hoop = experiment.task.hoop
-    n, rc = 24, hoop.radius + hoop.rim_thickness
-    a = 2 * np.pi * (np.arange(n) + 0.5) / n
-    pos = [[hoop.center[0] + rc * math.cos(x), hoop.center[1] + rc * math.sin(x), hoop.center[2]] for x in a]
-    quat = [pb.getQuaternionFromEuler((0.0, math.pi / 2, float(x) + math.pi / 2)) for x in a]
-    for k in range(0, n, 12):  # PyBullet keeps at most 16 shapes per shape array
-        ring = pb.createCollisionShapeArray(
-            [pb.GEOM_CAPSULE] * len(pos[k : k + 12]),
-            radii=[hoop.rim_thickness] * len(pos[k : k + 12]),
-            lengths=[2 * rc * math.sin(math.pi / n)] * len(pos[k : k + 12]),
-            collisionFramePositions=pos[k : k + 12],
-            collisionFrameOrientations=quat[k : k + 12],
-            physicsClientId=cid,
-        )
-        pb.createMultiBody(0, ring, physicsClientId=cid)
-    ball_cfg = experiment.task.ball
-    ball = pb.createMultiBody(
-        ball_cfg.mass,
-        pb.createCollisionShape(pb.GEOM_SPHERE, radius=ball_cfg.radius, physicsClientId=cid),
-        basePosition=[0, 0, -5],
-        physicsClientId=cid,
-    )
-    o = options
-    pb.changeDynamics(
-        ball, -1, contactStiffness=o.contact_stiffness, contactDamping=o.contact_damping,
-        lateralFriction=o.ball_friction, rollingFriction=o.rolling_friction, spinningFriction=o.rolling_friction,
-        frictionAnchor=int(o.friction_anchor), linearDamping=0.0, angularDamping=0.0, physicsClientId=cid,
-    )  # fmt: skip
-    names = {
-        pb.getJointInfo(robot, i, physicsClientId=cid)[1].decode(): i
-        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
-    }
-    links = {
-        pb.getJointInfo(robot, i, physicsClientId=cid)[12].decode(): i
-        for i in range(pb.getNumJoints(robot, physicsClientId=cid))
-    }
-    for side in ("left", "right"):
-        pb.changeDynamics(
-            robot, links[f"{side}_end_link"], lateralFriction=o.rod_friction,
-            frictionAnchor=int(o.friction_anchor), physicsClientId=cid,
-        )  # fmt: skip
-    pb.changeDynamics(floor, -1, lateralFriction=o.floor_friction, physicsClientId=cid)
-    joints = [names[n] for side in ("left", "right") for n in rm.joint_names(side)]
-    return cid, robot, ball, joints
-
-
-def _bare_replay(
-    pb: Any, world: tuple[int, int, int, list[int]], plan: Any, spawn: np.ndarray, log: list, effort: list
-) -> tuple[float, int, list[float]]:
-    cid, robot, ball, joints = world
-    q0 = np.concatenate([plan.start("left"), plan.start("right")])
-    for j, v in zip(joints, q0, strict=True):
-        pb.resetJointState(robot, j, float(v), 0.0, physicsClientId=cid)
-    pb.resetBasePositionAndOrientation(ball, spawn.tolist(), [0, 0, 0, 1], physicsClientId=cid)
-    pb.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
-    steps = 0
-    t0 = time.perf_counter()
-    for v, n in log:
-        pb.setJointMotorControlArray(
-            robot, joints, pb.VELOCITY_CONTROL, targetVelocities=v, forces=effort, physicsClientId=cid
-        )
-        for _ in range(n):
-            pb.stepSimulation(physicsClientId=cid)
-        steps += n
-    wall = time.perf_counter() - t0
-    final = list(pb.getBasePositionAndOrientation(ball, physicsClientId=cid)[0])
-    return wall, steps, final
-
-
 async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any, Any]:
     from hilrt.runtime import Runtime
 
@@ -234,14 +136,15 @@ async def _hilrt_rollout(backend: Any, plan: Any, runtime_cfg: Any) -> tuple[Any
 
 
 def run(
-    physics_hz: float = 500.0, repeats: int = 5, plan_kind: str = "throw", demo: Path | None = None
+    physics_hz: float = 500.0,
+    repeats: int = 5,
+    plan_kind: str = "throw",
+    demo: Path | None = None,
+    backend_name: str = "pybullet",
 ) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-able result."""
     from hilrt.config import ExperimentConfig
     from hilrt.plugins import PluginManager
-
-    with silenced(sys.stderr):  # the build-time banner
-        import pybullet as pb
 
     cfg = ExperimentConfig(name="bench-sim")
     if plan_kind == "throw":
@@ -252,15 +155,17 @@ def run(
         plan = top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
     with silenced(sys.stdout):
-        backend = pm.create("backend", "pybullet", {"physics_hz": physics_hz}, experiment=cfg, seed=0)
-    bare = _bare_world(pb, cfg, backend.options)
-    effort = np.concatenate([np.asarray(backend.arms[s].limits.effort) for s in ("left", "right")]).tolist()
+        backend = pm.create("backend", backend_name, {"physics_hz": physics_hz}, experiment=cfg, seed=0)
+    if not hasattr(backend, "bare_baseline"):
+        backend.close()
+        raise CLIError(f"backend {backend_name!r} has no bare baseline to compare with (bare_baseline())", 3)
+    bare = backend.bare_baseline()
     ours: list[dict[str, Any]] = []
     base: list[dict[str, Any]] = []
     free: list[dict[str, Any]] = []
     # One loop for all rollouts: asyncio.run() on Python 3.11 formats the main task's repr (and so a whole
     # trail's arrays) when it restores the SIGINT handler, ~20 ms per rollout that is not the simulator's.
-    loop = asyncio.new_event_loop()
+    loop = virtual_loop.new_event_loop()  # exact virtual time (hilrt.runtime.virtual_loop)
     try:
         for _ in range(repeats):
             backend.motor_log = []
@@ -272,17 +177,16 @@ def run(
             sim = steps / physics_hz
             ours.append({"wall_s": wall, "sim_s": sim, "steps": steps, "trail": trail, "ok": bool(result.ok)})
             log, backend.motor_log = backend.motor_log, None
-            bwall, bsteps, final = _bare_replay(pb, bare, plan, np.asarray(backend.spawn_point), log, effort)
+            spawn = np.asarray(backend.spawn_point)
+            bwall, bsteps, final = bare.replay(plan, spawn, log)
             base.append({"wall_s": bwall, "sim_s": bsteps / physics_hz, "steps": bsteps, "final": final})
-            far = np.array(
-                [40.0, 40.0, 30.0]
-            )  # the same steps with the ball in free fall far away: no contacts
-            fwall, fsteps, _ = _bare_replay(pb, bare, plan, far, log, effort)
+            # The same steps with the ball far away, untouched, and the arms stepped all along.
+            fwall, fsteps, _ = bare.replay(plan, spawn, log, ball_far=True)
             free.append({"wall_s": fwall, "sim_s": fsteps / physics_hz, "steps": fsteps})
     finally:
         loop.close()
         backend.close()
-        pb.disconnect(bare[0])
+        bare.close()
 
     def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         w = np.array([r["wall_s"] for r in rows])
@@ -314,9 +218,11 @@ def run(
             "ball_final_hilrt_m": [round(float(v), 4) for v in trail.xyz[-1]],
             "ball_final_bare_m": [round(float(v), 4) for v in base[-1]["final"]],
         },
+        "backend": backend_name,
+        "engine": bare.engine,
         "hilrt": s_ours,
-        "bare_pybullet": s_bare,
-        "bare_pybullet_ball_untouched": summary(free),
+        "bare": s_bare,
+        "bare_ball_untouched": summary(free),
         "overhead_pct_median": round(100 * float(np.median(overhead)), 1),
         "overhead_pct_best": round(100 * float(min(overhead)), 1),
         "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},
@@ -328,17 +234,22 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError("--repeats must be at least 1", exit_code=2)
     if args.physics_hz <= 0:
         raise CLIError("--physics-hz must be positive", exit_code=2)
+    from pydantic import ValidationError
+
     from hilrt.config import ConfigError
+    from hilrt.plugins import NotBuiltError, UnknownPluginError
 
     try:
-        out = run(args.physics_hz, args.repeats, args.plan, args.demo)
-    except ConfigError as exc:
+        out = run(args.physics_hz, args.repeats, args.plan, args.demo, args.backend)
+    except (ConfigError, ValidationError, UnknownPluginError) as exc:
         raise CLIError(str(exc), exit_code=2) from None
+    except NotBuiltError as exc:
+        raise CLIError(str(exc), exit_code=3) from None
     if not args.json:
-        h, b = out["hilrt"], out["bare_pybullet"]
+        h, b = out["hilrt"], out["bare"]
         print(
             f"sim @ {out['physics_hz']:g} Hz: one throw = {h['sim_s']:.2f} s simulated; hilrt {h['wall_s_median'] * 1e3:.1f} ms wall "
-            f"({h['realtime_factor_median']}x real time), bare PyBullet {b['wall_s_median'] * 1e3:.1f} ms "
+            f"({h['realtime_factor_median']}x real time), bare {out['engine']} {b['wall_s_median'] * 1e3:.1f} ms "
             f"({b['realtime_factor_median']}x); overhead {out['overhead_pct_median']} %",
             file=sys.stderr,
         )
