@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     _tracker_args(h)
     h.add_argument("--json", action="store_true", help="machine-readable output")
     h.set_defaults(func=main_hsv)
+    c = vs.add_parser(
+        "calibrate",
+        help="camera-to-robot transform from ball positions (forward kinematics) and tracked ones",
+        description="The camera's pose in the robot frame (world_from_color) from pairs: the ball's position "
+        "known from the arms' forward kinematics (ball held in the grippers at several poses) and the tracked "
+        'one. SOURCE is a pairs file (.json: [{"robot": [x, y, z] | "joints": {"left": [6 rad], '
+        '"right": [6 rad]}, "camera": [x, y, z]}]) or a recording directory whose <stem>.json files '
+        'carry "robot" or "joints" beside "t" (the ball is then tracked in each frame).',
+    )
+    c.add_argument("source", type=Path, metavar="SOURCE", help="pairs .json or recording directory")
+    _tracker_args(c)
+    c.add_argument(
+        "--threshold", type=float, default=0.02, help="a pair off by more than this (m) is an outlier"
+    )
+    c.add_argument(
+        "--write",
+        type=Path,
+        metavar="FILE",
+        help="write the result: into a camera.json (world_from_color) or an experiment YAML (sensors.camera)",
+    )
+    c.add_argument("--json", action="store_true", help="machine-readable output")
+    c.set_defaults(func=main_calibrate)
     p.set_defaults(func=lambda args: _usage(p))
 
 
@@ -318,4 +341,164 @@ def main_hsv(args: argparse.Namespace) -> int:
     print(
         "largest blob: none" if b is None else f"largest blob at pixel {b['pixel']}, radius {b['radius']} px"
     )
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------ calibrate
+
+
+def _robot_point(entry: dict[str, Any], where: str, exp: ExperimentConfig) -> np.ndarray:
+    """The ball's position in the robot frame: given, or the grippers' hold points by forward kinematics."""
+    if "robot" in entry:
+        p = np.asarray(entry["robot"], dtype=float)
+        if p.shape != (3,):
+            raise CLIError(f"{where}: robot must be [x, y, z]")
+        return p
+    joints = entry.get("joints")
+    if not isinstance(joints, dict) or not {"left", "right"} <= set(joints):
+        raise CLIError(f"{where}: needs robot [x, y, z] or joints {{left: [6 rad], right: [6 rad]}}")
+    from hilrt.motion.validation import hold_points
+
+    q_l, q_r = (np.asarray(joints[k], dtype=float) for k in ("left", "right"))
+    if q_l.shape != (6,) or q_r.shape != (6,):
+        raise CLIError(f"{where}: joints left and right must have 6 angles each (rad)")
+    hl, hr, _ = hold_points(q_l, q_r, exp.robot)
+    return 0.5 * (hl + hr)  # the ball's centre between the two grippers' hold points
+
+
+def _pairs_from_file(path: Path, exp: ExperimentConfig) -> tuple[list[str], np.ndarray, np.ndarray]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CLIError(f"{path}: not a pairs file: {exc}") from None
+    if not isinstance(data, list):
+        raise CLIError(f"{path}: wants a list of pairs [{{robot | joints, camera}}]")
+    names, cam, rob = [], [], []
+    for i, entry in enumerate(data):
+        where = f"{path}: pair {i}"
+        if not isinstance(entry, dict) or "camera" not in entry:
+            raise CLIError(f"{where}: needs camera [x, y, z] (tracked, colour camera frame)")
+        c = np.asarray(entry["camera"], dtype=float)
+        if c.shape != (3,):
+            raise CLIError(f"{where}: camera must be [x, y, z]")
+        names.append(str(entry.get("name", i)))
+        cam.append(c)
+        rob.append(_robot_point(entry, where, exp))
+    return names, np.array(cam).reshape(-1, 3), np.array(rob).reshape(-1, 3)
+
+
+def _pairs_from_recording(
+    args: argparse.Namespace, exp: ExperimentConfig
+) -> tuple[list[str], np.ndarray, np.ndarray, Any]:
+    tracker, _, pm = _tracker(args)
+    stems, frames = _recording(pm, args.source, exp)
+    names, cam, rob, skipped = [], [], [], []
+    for stem, frame in zip(stems, frames, strict=True):
+        meta_path = args.source / f"{stem}.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        if "robot" not in meta and "joints" not in meta:
+            raise CLIError(f"{meta_path}: needs robot [x, y, z] or joints {{left, right}} beside t")
+        obs = tracker.observe(frame)
+        if obs is None:
+            skipped.append(stem)
+            continue
+        pose = np.asarray(frame.camera_to_robot, float)
+        names.append(stem)
+        cam.append(pose[:3, :3].T @ (np.asarray(obs.xyz, float) - pose[:3, 3]))
+        rob.append(_robot_point(meta, str(meta_path), exp))
+    return names, np.array(cam).reshape(-1, 3), np.array(rob).reshape(-1, 3), (skipped, frames)
+
+
+def _write_calibration(path: Path, world_from_color: Any) -> str:
+    """Put the result into a camera.json or an experiment YAML; what was written, for the user."""
+    r, t = world_from_color.R, world_from_color.t
+    if not path.is_file():
+        raise CLIError(f"--write {path}: no such file (a camera.json or an experiment YAML)")
+    if path.suffix == ".json":
+        from hilrt.runtime.rgbd import RGBDCamera
+
+        try:
+            cam = RGBDCamera.load(path)
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
+        cam.with_world_from_color(world_from_color).save(path)
+        return f"{path}: world_from_color"
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise CLIError(f"--write {path}: not YAML: {exc}") from None
+    camera = (data.get("sensors") or {}).get("camera")
+    if not isinstance(camera, dict) or "name" not in camera:
+        raise CLIError(f"--write {path}: has no sensors.camera section to put the camera's pose in")
+    if camera["name"] == "pybullet_rgbd":  # the simulated camera is placed by eye/target/up
+        camera["eye"] = [round(float(x), 6) for x in t]
+        camera["target"] = [round(float(x), 6) for x in t + r[:, 2]]
+        camera["up"] = [round(float(x), 6) for x in -r[:, 1]]
+        what = "sensors.camera eye/target/up"
+    else:
+        camera["world_from_color"] = {"R": np.round(r, 9).tolist(), "t": np.round(t, 6).tolist()}
+        what = "sensors.camera.world_from_color"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return f"{path}: {what} (comments in the file are not kept)"
+
+
+def main_calibrate(args: argparse.Namespace) -> int:
+    from hilrt.runtime.extrinsics import robust_rigid
+
+    exp = load_config(args.config, []) if args.config is not None else ExperimentConfig(name="vision")
+    if not args.source.exists():
+        raise CLIError(f"no pairs file or recording at {args.source}")
+    skipped: list[str] = []
+    if args.source.is_dir():
+        names, cam, rob, (skipped, _) = _pairs_from_recording(args, exp)
+    else:
+        names, cam, rob = _pairs_from_file(args.source, exp)
+    try:
+        fit = robust_rigid(cam, rob, threshold=args.threshold)
+    except ValueError as exc:
+        raise CLIError(f"{args.source}: {exc}") from None
+    warnings = [
+        f"pair {names[i]}: {1e3 * fit.residuals[i]:.1f} mm off (> {1e3 * args.threshold:.0f} mm): an outlier, "
+        "left out of the fit (mis-tracked frame or wrong joint reading?)"
+        for i in fit.outliers
+    ]
+    warnings += [f"frame {s}: no ball tracked, no pair" for s in skipped]
+    spread = np.linalg.svd(rob[fit.inliers] - rob[fit.inliers].mean(axis=0), compute_uv=False)
+    spread = spread / np.sqrt(
+        max(int(fit.inliers.sum()), 1)
+    )  # the pairs' standard deviations along their axes
+    if len(spread) == 3 and spread[2] < 0.02:
+        warnings.append(
+            f"the pairs lie within {1e3 * spread[2]:.0f} mm of one plane: the fit is good near them, less so away "
+            "from that plane; add poses off it (one arm ahead of the other, or the ball higher and lower)"
+        )
+    if fit.inliers.sum() < 6:
+        warnings.append(
+            f"only {int(fit.inliers.sum())} pairs agree: use 6 or more poses spread over the workspace"
+        )
+    out: dict[str, Any] = {
+        "world_from_color": {"R": fit.transform.R.round(9).tolist(), "t": fit.transform.t.round(6).tolist()},
+        "rms_mm": round(1e3 * fit.rms, 2),
+        "pairs": [
+            {"name": n, "residual_mm": round(1e3 * float(r), 2), "inlier": bool(ok)}
+            for n, r, ok in zip(names, fit.residuals, fit.inliers, strict=True)
+        ],
+        "warnings": warnings,
+    }
+    if args.write is not None:
+        out["written"] = _write_calibration(args.write, fit.transform)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"{'pair':>14} {'residual mm':>12}")
+    for row in out["pairs"]:
+        print(f"{row['name']:>14} {row['residual_mm']:>12.2f}{'' if row['inlier'] else '  outlier'}")
+    print(f"rms of the {int(fit.inliers.sum())} inliers: {out['rms_mm']} mm")
+    print("world_from_color (p_robot = R p_camera + t):")
+    print(f"  R: {out['world_from_color']['R']}")
+    print(f"  t: {out['world_from_color']['t']}")
+    if "written" in out:
+        print(f"written: {out['written']}")
     return 0
