@@ -64,6 +64,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     _tracker_args(h)
     h.add_argument("--json", action="store_true", help="machine-readable output")
     h.set_defaults(func=main_hsv)
+    r = vs.add_parser(
+        "record",
+        help="record a camera's frames in the recording format (directory, or .npz)",
+        description="Read frames from a camera plugin (kinect_v2, opencv, pybullet_rgbd, replay) and write "
+        "them as a frame directory (camera.json + <stem>_color.png + <stem>_depth.npy + <stem>.json) or, "
+        "when OUT ends in .npz, one file.",
+    )
+    r.add_argument("out", type=Path, metavar="OUT", help="new directory, or FILE.npz")
+    r.add_argument("--camera", help="camera plugin (default: the --config's sensors.camera)")
+    r.add_argument(
+        "--camera-option",
+        dest="camera_options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="camera option, e.g. --camera-option device=0 --camera-option hfov_deg=70 (VALUE is YAML)",
+    )
+    r.add_argument("--config", type=Path, help="experiment file: its sensors.camera")
+    r.add_argument("--frames", type=int, default=30, help="stop after this many frames")
+    r.add_argument("--seconds", type=float, help="stop after this long (wall clock)")
+    r.set_defaults(func=main_record)
+
     c = vs.add_parser(
         "calibrate",
         help="camera-to-robot transform from ball positions (forward kinematics) and tracked ones",
@@ -501,4 +523,63 @@ def main_calibrate(args: argparse.Namespace) -> int:
     print(f"  t: {out['world_from_color']['t']}")
     if "written" in out:
         print(f"written: {out['written']}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------- record
+
+
+def main_record(args: argparse.Namespace) -> int:
+    from hilrt.runtime.recording import FrameRecorder
+
+    exp = load_config(args.config, []) if args.config is not None else ExperimentConfig(name="vision")
+    section = exp.sensors.camera
+    name = args.camera or (section.name if section is not None else None)
+    if name is None:
+        raise CLIError("which camera? --camera NAME (kinect_v2, opencv, pybullet_rgbd, replay) or --config")
+    options: dict[str, Any] = {}
+    if section is not None and section.name == name:
+        options = dict(section.options)
+    options.update(_parse_options(args.camera_options))
+    if args.frames < 1:
+        raise CLIError("--frames must be at least 1")
+    is_npz = args.out.suffix == ".npz"
+    if args.out.exists() and (is_npz or any(args.out.iterdir())):
+        raise CLIError(f"{args.out} exists: record into a new directory or file")
+    pm = PluginManager.default()
+    try:
+        camera = pm.create("camera", name, options, experiment=exp)
+    except ValidationError as exc:
+        msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise CLIError(f"camera {name!r} options: {msgs}") from None
+    except (ValueError, OSError, KeyError) as exc:
+        raise CLIError(f"camera {name!r}: {exc}") from None
+    rec = FrameRecorder()
+
+    async def record() -> None:
+        t0 = time.monotonic()
+        while len(rec.frames) < args.frames:
+            if args.seconds is not None and time.monotonic() - t0 > args.seconds:
+                return
+            try:
+                rec.add(await camera.read())
+            except EOFError:  # a replayed recording or a video file ran out
+                return
+
+    try:
+        asyncio.run(record())
+    except (TimeoutError, RuntimeError) as exc:
+        if not rec.frames:
+            raise CLIError(f"camera {name!r}: {exc}") from None
+        print(f"warning: camera stopped after {len(rec.frames)} frames: {exc}", file=sys.stderr)
+    finally:
+        camera.close()
+    if not rec.frames:
+        raise CLIError(f"camera {name!r} gave no frames")
+    path = rec.save(args.out) if is_npz else rec.save_dir(args.out)
+    f = rec.frames
+    span = f[-1].t - f[0].t
+    rate = f" ({(len(f) - 1) / span:.1f} fps)" if span > 0 else ""
+    depth = "colour + depth" if f[0].depth is not None else "colour only"
+    print(f"recorded {len(f)} frames, {depth}, over {span:.2f} s{rate} into {path}")
     return 0

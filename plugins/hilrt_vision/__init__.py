@@ -1,8 +1,8 @@
 """Ball tracker (HSV threshold, contours, depth) and the replay camera.
 
 Registered through the entry-point group ``hilrt`` (see :mod:`hilrt.plugins`): tracker ``hsv``
-(:class:`~hilrt_vision.tracker.HsvTracker`) and camera ``replay``
-(:class:`~hilrt_vision.replay.ReplayCamera`). Docs: docs/vision.md.
+(:class:`~hilrt_vision.tracker.HsvTracker`) and cameras ``replay``
+(:class:`~hilrt_vision.replay.ReplayCamera`), ``opencv`` and ``kinect_v2`` (:mod:`hilrt_vision.live`). Docs: docs/vision.md.
 """
 
 from __future__ import annotations
@@ -18,6 +18,18 @@ def _make_tracker(options: Any, **context: Any) -> Any:
     from hilrt_vision.tracker import make_tracker
 
     return make_tracker(options, **context)
+
+
+def _make_opencv(options: Any, **context: Any) -> Any:
+    from hilrt_vision.live import make_opencv_camera
+
+    return make_opencv_camera(options, **context)
+
+
+def _make_kinect(options: Any, **context: Any) -> Any:
+    from hilrt_vision.live import make_kinect_camera
+
+    return make_kinect_camera(options, **context)
 
 
 def _make_replay(options: Any, **context: Any) -> Any:
@@ -43,6 +55,7 @@ def hilrt_trackers() -> list[PluginSpec]:
 
 @hookimpl
 def hilrt_cameras() -> list[PluginSpec]:
+    from hilrt_vision.live import KinectOptions, OpenCVOptions
     from hilrt_vision.replay import ReplayOptions
 
     return [
@@ -51,8 +64,22 @@ def hilrt_cameras() -> list[PluginSpec]:
             name="replay",
             factory=_make_replay,
             config_model=ReplayOptions,
-            description="replays recorded RGB-D frames from an .npz (hilrt_vision.replay format)",
-        )
+            description="replays recorded RGB-D frames (a frame directory with camera.json, or an .npz)",
+        ),
+        PluginSpec(
+            kind="camera",
+            name="opencv",
+            factory=_make_opencv,
+            config_model=OpenCVOptions,
+            description="a cv2.VideoCapture source (webcam, video file, stream): colour only, range from size",
+        ),
+        PluginSpec(
+            kind="camera",
+            name="kinect_v2",
+            factory=_make_kinect,
+            config_model=KinectOptions,
+            description="Kinect v2 through libfreenect2 (pylibfreenect2): 1920x1080 colour + 512x424 raw depth",
+        ),
     ]
 
 
@@ -61,7 +88,7 @@ def hilrt_benchmarks() -> list[BenchSpec]:
     return [
         lazy_benchmark(
             "vision",
-            "ball tracking error vs distance and per-frame cost (vs plain cv2 HSV thresholding)",
+            "tracker fps and 3-D error on 1920x1080 + 512x424 Kinect frames (vs a bare OpenCV pipeline)",
             "hilrt_vision.bench",
         )
     ]
