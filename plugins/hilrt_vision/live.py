@@ -130,9 +130,13 @@ class OpenCVOptions(BaseModel):
     height: int | None = Field(None, gt=0, description="ask the driver for this height, px")
     fps: float | None = Field(None, gt=0, description="ask the driver for this rate")
     camera_json: Path | None = Field(None, description="camera.json with the colour lens (and pose)")
-    K: list[list[float]] | None = Field(None, description="3×3 intrinsic matrix (else camera_json or hfov_deg)")
+    K: list[list[float]] | None = Field(
+        None, description="3×3 intrinsic matrix (else camera_json or hfov_deg)"
+    )
     dist: list[float] | None = Field(None, description="[k1, k2, p1, p2, k3]")
-    hfov_deg: float | None = Field(None, gt=0, lt=180, description="horizontal field of view when K is unknown")
+    hfov_deg: float | None = Field(
+        None, gt=0, lt=180, description="horizontal field of view when K is unknown"
+    )
     world_from_color: PoseOption | None = Field(None, description="the camera's pose; default: identity")
 
 
@@ -170,8 +174,16 @@ class OpenCVCamera(LiveCamera):
         if o.camera_json is not None:
             cam = RGBDCamera.load(o.camera_json)
             if (cam.color.width, cam.color.height) != (w, h):
-                raise ValueError(f"{o.camera_json}: colour lens is {cam.color.width}×{cam.color.height}, the camera gives {w}×{h}")
-            return RGBDCamera(cam.color, None, Rigid.identity(), cam.world_from_color if o.world_from_color is None else _pose(o.world_from_color), cam.fps)
+                raise ValueError(
+                    f"{o.camera_json}: colour lens is {cam.color.width}×{cam.color.height}, the camera gives {w}×{h}"
+                )
+            return RGBDCamera(
+                cam.color,
+                None,
+                Rigid.identity(),
+                cam.world_from_color if o.world_from_color is None else _pose(o.world_from_color),
+                cam.fps,
+            )
         if o.K is not None:
             k = np.asarray(o.K, dtype=float)
             if k.shape != (3, 3):
@@ -180,7 +192,9 @@ class OpenCVCamera(LiveCamera):
             f = (w / 2) / np.tan(np.radians(o.hfov_deg) / 2)
             k = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
         else:
-            raise ValueError("opencv camera: needs its intrinsics: camera_json, K or hfov_deg (ranges come from them)")
+            raise ValueError(
+                "opencv camera: needs its intrinsics: camera_json, K or hfov_deg (ranges come from them)"
+            )
         dist = np.zeros(5) if o.dist is None else np.asarray((list(o.dist) + [0.0] * 5)[:5], dtype=float)
         return RGBDCamera(Lens(w, h, k, dist), None, Rigid.identity(), _pose(o.world_from_color), fps)
 
@@ -229,13 +243,16 @@ class KinectOptions(BaseModel):
         None, description="camera.json from a stereo calibration (default: the device's factory intrinsics)"
     )
     baseline: float = Field(
-        0.052, description="colour camera's offset along the depth camera's x, m, when camera_json is not given"
+        0.052,
+        description="colour camera's offset along the depth camera's x, m, when camera_json is not given",
     )
     world_from_color: PoseOption | None = Field(None, description="the camera's pose; default: identity")
     timeout_ms: int = Field(1000, gt=0, description="wait this long for a frame before an error")
 
 
-def kinect_model(color: Any, ir: Any, baseline: float, world_from_color: Rigid, fps: float = 30.0) -> RGBDCamera:
+def kinect_model(
+    color: Any, ir: Any, baseline: float, world_from_color: Rigid, fps: float = 30.0
+) -> RGBDCamera:
     """The two-camera model from libfreenect2's factory parameters (``getColorCameraParams()`` and
     ``getIrCameraParams()``: fx, fy, cx, cy; the IR camera's k1, k2, k3, p1, p2).
 
@@ -248,7 +265,9 @@ def kinect_model(color: Any, ir: Any, baseline: float, world_from_color: Rigid, 
     dist = np.array([ir.k1, ir.k2, ir.p1, ir.p2, ir.k3], dtype=float)
     depth = DepthLens(512, 424, kd, dist, scale_m=0.001)
     # p_depth = p_color + (baseline, 0, 0): the colour camera sits at x = -baseline in the depth camera's frame.
-    return RGBDCamera(Lens(1920, 1080, kc), depth, Rigid(np.eye(3), np.array([baseline, 0.0, 0.0])), world_from_color, fps)
+    return RGBDCamera(
+        Lens(1920, 1080, kc), depth, Rigid(np.eye(3), np.array([baseline, 0.0, 0.0])), world_from_color, fps
+    )
 
 
 class KinectV2Camera(LiveCamera):
@@ -269,10 +288,14 @@ class KinectV2Camera(LiveCamera):
             "cuda": "CudaPacketPipeline",
         }
         if options.pipeline not in pipelines or not hasattr(fn2, pipelines[options.pipeline]):
-            raise ValueError(f"kinect_v2: pipeline {options.pipeline!r} is not available in this pylibfreenect2")
+            raise ValueError(
+                f"kinect_v2: pipeline {options.pipeline!r} is not available in this pylibfreenect2"
+            )
         self._freenect = fn2.Freenect2()
         if self._freenect.enumerateDevices() == 0:
-            raise ValueError("kinect_v2: no Kinect v2 found (USB 3.0 port? udev rules? see libfreenect2's Protonect)")
+            raise ValueError(
+                "kinect_v2: no Kinect v2 found (USB 3.0 port? udev rules? see libfreenect2's Protonect)"
+            )
         serial = options.serial or self._freenect.getDeviceSerialNumber(0)
         pipeline = getattr(fn2, pipelines[options.pipeline])()
         self._device = self._freenect.openDevice(serial, pipeline=pipeline)
