@@ -67,9 +67,8 @@ def test_the_opencv_camera_reads_a_video_off_the_event_loop_with_capture_times(t
     before, frames, ticks = asyncio.run(go())
     cam.close()
     assert ticks > 0
-    # Frames in order, each newer than the last (a slow reader gets the latest, skipping, never lagging),
-    # stamped when captured.
-    assert 1 <= len(frames) <= len(centres)
+    # A file: every frame in order (a live device would give the latest one), stamped when captured.
+    assert len(frames) == len(centres)
     ts = [f.t for f in frames]
     assert np.all(np.diff(ts) > 0) and ts[0] >= before - 5.0
     assert frames[0].depth is None and frames[0].model.depth is None

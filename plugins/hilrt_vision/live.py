@@ -46,6 +46,9 @@ class LiveCamera:
     :meth:`_close`)."""
 
     timeout_s = 2.0
+    drop_frames = True
+    """A live device keeps capturing and :meth:`read` gets the latest frame; a file (False) waits for each frame
+    to be read before it decodes the next, so none is skipped."""
 
     def __init__(self, model: RGBDCamera) -> None:
         self.model = model
@@ -68,6 +71,10 @@ class LiveCamera:
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
+                if not self.drop_frames:
+                    with self._cond:
+                        while self._seq > self._read_seq and not self._stop.is_set():
+                            self._cond.wait(0.1)
                 frame = self._grab()
                 if frame is None:
                     continue
@@ -93,6 +100,7 @@ class LiveCamera:
                     raise EOFError(f"{type(self).__name__}: {self._error}")
                 raise RuntimeError(f"{type(self).__name__} stopped: {self._error}") from self._error
             self._read_seq = self._seq
+            self._cond.notify_all()  # a file source decodes its next frame now
             assert self._latest is not None
             return self._latest
 
@@ -165,6 +173,7 @@ class OpenCVCamera(LiveCamera):
             raise ValueError(f"opencv camera: {src!r} opened but gives no frames")
         self._first: np.ndarray | None = first
         self._first_t = time.monotonic()
+        self.drop_frames = not Path(str(src)).is_file()  # a video file: every frame, in order
         super().__init__(self._model(first.shape[1], first.shape[0]))
         self.start()
 
