@@ -22,6 +22,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import importlib
+import logging
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,7 +36,32 @@ from hilrt.learn.perturb import draw
 from hilrt.plugins import NotBuiltError, PluginManager
 from hilrt.runtime import virtual_loop
 from hilrt.runtime.estop import EStop
-from hilrt.types import Fault, Perturbation, RolloutResult, Trajectory, WaypointPlan
+from hilrt.types import BallTrail, Fault, Perturbation, RolloutResult, Trajectory, WaypointPlan
+
+log = logging.getLogger("hilrt.learn")
+
+FAILED_STOPS = frozenset(
+    {
+        "estop",
+        "watchdog",
+        "hardware_fault",
+        "error",
+        "shutdown",
+        "cancelled",
+        "start_mismatch",
+        "barrier_timeout",
+    }
+)
+"""Runtime stop reasons after which the rollout did not execute as a throw (a *failed rollout*). A tolerance
+stop (``path_tolerance``, ``goal_tolerance``) is scored: the arm moved, only not closely enough."""
+
+
+def _failure_kind(exc: BaseException) -> str | None:
+    """The fault kind of a hardware fault raised by a backend's ``prepare``: its ``fault_kind`` attribute (the
+    dynamixel plugin's ``hardware_error`` — a servo the run must not retry —, ``bus``, …); None for anything
+    else (a bug or a backend that cannot start: the evaluator retries it, then records the error)."""
+    kind = getattr(exc, "fault_kind", None)
+    return kind if isinstance(kind, str) else None
 
 
 class PlanResultLike(Protocol):
@@ -212,7 +239,15 @@ class Episode:
         if callable(reseed):
             reseed(task.seed)
         perturbation = self._perturb(task)
-        await self.backend.prepare(planned.plan)
+        try:
+            await self.backend.prepare(planned.plan)
+        except Exception as exc:
+            kind = _failure_kind(exc)
+            if kind is None:
+                raise  # not a known fault: the evaluator's retry handles it
+            # A hardware fault before anything was thrown: a failed rollout, never a cost.
+            log.error("rollout %d: prepare failed: %s", task.rollout_id, exc)
+            return self._failed(task, x, t0, f"{kind}: {exc}", [Fault(kind, str(exc))], perturbation)
         runtime = self.runtime_factory(
             self.backend.arms,
             self.backend.clock,
@@ -221,17 +256,28 @@ class Episode:
             estop=self.estop,
         )
         executed = await runtime.execute(planned.plan)
-        trail = await self.backend.finish()
-        for obs in self.observers:  # the simulator's ball on the bus
-            if callable(on_trail := getattr(obs, "on_trail", None)):
-                with contextlib.suppress(Exception):
-                    on_trail(trail, task.rollout_id)
-        value = self.reward(trail, self.experiment.task)
         faults = _faults(getattr(executed, "faults", ()))
-        failure = self._backend_failure(faults)
+        stop = getattr(executed, "stop_reason", "completed")
         trajectories: dict[str, Trajectory] | None = None
         if self.experiment.output.keep_joint_trajectories:
             trajectories = getattr(executed, "trajectories", None)
+        if stop in FAILED_STOPS:
+            # The arms hold (or are torque-off) already; the run's records keep what was measured.
+            first = next((f.message for f in faults if f.kind == stop), stop)
+            detail = next((f.message for f in faults if f.kind not in ("hardware_fault", stop)), None)
+            reason = f"{stop}: {first}" + (f" ({detail})" if detail and detail != first else "")
+            log.error("rollout %d failed: %s", task.rollout_id, reason)
+            timing = _timing(getattr(executed, "timing", None))
+            return self._failed(task, x, t0, reason, faults, perturbation, timing, trajectories)
+        trail = await self.backend.finish()
+        for obs in self.observers:  # the simulator's ball on the bus
+            if callable(on_trail := getattr(obs, "on_trail", None)):
+                try:
+                    on_trail(trail, task.rollout_id)
+                except Exception as exc:  # the bus is never required for a rollout
+                    self._log_once("on_trail", f"bus: the ball's trail was not published ({exc!r})")
+        value = self.reward(trail, self.experiment.task)
+        failure = self._backend_failure(faults)
         return RolloutResult(
             rollout_id=task.rollout_id,
             generation=task.generation,
@@ -250,6 +296,48 @@ class Episode:
             executed=failure is None,
             failure=failure,
         )
+
+    def _failed(
+        self,
+        task: RolloutTask,
+        x: np.ndarray,
+        t0: float,
+        reason: str,
+        faults: list[Fault],
+        perturbation: Perturbation | None = None,
+        timing: dict[str, Any] | None = None,
+        trajectories: dict[str, Trajectory] | None = None,
+    ) -> RolloutResult:
+        """A failed rollout (the contract of :class:`~hilrt.types.RolloutResult`): its cost is what throwing
+        nothing costs (never cheaper than an executed throw), or the invalid-plan penalty if that is higher."""
+        empty = BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+        try:
+            nothing = float(self.reward(empty, self.experiment.task).cost)
+        except Exception:  # a reward that cannot score an empty trail
+            nothing = -math.inf
+        cost = max(nothing, float(self.experiment.policy.invalid_penalty))
+        return RolloutResult(
+            rollout_id=task.rollout_id,
+            generation=task.generation,
+            x=x,
+            cost=cost,
+            valid=True,
+            joint_trajectories=trajectories,
+            timing=timing or {},
+            faults=faults,
+            worker=self.worker,
+            wall_time=time.perf_counter() - t0,
+            perturbation=perturbation,
+            executed=False,
+            failure=reason,
+        )
+
+    _logged: set[str] = field(default_factory=set)
+
+    def _log_once(self, key: str, message: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            log.warning("%s (logged once per episode)", message)
 
     def _backend_failure(self, faults: list[Fault]) -> str | None:
         """Why the backend says the last execution gave no throw (``backend.rollout_failure()`` → a
@@ -372,11 +460,12 @@ class EpisodeSpec:
         """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and
         loop statistics on the bus, through a Zenoh session this worker opens itself (sessions do not
         survive a fork); every worker's runtime obeys an authenticated bus e-stop."""
-        pm = manager or PluginManager.default()
+        modules = []
         for name in self.plugin_modules:
             # An object registered by hand is not a module: then entry points must provide it.
             with contextlib.suppress(ImportError):
-                pm.register(importlib.import_module(name))
+                modules.append(importlib.import_module(name))
+        pm = (manager or PluginManager.default()).including(modules)
         episode = Episode.from_config(self.experiment, pm, self.parts, worker=worker)
         if self.experiment.bus.enabled:
             episode.attach_bus(telemetry=telemetry)

@@ -14,6 +14,7 @@ an integer number of substeps (``physics_hz / runtime.rate_hz``), recording the 
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 
@@ -22,10 +23,13 @@ import pybullet as p
 
 from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
+from hilrt.runtime.ball_trail import TrailRecorder
+from hilrt.runtime.sim_arm import SimArm, servo_velocity
 from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
-from hilrt_pybullet.arm import SimArm, servo_velocity
+from hilrt_pybullet.bare import BareReplay
 from hilrt_pybullet.options import PyBulletOptions
-from hilrt_pybullet.world import World
+from hilrt_pybullet.render import check_mp4, render_view, write_video
+from hilrt_pybullet.world import FlightWorld, World, ball_state, set_ball_contact, set_ball_state
 
 try:
     from hilrt.runtime import VirtualClock  # type: ignore[attr-defined]
@@ -83,18 +87,24 @@ class PyBulletBackend:
         self._delayed: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=1)
         self.steps = 0
         self.stepped_total = 0
+        self.flight_steps = 0
+        """Physics steps run in the flight world (diagnostics; all rollouts)."""
         self._prepared = False
         self._reset_trail()
         self._frames: list[np.ndarray] = []
         self._next_frame_t = 0.0
         self._wall0 = 0.0
-        self.motor_log: list[tuple[list[float], int]] | None = None
-        """Set to a list to record every tick's servo velocities and step count (``hilrt bench sim`` replays
-        them in bare PyBullet)."""
+        self.motor_log: list[tuple[list[float] | None, int]] | None = None
+        """Set to a list to record every tick's servo velocities (None: the ball flew in the flight world) and
+        step count
+        (``hilrt bench sim`` replays them in bare PyBullet)."""
+        self._kp = float(options.servo_kp)
+        self._flight: FlightWorld | None = None
+        self._flying = False
+        self._robot_box: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
+        """The box around the resting robot grown by the ball's radius, while the ball flies."""
+        self._ball_r = experiment.task.ball.radius
         self._read_joints()
-        from hilrt_pybullet.camera import set_active_backend
-
-        set_active_backend(self)
 
     # -- perturbations (``perturb:``; hilrt.learn.perturb draws them) -------------------------------------
     _perturbation: Perturbation | None = None
@@ -114,15 +124,9 @@ class PyBulletBackend:
             o.ball_friction * f.friction,
         )
         if contact != (self._contact_now or (o.contact_stiffness, o.contact_damping, o.ball_friction)):
-            k, d, mu = contact
-            p.changeDynamics(
-                self.world.ball,
-                -1,
-                contactStiffness=k,
-                contactDamping=d,
-                lateralFriction=mu,
-                physicsClientId=self.world.cid,
-            )
+            set_ball_contact(self.world.cid, self.world.ball, *contact)
+            if self._flight is not None:
+                set_ball_contact(self._flight.cid, self._flight.ball, *contact)
         self._contact_now = contact
         self._kp = o.servo_kp * f.servo_gain
         self._latency_ticks = round(f.latency * self.experiment.runtime.rate_hz)
@@ -133,7 +137,6 @@ class PyBulletBackend:
         """The ``perturb:`` keys this backend does not model."""
         return ["camera_noise"] if getattr(cfg, "camera_noise", 0.0) > 0 else []
 
-    _kp: float | None = None
     _latency_ticks = 0
 
     # -- the Backend protocol ------------------------------------------------------------------------------
@@ -198,6 +201,7 @@ class PyBulletBackend:
         self._start_throw()
 
     def _start_throw(self) -> None:
+        self._flying = False
         self.steps = 0
         self._reset_trail()
         self._frames = []
@@ -208,7 +212,12 @@ class PyBulletBackend:
         self._prepared = True
 
     async def finish(self) -> BallTrail:
-        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out."""
+        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out.
+
+        With ``flight_world`` the ball flies in a world without the robot (:class:`FlightWorld`) once it has
+        left the robot, the arms rest and it is clear of every link; it comes back before it can be within
+        reach again (:meth:`_update_flight`). A resting arm that holds does not move, so the flight is the
+        same as beside the arms, at a fraction of the cost."""
         if not self._prepared:
             raise RuntimeError("finish() before prepare()")
         o = self.options
@@ -216,28 +225,83 @@ class PyBulletBackend:
         t_end = self.steps / self.hz
         rest_ticks_needed = max(1, round(o.rest_time * self.hz / self.substeps))
         rest_ticks = 0
-        while self._landing is None:
+        while self._rec.landing is None:
             t = self.steps / self.hz
-            released = not self._contact[-1]
+            released = not self._rec.contact[-1]
             if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
                 break
-            x, y, z = self._xyz[-1]
+            x, y, z = self._rec.xyz[-1]
             if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
                 break
-            rest_ticks = rest_ticks + 1 if np.linalg.norm(self._vel[-1]) < o.rest_speed else 0
+            vx, vy, vz = self._rec.vel[-1]
+            rest_ticks = rest_ticks + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
             if released and rest_ticks >= rest_ticks_needed:
                 break
+            if o.flight_world:
+                self._update_flight(released)
             self._tick(self.substeps, record=True)
+        if self._flying:  # the ball back in the robot's world, where it ended
+            w = self.world
+            set_ball_state(w.cid, w.ball, ball_state(self._flight.cid, self._flight.ball))
+            self._flying = False
         self._prepared = False
         trail = self._trail()
         if o.video_path is not None:
-            from hilrt_pybullet.video import write_video
-
             write_video(self._frames, o.video_path, o.video_fps)
         return trail
 
+    def _update_flight(self, released: bool) -> None:
+        """Hand the ball to the flight world once it is out of the robot's reach; take it back before it is not.
+
+        Out of reach: released, the arms at rest (a resting arm that holds does not move: from then on the
+        robot is not stepped), and no robot geometry within twice ``reach`` of the ball's surface, where
+        ``reach`` is 1 cm plus the distance the ball covers in two control ticks. It comes back as soon as
+        any robot geometry is within ``reach`` (checked exactly only near the box around the resting robot).
+        The flight world has the same floor and hoop, so the flight is the same (tested: bit-identical
+        trails)."""
+        w = self.world
+        if not self._flying and (
+            not released or float(np.abs(self.qd).max()) > self.options.rest_joint_speed
+        ):
+            return
+        v = self._rec.vel[-1]
+        reach = 0.01 + 2.0 * self.substeps / self.hz * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        if not self._flying:
+            if p.getClosestPoints(w.ball, w.robot, 2.0 * reach, physicsClientId=w.cid):
+                return
+            if self._flight is None:
+                self._flight = FlightWorld(self.experiment, self.options)
+                if self._contact_now is not None:  # perturbed: the same ball in both worlds
+                    set_ball_contact(self._flight.cid, self._flight.ball, *self._contact_now)
+            self._flight.take(ball_state(w.cid, w.ball))
+            lo, hi = w.robot_box()
+            self._robot_box = (lo - self._ball_r, hi + self._ball_r)
+            self._flying = True
+            return
+        x, (lo, hi) = self._rec.xyz[-1], self._robot_box
+        if all(lo[i] - reach < x[i] < hi[i] + reach for i in range(3)):
+            f = self._flight
+            state = ball_state(f.cid, f.ball)
+            p.resetBasePositionAndOrientation(w.ball, state[0], state[1], physicsClientId=w.cid)
+            if p.getClosestPoints(w.ball, w.robot, reach, physicsClientId=w.cid):
+                set_ball_state(w.cid, w.ball, state)
+                self._flying = False
+
     def close(self) -> None:
+        """Disconnect the PyBullet clients (also on leaving ``with backend:``)."""
         self.world.close()
+        if self._flight is not None:
+            self._flight.close()
+
+    def bare_baseline(self) -> BareReplay:
+        """The same scene in plain pybullet, to replay :attr:`motor_log` (``hilrt bench sim``)."""
+        return BareReplay(self.experiment, self.options)
+
+    def __enter__(self) -> PyBulletBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # -- stepping ------------------------------------------------------------------------------------------
     def _on_advance(self, t_from: float, t_to: float) -> None:
@@ -248,41 +312,43 @@ class PyBulletBackend:
             n -= k
 
     def _tick(self, n: int, record: bool) -> None:
-        """One servo update, then ``n`` physics steps."""
+        """One servo update, then ``n`` physics steps (of the flight world, without servos, while the ball
+        flies there)."""
         w = self.world
-        target, ff = self.target, self.ff
-        if self._latency_ticks:
-            # The servos act on the command of _latency_ticks control ticks before (bus latency).
-            self._delayed.append((target.copy(), ff.copy()))
-            target, ff = self._delayed[0]
-        kp = self.options.servo_kp if self._kp is None else self._kp
-        v = servo_velocity(self.q, target, ff, kp, self.v_max).tolist()
-        if self.motor_log is not None:
-            self.motor_log.append((v, n))
-        p.setJointMotorControlArray(
-            w.robot,
-            w.all_joints,
-            p.VELOCITY_CONTROL,
-            targetVelocities=v,
-            forces=self._forces(),
-            physicsClientId=w.cid,
-        )
-        cid = w.cid
+        flying = self._flying
+        cid = self._flight.cid if flying else w.cid
+        if flying:  # the robot rests and is not stepped (see _update_flight)
+            if self.motor_log is not None:
+                self.motor_log.append((None, n))
+        else:
+            target, ff = self.target, self.ff
+            if self._latency_ticks:
+                # The servos act on the command of _latency_ticks control ticks before (bus latency).
+                self._delayed.append((target.copy(), ff.copy()))
+                target, ff = self._delayed[0]
+            v = servo_velocity(self.q, target, ff, self._kp, self.v_max).tolist()
+            if self.motor_log is not None:
+                self.motor_log.append((v, n))
+            p.setJointMotorControlArray(
+                w.robot, w.all_joints, p.VELOCITY_CONTROL, targetVelocities=v, forces=self._forces(), physicsClientId=cid
+            )  # fmt: skip
         every = self.trail_every
+        step = p.stepSimulation
         for _ in range(n):
-            p.stepSimulation(physicsClientId=cid)
+            step(physicsClientId=cid)
             self.steps += 1
             if record and self.steps % every == 0:
                 self._record()
         self.stepped_total += n
-        self._read_joints()
+        if flying:
+            self.flight_steps += n
+        else:
+            self._read_joints()
         if w.gui and self.options.gui_realtime:
             lag = self._wall0 + self.steps / self.hz - time.perf_counter()
             if lag > 0:
                 time.sleep(lag)
         if record and self.options.video_path is not None and self.steps / self.hz >= self._next_frame_t:
-            from hilrt_pybullet.video import render_view
-
             self._frames.append(render_view(w, self.options.view))
             self._next_frame_t += 1.0 / self.options.video_fps
 
@@ -303,63 +369,36 @@ class PyBulletBackend:
 
     # -- the ball's trail ----------------------------------------------------------------------------------
     def _reset_trail(self) -> None:
-        self._t: list[float] = []
-        self._xyz: list[tuple[float, float, float]] = []
-        self._vel: list[tuple[float, float, float]] = []
-        self._contact: list[bool] = []
-        self._landing: np.ndarray | None = None
+        self._rec = TrailRecorder(self.experiment.task.ball.radius)
 
     def _record(self) -> None:
         w = self.world
-        cid = w.cid
-        pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
-        vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
-        touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
-        t = self.steps / self.hz
-        r = self.experiment.task.ball.radius
-        if self._landing is None and pos[2] <= r and self._xyz and self._xyz[-1][2] > r:
-            # First touch of the floor: interpolate to the instant the centre was one radius up.
-            z0, z1 = self._xyz[-1][2], pos[2]
-            a = (z0 - r) / (z0 - z1)
-            xyz = np.asarray(self._xyz[-1]) + a * (np.asarray(pos) - np.asarray(self._xyz[-1]))
-            self._landing = np.array([xyz[0], xyz[1], 0.0])
-        self._t.append(t)
-        self._xyz.append(pos)
-        self._vel.append(vel)
-        self._contact.append(touching)
+        if self._flying:  # out of the robot's reach (see _update_flight): no contact to look for
+            f = self._flight
+            pos, orn = p.getBasePositionAndOrientation(f.ball, physicsClientId=f.cid)
+            vel, _ = p.getBaseVelocity(f.ball, physicsClientId=f.cid)
+            touching = False
+            # The robot's world shows the ball where it flies (cameras and videos render that world).
+            p.resetBasePositionAndOrientation(w.ball, pos, orn, physicsClientId=w.cid)
+        else:
+            cid = w.cid
+            pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
+            vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
+            touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
+        self._rec.record(self.steps / self.hz, pos, vel, touching)
 
     def _trail(self) -> BallTrail:
-        t = np.asarray(self._t)
-        xyz = np.asarray(self._xyz, dtype=float).reshape(-1, 3)
-        vel = np.asarray(self._vel, dtype=float).reshape(-1, 3)
-        contact = np.asarray(self._contact, dtype=bool)
-        release_time = None
-        release_velocity = None
-        if contact.any():
-            last = int(np.flatnonzero(contact)[-1])
-            if last + 1 < len(t):
-                release_time = float(t[last + 1])
-                release_velocity = vel[last + 1].copy()
-        return BallTrail(
-            t=t,
-            xyz=xyz,
-            velocity=vel,
-            release_time=release_time,
-            release_velocity=release_velocity,
-            landing_point=None if self._landing is None else self._landing.copy(),
-        )
+        return self._rec.trail()
 
     @property
     def in_contact(self) -> bool:
         """Whether the ball touched the robot at the last trail sample."""
-        return bool(self._contact and self._contact[-1])
+        return bool(self._rec.contact and self._rec.contact[-1])
 
 
 def make_backend(options: PyBulletOptions, *, experiment: ExperimentConfig, seed: int = 0) -> PyBulletBackend:
     """The plugin factory (``backend: {name: pybullet, …}``)."""
     if options.video_path is not None and options.video_path.suffix.lower() == ".mp4":
-        from hilrt_pybullet.video import check_mp4
-
         check_mp4()
     return PyBulletBackend(options, experiment, seed)
 

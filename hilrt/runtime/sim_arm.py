@@ -1,21 +1,34 @@
-"""A simulated Manipulator-H arm: :class:`SimArm`, the :class:`~hilrt.runtime.hardware.HardwareInterface`.
+"""A simulated Manipulator-H arm: :class:`SimArm`, the :class:`~hilrt.runtime.hardware.HardwareInterface` of
+every simulator backend (``hilrt_pybullet``, ``hilrt_mujoco``), and the servo law they share.
 
-The arm is a view on the backend's servo arrays: ``write`` stores a target, ``read`` returns the state the
-backend measured after its last physics tick. The servo law itself (one vectorised update for both arms
-per control tick) lives in :func:`servo_velocity`, applied by the backend before it steps the physics.
+The arm is a view on the backend's servo arrays (:class:`ServoArrays`): ``write`` stores a target, ``read``
+returns the state the backend measured after its last physics tick. The servo law itself (one vectorised
+update for both arms per control tick) is :func:`servo_velocity`, applied by the backend before it steps the
+physics; the engine's velocity servo then reaches it within the joint's torque limit.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from hilrt.motion import robot_model as rm
-from hilrt.types import Fault, JointCommand, JointLimits, JointState
+from hilrt.runtime.clock import Clock
+from hilrt.types import Fault, JointCommand, JointState
 
-if TYPE_CHECKING:
-    from hilrt_pybullet.backend import PyBulletBackend
+
+class ServoArrays(Protocol):
+    """What a :class:`SimArm` views: both arms' servo state, arrays of shape (12,) (left then right), and the
+    clock. The backend provides it; the arm does not know the backend."""
+
+    clock: Clock
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    target: np.ndarray
+    ff: np.ndarray
+    torque: np.ndarray
 
 
 def servo_velocity(
@@ -23,7 +36,7 @@ def servo_velocity(
 ) -> np.ndarray:
     """The servos' position loop: velocity command ``clip(ff + kp (target − q), ±v_max)``.
 
-    Bullet's velocity motor then reaches it within the joint's torque limit in every physics step, so a
+    The engine's velocity servo then reaches it within the joint's torque limit in every physics step, so a
     joint follows like a Dynamixel PRO in position mode: a profile velocity limit (π rad/s here), a stiff
     inner loop, and a torque limit that real loads (the other arm, the ball, gravity) can saturate.
 
@@ -40,14 +53,8 @@ def servo_velocity(
     return np.minimum(np.maximum(v, -v_max, out=v), v_max, out=v)  # np.clip costs 3x more on 12 values
 
 
-def manipulator_h_limits() -> JointLimits:
-    return JointLimits(
-        lower=rm.LOWER.copy(), upper=rm.UPPER.copy(), velocity=rm.VELOCITY.copy(), effort=rm.EFFORT.copy()
-    )
-
-
 class SimArm:
-    """One simulated arm (6 joints) of a :class:`~hilrt_pybullet.backend.PyBulletBackend`.
+    """One simulated arm (6 joints): a view on the servo arrays of a backend (:class:`ServoArrays`).
 
     Attributes:
         side: "left" or "right".
@@ -55,10 +62,10 @@ class SimArm:
         limits: the Manipulator-H limits.
     """
 
-    def __init__(self, backend: PyBulletBackend, side: str, sl: slice) -> None:
+    def __init__(self, backend: ServoArrays, side: str, sl: slice) -> None:
         self.side = side
         self.joint_names = rm.joint_names(side)
-        self.limits = manipulator_h_limits()
+        self.limits = rm.joint_limits()
         self._b = backend
         self._sl = sl
         self._faults: list[Fault] = []
