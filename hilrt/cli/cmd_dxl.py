@@ -27,6 +27,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)"
     )
+    e.add_argument(
+        "--physics",
+        choices=["pybullet"],
+        default=None,
+        help="physics mode: two buses (left, right; ids 1-6 each) whose servos are the joints of the "
+        "simulated robot, with ball, stand and hoop (docs/twin.md)",
+    )
+    e.add_argument(
+        "--link",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="with --physics: symlink PATH to the left bus's pty, a second --link to the right bus's",
+    )
+    e.add_argument("--gui", action="store_true", help="with --physics: open PyBullet's window")
+    e.add_argument(
+        "--config", default=None, help="with --physics: experiment YAML (robot, task, backend.physics)"
+    )
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
     s.add_argument("--port", required=True, help="serial device or emulator pty, e.g. /dev/ttyUSB0")
     s.add_argument("--baud", type=int, default=3_000_000, help="bit rate (default 3000000; a pty ignores it)")

@@ -22,6 +22,7 @@ import contextlib
 import logging
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -36,6 +37,7 @@ from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.arm import DynamixelArm
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
 
@@ -70,6 +72,24 @@ class DynamixelOptions(BaseModel):
     emulator_process: bool = Field(
         False, description="run each emulator in its own process (no GIL shared with the control loop)"
     )
+    twin: bool = Field(
+        False,
+        description="digital twin: both buses are an emulator in physics mode (PyBullet robot, ball, stand, "
+        "hoop) in its own process; left/right are ignored (docs/twin.md)",
+    )
+    physics: dict[str, Any] = Field(
+        default_factory=dict, description="twin: options of the simulated world (pybullet backend's fields)"
+    )
+    stand: tuple[float, float, float] | None = Field(
+        None, description="twin: ball centre on its stand, robot frame, m (default: hilrt.motion.pick)"
+    )
+    gui: bool = Field(False, description="twin: open PyBullet's window on the twin (needs a display)")
+    pick_speed: float = Field(
+        1.5,
+        gt=0.0,
+        le=3.0,
+        description="twin: peak joint speed of the pick's empty moves (half with the ball), rad/s",
+    )
 
     @field_validator("baud")
     @classmethod
@@ -103,7 +123,7 @@ class DynamixelBackend:
         self.experiment = experiment
         self.clock = WallClock.from_config(experiment.runtime)
         self.period = 1.0 / experiment.runtime.rate_hz
-        real = [side for side in SIDES if not getattr(options, side).emulate]
+        real = [] if options.twin else [side for side in SIDES if not getattr(options, side).emulate]
         if real and not options.without_ball:
             # Moving the real robot through a whole experiment whose rewards measure nothing would waste the
             # hardware and report a run that learnt from no data.
@@ -118,9 +138,14 @@ class DynamixelBackend:
         self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
         self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
+        self.twin: TwinProcess | None = None
+        if options.twin:
+            self.twin = TwinProcess(experiment, gui=options.gui, return_delay=250)
         for side in SIDES:
             so: SideOptions = getattr(options, side)
-            if so.emulate and options.emulator_process:
+            if self.twin is not None:
+                port = self.twin.paths[side]
+            elif so.emulate and options.emulator_process:
                 port = self._spawn_emulator()
             elif so.emulate:
                 emu = ServoBusEmulator(options.ids, tau=options.emulator_tau, return_delay=250).start()
@@ -172,6 +197,23 @@ class DynamixelBackend:
         faults = [f for a in arms.values() for f in a.faults()]
         if faults:
             raise RuntimeError(f"prepare: {faults[0].message}")
+        if self.twin is not None:
+            await self.reset()
+            o = self.options
+            start = {s: np.asarray(plan.start(s), dtype=float) for s in SIDES}
+            try:
+                await move_through(
+                    arms,
+                    self.clock,
+                    [start],
+                    o.prepare_speed,
+                    self.period,
+                    o.prepare_tolerance,
+                    o.prepare_timeout,
+                )
+            except RuntimeError as exc:
+                raise RuntimeError(f"prepare: {exc}") from None
+            return
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
         q1 = {s: arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in arms}
@@ -198,6 +240,43 @@ class DynamixelBackend:
                 for arm in arms.values():
                     await arm.hold()
                 raise RuntimeError(f"prepare: start pose not reached (error {err:.3f} rad)")
+
+    async def reset(self) -> None:
+        """Twin only: the ball back on its stand (what a person does at the robot) and the pick: both arms
+        through :func:`hilrt.motion.pick.pick_sequence` from where they are, ending with the ball lifted."""
+        if self.twin is None:
+            raise RuntimeError("reset: only the twin can put the ball back on its stand")
+        from hilrt.motion.pick import pick_sequence
+
+        await self.connect()
+        for a in self.arms.values():
+            if not a.enabled:
+                await a.enable()
+        now = await self.arms["left"].exchange(None)
+        stand = np.asarray(self.twin.control.call("status")["stand"])
+        seq = pick_sequence(stand, self.experiment.robot, start=now.position)
+        k = next(i for i, p in enumerate(seq) if p.name == "above") + 1
+        o = self.options
+
+        async def move(poses: list, speed: float) -> None:
+            await move_through(
+                self.arms,
+                self.clock,
+                [{"left": p.left, "right": p.right} for p in poses],
+                speed,
+                self.period,
+                o.prepare_tolerance,
+                o.prepare_timeout,
+            )
+
+        try:
+            await move(seq[:k], o.pick_speed)  # cradles open and out of the way
+            # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
+            self.twin.control.call("place_ball")
+            await asyncio.sleep(0.2)
+            await move(seq[k:], 0.5 * o.pick_speed)  # onto the ball and up, at half speed
+        except RuntimeError as exc:
+            raise RuntimeError(f"pick: {exc}") from None
 
     async def finish(self) -> BallTrail:
         """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
@@ -236,6 +315,9 @@ class DynamixelBackend:
                 proc.terminate()
                 proc.wait(timeout=5)
         self.emulator_procs.clear()
+        if self.twin is not None:
+            self.twin.close()
+            self.twin = None
         self.clock.close()
 
 

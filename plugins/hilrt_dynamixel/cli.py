@@ -14,7 +14,44 @@ from hilrt_dynamixel.driver import BusError, DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 
 
+def emulate_physics(args: argparse.Namespace) -> int:
+    """``hilrt dxl emulate --physics pybullet``: the twin in this process (prints its paths as JSON)."""
+    from pathlib import Path
+
+    from hilrt.config import ConfigError, ExperimentConfig, load_config
+    from hilrt_dynamixel import physics
+
+    if len(args.link) > 2:
+        raise CLIError("--link: at most two (the left bus, then the right bus)")
+    if args.ids != "1-6":
+        raise CLIError("--physics: the twin's buses have ids 1-6 (one per joint); --ids does not apply")
+    for path in args.link:
+        if Path(path).exists() and not Path(path).is_symlink():
+            raise CLIError(f"--link {path}: exists and is not a symlink")
+    if args.config:
+        try:
+            cfg = load_config(args.config)
+        except (ConfigError, OSError) as exc:
+            raise CLIError(str(exc)) from None
+        path = args.config
+    else:
+        cfg = ExperimentConfig(name="twin")
+        path = None
+    argv = ["--experiment", path or "-", "--return-delay", str(args.return_delay)]
+    for link in args.link:
+        argv += ["--link", link]
+    if args.gui:
+        argv.append("--gui")
+    if args.duration is not None:
+        argv += ["--duration", str(args.duration)]
+    return physics.main(argv, experiment=cfg)
+
+
 def emulate(args: argparse.Namespace) -> int:
+    if getattr(args, "physics", None):
+        return emulate_physics(args)
+    if getattr(args, "link", None) or getattr(args, "gui", False):
+        raise CLIError("--link and --gui need --physics pybullet")
     ids = args.ids_list
     models = [ct.MANIPULATOR_H_MODELS[(i - 1) % 6] if i >= 1 else ct.MANIPULATOR_H_MODELS[0] for i in ids]
     done = threading.Event()
