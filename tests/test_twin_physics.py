@@ -38,7 +38,9 @@ def test_pick_sequence_is_pure_planning_from_the_stand() -> None:
     by = {p.name: p for p in seq}
     # The grasp (last close) puts the two hold points' midpoint on the ball; the lift raises it by LIFT.
     assert np.allclose(pick.hold_midpoint(seq[-2].left, cfg.robot), stand, atol=1e-4)
-    assert np.allclose(pick.hold_midpoint(by["lift"].left, cfg.robot), stand + [0, 0, pick.LIFT], atol=1e-4)
+    assert np.allclose(
+        pick.hold_midpoint(by["lift"].left, cfg.robot), stand + np.array([0, 0, pick.LIFT]), atol=1e-4
+    )
     # Open poses keep each cradle OPEN m out to its side; the arms are mirror images throughout.
     from hilrt.motion import kinematics as kin
 
@@ -49,7 +51,7 @@ def test_pick_sequence_is_pure_planning_from_the_stand() -> None:
     assert np.allclose(f_open - f_grasp, [0, pick.OPEN, 0], atol=1e-4)
     # A stand out of reach is refused with a message, not a wrong pose.
     with pytest.raises(ValueError, match="out of the arms' reach"):
-        pick.grasp_pose(stand + [2.0, 0, 0], cfg.robot)
+        pick.grasp_pose(stand + np.array([2.0, 0, 0]), cfg.robot)
 
 
 def test_torque_off_makes_the_arm_limp_and_torque_on_holds() -> None:

@@ -15,7 +15,7 @@ Opening is a pan of each arm away from the other (:data:`OPEN_PAN`): the cradles
     >>> cfg = ExperimentConfig(name="x")
     >>> seq = pick_sequence(default_stand(cfg), cfg.robot)
     >>> [p.name for p in seq]
-    ['above', 'open', 'close', 'close', 'close', 'close', 'lift']
+    ['above', 'open', 'close', 'close', 'close', 'touch', 'grasp', 'lift']
     >>> bool(abs(seq[-2].left[0]) < 1e-9 and abs(seq[1].left[0]) > 0.1)
     True
 """
@@ -30,14 +30,20 @@ from hilrt.config import ExperimentConfig, RobotConfig
 from hilrt.motion import kinematics as kin
 from hilrt.motion import robot_model as rm
 
-PICK_POSE = np.array([0.0, 0.90, 0.70, 0.0, -0.45, 0.0])
+PICK_POSE = np.array([0.0, 0.90, 0.70, 0.0, -1.00, 0.0])
 """Left-arm joints of the grasp at the default stand: the stand is where
-this pose holds the ball (the cradles tilted as at the demonstration's start, q2 + q3 + q5 = 1.15 rad, with room
-to come from behind within the joint limits). Right arm: :func:`hilrt.motion.robot_model.mirror`."""
+this pose holds the ball. The cradles are tilted less than at a throw's start (q2 + q3 + q5 = 0.6 rad: their
+open side points 56° up, so the squeeze cannot push the ball out of them while it is picked). Right arm: :func:`hilrt.motion.robot_model.mirror`."""
 OPEN = 0.16
 """m each cradle stays out to its side while approaching (its nearest part then clears the ball by 3 cm)."""
 ABOVE = 0.10
 """m above the grasp the open cradles start from, so they come down beside the ball, not onto it."""
+DRAG = 0.06
+"""m the closing line also moves against the cradles' open side: the rods' friction draws the ball in while
+they squeeze it (a purely sideways close leaves it ≈ 1 cm out, where a throw's start pose drops it)."""
+TOUCH = 0.004
+"""m per side the cradles stay open at ``touch``: around the ball, not yet squeezing (the stand can go)."""
+"""m the ball moves toward the cradles' open side while they close on it (measured on the twin: 11-14 mm)."""
 CLOSE_STEPS = 4
 """Poses on the sideways line that closes the cradles (joint-space segments between them stay close to it)."""
 LIFT = 0.08
@@ -149,9 +155,10 @@ def pick_sequence(stand: np.ndarray, robot: RobotConfig, start: np.ndarray | Non
       arm, so the cradles swing wide before they come near the ball;
     - ``above``: each cradle :data:`OPEN` m out to its side and :data:`ABOVE` m higher than the grasp;
     - ``open``: the same at the ball's height;
-    - ``close`` × :data:`CLOSE_STEPS`: both cradles translated sideways onto the ball (a straight line, the
-      orientation kept). Each cradle is open toward the other arm and every rod lies below the ball's
-      equator or beside it, so they slide in under and beside it; the side rods squeeze it at the end;
+    - ``close`` × (:data:`CLOSE_STEPS` − 1) and ``touch``: both cradles translated sideways toward the ball (a
+      straight line, the orientation kept) until :data:`TOUCH` from it. Each cradle is open toward the other
+      arm and every rod lies below the ball's equator or beside it, so they slide in under and beside it;
+    - ``grasp``: closed on the ball, the side rods squeezing it;
     - ``lift``: the ball :data:`LIFT` m above the stand's pins.
     """
     stand = np.asarray(stand, dtype=float)
@@ -165,9 +172,11 @@ def pick_sequence(stand: np.ndarray, robot: RobotConfig, start: np.ndarray | Non
         pan_out[0] = above[0][0]
         poses.append(("pan_out", pan_out, rm.mirror(pan_out)))
     poses.append(("above", *above))
-    for k in range(CLOSE_STEPS, -1, -1):
+    for k in range(CLOSE_STEPS, 0, -1):
         name = "open" if k == CLOSE_STEPS else "close"
         poses.append((name, *shifted(grasp, (OPEN * k / CLOSE_STEPS) * side_y, robot)))
+    poses.append(("touch", *shifted(grasp, TOUCH * side_y, robot)))
+    poses.append(("grasp", grasp, rm.mirror(grasp)))
     lift = grasp_pose(stand + LIFT * up, robot)
     poses.append(("lift", lift, rm.mirror(lift)))
     return [PickPose(n, ql, qr) for n, ql, qr in poses]
@@ -192,6 +201,7 @@ __all__ = [
     "LIFT",
     "OPEN",
     "PICK_POSE",
+    "TOUCH",
     "PickPose",
     "default_stand",
     "grasp_pose",

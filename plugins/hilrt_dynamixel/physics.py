@@ -46,11 +46,12 @@ from hilrt.config import ExperimentConfig
 from hilrt.motion import robot_model as rm
 from hilrt.types import SIDES
 from hilrt_dynamixel import control_table as ct
-from hilrt_dynamixel.emulator import EmulatedServo, ServoBusEmulator
+from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
 
-POSITION_P_GAIN = (594, 2)
 POSITION_P_GAIN_DEFAULT = 32
-"""The register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝ register)."""
+"""The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
+register; 0, the emulator's power-on value, also means ``servo_kp``)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
 
@@ -104,11 +105,11 @@ class SceneState:
 # --------------------------------------------------------------------------------------------- the stand
 STAND_POST_RADIUS = 0.006
 STAND_PIN_RADIUS = 0.008
-STAND_PIN_DIRECTIONS = np.array([[-0.046, 0.0, -0.130], [0.043, 0.091, -0.094], [0.043, -0.091, -0.094]])
+STAND_PIN_DIRECTIONS = np.array([[-0.084, 0.0, -0.110], [0.033, 0.090, -0.098], [0.033, -0.090, -0.098]])
 """Where the stand's three pins touch the ball, as directions from its centre (normalised below). Chosen
-where the closing cradles' rods pass ≥ 3 cm away (computed over the sideways close of
+where the closing cradles' rods (and the posts) pass ≥ 2.8 cm away (computed over the sideways close of
 :func:`hilrt.motion.pick.pick_sequence` at the default pick pose's tilt); the pins' triangle contains the
-ball's centre, so it rests on them."""
+ball's centre with 3 cm to spare, so it rests on them."""
 
 
 def stand_pins(ball_centre: np.ndarray, ball_radius: float) -> np.ndarray:
@@ -139,63 +140,49 @@ def make_stand(cid: int, ball_centre: np.ndarray, ball_radius: float) -> int:
 
 
 # ------------------------------------------------------------------------------------------- the servos
-class PhysicsServo(EmulatedServo):
-    """An emulated servo whose motion is a joint of the twin (registers, errors and replies unchanged).
+class JointModel:
+    """The :class:`~hilrt_dynamixel.servo_model.ServoModel` of one twin servo: joint ``j`` of the simulated robot.
 
-    ``update`` copies the joint's latest simulated state into the present-value registers; writes of Goal
-    Position, Torque Enable, gains and limits are mirrored into the twin's per-joint arrays at once.
+    ``command`` mirrors what the servo is told into the twin's per-joint arrays (the physics thread applies
+    them at its next step); ``sample`` returns the joint's latest simulated state. Both are called by the
+    emulator's thread with its lock held and never block (no PyBullet call here).
     """
 
-    def __init__(self, twin: PhysicsTwin, j: int, dxl_id: int, model: int, position: int) -> None:
+    def __init__(self, twin: PhysicsTwin, j: int, info: ct.ModelInfo) -> None:
         self.twin = twin
         self.j = j
+        self.info = info
         self._goal_t: float | None = None
-        super().__init__(dxl_id, model, position, tau=0.0)
-        self._put(POSITION_P_GAIN, POSITION_P_GAIN_DEFAULT)
-        self._mirror(time.monotonic(), goal_written=False)
 
-    def update(self, t: float | None = None) -> None:
-        tw = self.twin
-        if getattr(self, "twin", None) is None or tw.q is None:
-            return
-        m = self.model
-        self.q = float(tw.q[self.j] * m.pulses_per_rad)
-        self.qd = float(tw.qd[self.j] * m.pulses_per_rad)
-        self._publish()
-        cur = tw.tau[self.j] / rm.EFFORT[self.j % 6] * self.get(ct.TORQUE_LIMIT)
-        self._put(ct.PRESENT_CURRENT, int(max(-32768, min(32767, round(cur)))))
-
-    def write(self, addr: int, data: bytes) -> int:
-        err = super().write(addr, data)
-        if err == 0:
-            g0 = ct.GOAL_POSITION[0]
-            self._mirror(time.monotonic(), goal_written=addr <= g0 < addr + len(data))
-        return err
-
-    def reboot(self) -> None:
-        super().reboot()
-        self._mirror(time.monotonic(), goal_written=False)
-
-    def _mirror(self, now: float, goal_written: bool) -> None:
-        """Registers → the twin's arrays for joint ``j`` (called under the bus lock)."""
-        tw, j, m = self.twin, self.j, self.model
-        goal = self.get(ct.GOAL_POSITION) / m.pulses_per_rad
-        if goal_written:
-            if self._goal_t is not None and 0.0 < now - self._goal_t <= FF_WINDOW:
-                # The rate the goals arrive at: the profile the simulation's servos also follow.
-                tw.ff[j] = (goal - tw.goal[j]) / max(now - self._goal_t, 0.5 * tw.control_period)
+    def command(self, t: float, cmd: ServoCommand) -> None:
+        tw, j = self.twin, self.j
+        if cmd.goal != tw.goal[j]:
+            dt = t - self._goal_t if self._goal_t is not None else 0.0
+            if 0.0 < dt <= FF_WINDOW:
+                # The rate of the goals: the profile the simulation's servos also follow. Goals leave the
+                # controller on its period; their arrival jitters by the bus and the host, so an interval near
+                # the period counts as the period (a jittering rate shakes the two cradles apart).
+                period = tw.control_period
+                dt = period if 0.5 * period <= dt <= 2.0 * period else dt
+                tw.ff[j] = (cmd.goal - tw.goal[j]) / dt
             else:
                 tw.ff[j] = 0.0
-            self._goal_t = now
-            tw.goal_t[j] = now
-        tw.goal[j] = goal
-        tw.torque[j] = self.torque and not self.get(ct.HARDWARE_ERROR_STATUS)
-        tw.kp[j] = tw.servo_kp * self.get(POSITION_P_GAIN) / POSITION_P_GAIN_DEFAULT
-        limit = self.get(ct.VELOCITY_LIMIT)
-        gv = abs(self.get(ct.GOAL_VELOCITY))
-        raw = gv if 0 < gv < limit else limit
-        tw.v_max[j] = min(m.raw_to_rad_s(max(raw, 1)), rm.VELOCITY[j % 6])
-        tw.effort[j] = rm.EFFORT[j % 6] * self.get(ct.TORQUE_LIMIT) / m.torque_limit
+            self._goal_t = t
+            tw.goal_t[j] = t
+        tw.goal[j] = cmd.goal
+        tw.torque[j] = cmd.torque
+        gain = cmd.position_p / POSITION_P_GAIN_DEFAULT if cmd.position_p > 0 else 1.0
+        tw.kp[j] = tw.servo_kp * gain
+        tw.v_max[j] = min(cmd.velocity_cap, rm.VELOCITY[j % 6])
+
+    def sample(self, t: float) -> ServoSample:
+        tw, j = self.twin, self.j
+        q = tw.q
+        if q is None:
+            return ServoSample(0.0, 0.0, 0.0)
+        # Current from the joint's motor torque, continuous torque <-> the default Torque Limit (inferred).
+        amps = tw.tau[j] / rm.EFFORT[j % 6] * self.info.torque_limit * self.info.current_unit_ma * 1e-3
+        return ServoSample(float(q[j]), float(tw.qd[j]), float(amps))
 
 
 # -------------------------------------------------------------------------------------------- the twin
@@ -207,6 +194,7 @@ class PhysicsTwin:
         physics: options of the simulated world (:class:`hilrt_pybullet.options.PyBulletOptions` fields).
         stand: ball centre on the stand, robot frame, m (default: :func:`hilrt.motion.pick.default_stand`).
         ids: servo ids of joints 1..6 (both buses). return_delay: initial Return Delay Time register.
+        baud: the servos' baud rate (the emulator answers only at it).
         gui: open PyBullet's window (when a display exists).
         state_path: where to write the :class:`SceneState` (default: a file in /dev/shm or the temp dir).
         control_path: the control socket's path (default: beside the state file).
@@ -219,6 +207,7 @@ class PhysicsTwin:
         stand: Sequence[float] | None = None,
         ids: Sequence[int] = (1, 2, 3, 4, 5, 6),
         return_delay: int = 250,
+        baud: int = 3_000_000,
         gui: bool = False,
         state_path: str | None = None,
         control_path: str | None = None,
@@ -267,11 +256,17 @@ class PhysicsTwin:
         self.goal[:] = q0
         self.buses: dict[str, ServoBusEmulator] = {}
         for k, side in enumerate(SIDES):
-            emu = ServoBusEmulator(ids, return_delay=return_delay)
-            for j, (i, s) in enumerate(list(emu.servos.items())):
-                emu.servos[i] = PhysicsServo(self, 6 * k + j, i, s.model.number, round(q0[6 * k + j]))
-                emu.servos[i]._put(ct.RETURN_DELAY_TIME, return_delay)
-            self.buses[side] = emu
+
+            def factory(servo_id: int, info: ct.ModelInfo, q0: float, k: int = k) -> JointModel:
+                return JointModel(self, 6 * k + list(ids).index(servo_id), info)
+
+            self.buses[side] = ServoBusEmulator(
+                ids,
+                positions=q0[6 * k : 6 * k + 6],
+                return_delay=return_delay,
+                baud=baud,
+                model_factory=factory,
+            )
         base = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(os.environ.get("TMPDIR", "/tmp"))
         tag = f"hilrt-twin-{os.getpid()}-{id(self):x}"
         self.state = SceneState(state_path or base / f"{tag}.state", create=True)
@@ -396,6 +391,8 @@ class PhysicsTwin:
         at = np.asarray(self.stand if xyz is None else xyz, dtype=float)
         if offset is not None:
             at = at + np.asarray(offset, dtype=float)
+        if xyz is None:
+            self.stand_collides(True)
         with self.lock:
             w = self.world
             # Drop the ball's cached contacts first (see World.restore): a ball teleported out of a contact.
@@ -403,6 +400,38 @@ class PhysicsTwin:
             p.performCollisionDetection(physicsClientId=w.cid)
             w.place_ball(at)
         return at.tolist()
+
+    def seat_ball(self, max_offset: float = 0.05) -> list[float] | None:
+        """Put the ball at the midpoint of the two grippers' hold points, at rest: where the simulation spawns it.
+
+        Known limit of the twin (docs/twin.md): the rod cradles' sideways close leaves the ball ≈ 1 cm out of
+        that seat toward their open side, and carrying it to a throw's start pose (cradles tilted further)
+        lets it creep out and often drop (the simulation's own carry from the same pose holds it). The pick
+        and the carry are real; this re-seat (after the lift, where a ball further than ``max_offset`` from the
+        seat means the pick failed and is not moved: returns None; and at the start pose, unconditionally),
+        which no robot can do, stands in for a gripper that seats the ball.
+        """
+        import pybullet as p
+
+        with self.lock:
+            mid = 0.5 * (self.world.hold_point("left") + self.world.hold_point("right"))
+            ball = np.asarray(
+                p.getBasePositionAndOrientation(self.world.ball, physicsClientId=self.world.cid)[0]
+            )
+        if np.linalg.norm(ball - mid) > max_offset:
+            return None  # a dropped ball stays dropped: the pick failed
+        return self.place_ball(mid)
+
+    def stand_collides(self, on: bool) -> None:
+        """Stand collision on or off. The twin's stand collides only while the ball is picked from it: the
+        throw's start poses hold the ball where the stand is (the arms cannot reach lower), so after the lift the
+        stand is a ghost until the ball is put back (on the robot the stand must be moved out of the way)."""
+        import pybullet as p
+
+        with self.lock:
+            p.setCollisionFilterGroupMask(
+                self.stand_body, -1, int(on), int(on), physicsClientId=self.world.cid
+            )
 
     def truth(self, since: float = 0.0) -> dict[str, list[Any]]:
         """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot."""
@@ -421,6 +450,11 @@ class PhysicsTwin:
             for k in ("packets", "replies", "crc_errors")
         }
 
+    def hold_points(self) -> dict[str, list[float]]:
+        """Where each gripper holds the ball's centre now (simulated joints), robot frame."""
+        with self.lock:
+            return {s: self.world.hold_point(s).tolist() for s in SIDES}
+
     def status(self) -> dict[str, Any]:
         st = np.asarray(self.step_time)
         return {
@@ -431,6 +465,7 @@ class PhysicsTwin:
             "q": self.q.tolist() if self.q is not None else None,
             "torque": self.torque.tolist(),
             "stand": self.stand.tolist(),
+            "hold_points": self.hold_points(),
             "kp_scale": self.kp_scale,
             "reply_delay": {s: e.reply_delay for s, e in self.buses.items()},
         }
@@ -442,6 +477,14 @@ class PhysicsTwin:
             return {"ok": True, **self.status()}
         if op == "place_ball":
             return {"ok": True, "xyz": self.place_ball(msg.get("xyz"), msg.get("offset"))}
+        if op == "seat":
+            xyz = self.seat_ball(float(msg.get("max_offset", 0.05)))
+            if xyz is None:
+                return {"ok": False, "error": "the ball is not in the cradles (dropped)"}
+            return {"ok": True, "xyz": xyz}
+        if op == "stand":
+            self.stand_collides(bool(msg.get("collide", True)))
+            return {"ok": True}
         if op == "truth":
             return {"ok": True, **self.truth(float(msg.get("since", 0.0)))}
         if op == "perturb":
@@ -526,6 +569,7 @@ def main(argv: list[str] | None = None, experiment: ExperimentConfig | None = No
     ap.add_argument("--link", action="append", default=[], help="symlink for the left, then the right bus")
     ap.add_argument("--gui", action="store_true")
     ap.add_argument("--return-delay", type=int, default=250)
+    ap.add_argument("--baud", type=int, default=3_000_000)
     ap.add_argument("--state", default=None)
     ap.add_argument("--control", default=None)
     ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
@@ -541,6 +585,7 @@ def main(argv: list[str] | None = None, experiment: ExperimentConfig | None = No
         stand=o.get("stand"),
         ids=o.get("ids", (1, 2, 3, 4, 5, 6)),
         return_delay=args.return_delay,
+        baud=args.baud,
         gui=args.gui or bool(o.get("gui", False)),
         state_path=args.state,
         control_path=args.control,
@@ -553,7 +598,8 @@ def main(argv: list[str] | None = None, experiment: ExperimentConfig | None = No
             threading.Thread(target=lambda: (sys.stdin.read(), done.set()), daemon=True).start()
         with contextlib.suppress(KeyboardInterrupt):
             done.wait(args.duration)
-        print(json.dumps({"steps": twin.steps, "slips": twin.slips, **twin.bus_counters()}), flush=True)
+        with contextlib.suppress(OSError):  # the parent may have gone already
+            print(json.dumps({"steps": twin.steps, "slips": twin.slips, **twin.bus_counters()}), flush=True)
         for path in args.link:
             with contextlib.suppress(OSError):
                 if Path(path).is_symlink():

@@ -39,7 +39,9 @@ class TwinProcess:
         control: a :class:`~hilrt_dynamixel.physics.TwinControl` on its socket.
     """
 
-    def __init__(self, experiment: ExperimentConfig, gui: bool = False, return_delay: int = 250) -> None:
+    def __init__(
+        self, experiment: ExperimentConfig, gui: bool = False, return_delay: int = 250, baud: int = 3_000_000
+    ) -> None:
         fd, self._cfg_path = tempfile.mkstemp(suffix=".json", prefix="hilrt-twin-")
         with os.fdopen(fd, "w") as f:
             f.write(experiment.model_dump_json())
@@ -51,7 +53,7 @@ class TwinProcess:
             self._cfg_path,
             "--watch-stdin",
         ]
-        cmd += ["--return-delay", str(return_delay)] + (["--gui"] if gui else [])
+        cmd += ["--return-delay", str(return_delay), "--baud", str(baud)] + (["--gui"] if gui else [])
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline().strip()
@@ -138,7 +140,12 @@ async def move_through(
         if clock.now() > t_end:
             for a in arms.values():
                 await a.hold()
-            raise RuntimeError(f"pose not reached (error {err:.3f} rad)")
+            worst = max(arms, key=lambda s: float(np.max(np.abs(q[s] - target[s]))))
+            j = int(np.argmax(np.abs(q[worst] - target[worst])))
+            raise RuntimeError(
+                f"pose not reached: {worst} joint{j + 1} at {q[worst][j]:.3f} rad, target {target[worst][j]:.3f} "
+                f"(error {err:.3f} rad)"
+            )
         q = await tick(target)
 
 
