@@ -22,6 +22,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import importlib
+import logging
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,8 +32,36 @@ from typing import Any, Protocol
 import numpy as np
 
 from hilrt.config import ExperimentConfig
+from hilrt.learn.perturb import draw
 from hilrt.plugins import NotBuiltError, PluginManager
-from hilrt.types import Fault, RolloutResult, Trajectory, WaypointPlan
+from hilrt.runtime import virtual_loop
+from hilrt.runtime.estop import EStop
+from hilrt.types import BallTrail, Fault, Perturbation, RolloutResult, Trajectory, WaypointPlan
+
+log = logging.getLogger("hilrt.learn")
+
+FAILED_STOPS = frozenset(
+    {
+        "estop",
+        "watchdog",
+        "hardware_fault",
+        "error",
+        "shutdown",
+        "cancelled",
+        "start_mismatch",
+        "barrier_timeout",
+    }
+)
+"""Runtime stop reasons after which the rollout did not execute as a throw (a *failed rollout*). A tolerance
+stop (``path_tolerance``, ``goal_tolerance``) is scored: the arm moved, only not closely enough."""
+
+
+def _failure_kind(exc: BaseException) -> str | None:
+    """The fault kind of a hardware fault raised by a backend's ``prepare``: its ``fault_kind`` attribute (the
+    dynamixel plugin's ``hardware_error`` — a servo the run must not retry —, ``bus``, …); None for anything
+    else (a bug or a backend that cannot start: the evaluator retries it, then records the error)."""
+    kind = getattr(exc, "fault_kind", None)
+    return kind if isinstance(kind, str) else None
 
 
 class PlanResultLike(Protocol):
@@ -77,13 +107,15 @@ def default_policy(cfg: ExperimentConfig) -> Policy:
     return ThrowPolicy.from_config(cfg)
 
 
-def default_runtime(arms: Any, clock: Any, config: Any, observers: Sequence[Any] = ()) -> RuntimeLike:
-    """The asyncio control core of :mod:`hilrt.runtime`."""
+def default_runtime(
+    arms: Any, clock: Any, config: Any, observers: Sequence[Any] = (), estop: EStop | None = None
+) -> RuntimeLike:
+    """The asyncio control core of :mod:`hilrt.runtime` (``estop``: the robot's e-stop latch)."""
     try:
         from hilrt.runtime import Runtime  # type: ignore[attr-defined]
     except ImportError as exc:
         raise NotBuiltError(f"the runtime (hilrt.runtime.Runtime) is not available: {exc}") from None
-    return Runtime(arms, clock, config, observers=tuple(observers))
+    return Runtime(arms, clock, config, observers=tuple(observers), estop=estop)
 
 
 @dataclass(frozen=True)
@@ -103,22 +135,31 @@ class RolloutTask:
     generation: int
     x: np.ndarray
     seed: int
+    perturb: bool = False  # draw a perturbation (experiment's ``perturb:``) from ``seed`` for this rollout
 
 
-def rollout_seed(run_seed: int, rollout_id: int) -> int:
-    """The seed of one rollout, a pure function of the run seed and the rollout id.
+def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
+    """The seed of one rollout, a pure function of the run seed, the rollout id and a stream: 0 for the
+    optimiser's samples, others for re-runs of a failed rollout and extra rollouts (means, replays).
 
-    >>> rollout_seed(1, 0) == rollout_seed(1, 0) != rollout_seed(1, 1)
+    >>> rollout_seed(1, 0) == rollout_seed(1, 0) != rollout_seed(1, 1) != rollout_seed(1, 1, 1)
     True
     """
-    return int(np.random.SeedSequence([int(run_seed), int(rollout_id)]).generate_state(1, np.uint32)[0])
+    key = [int(run_seed), int(rollout_id)] + ([int(stream)] if stream else [])
+    return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
 
 
-def make_tasks(run_seed: int, generation: int, first_id: int, x: np.ndarray) -> list[RolloutTask]:
+def make_tasks(
+    run_seed: int, generation: int, first_id: int, x: np.ndarray, perturb: bool = False
+) -> list[RolloutTask]:
     """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``."""
     return [
         RolloutTask(
-            first_id + i, generation, np.asarray(row, dtype=float), rollout_seed(run_seed, first_id + i)
+            first_id + i,
+            generation,
+            np.asarray(row, dtype=float),
+            rollout_seed(run_seed, first_id + i),
+            perturb,
         )
         for i, row in enumerate(np.atleast_2d(x))
     ]
@@ -157,6 +198,8 @@ class Episode:
     runtime_factory: Callable[..., RuntimeLike]
     worker: str = "inline"
     observers: Sequence[Any] = field(default_factory=tuple)
+    estop: EStop = field(default_factory=EStop)
+    """The robot's e-stop latch: every runtime of this episode obeys it, the bus e-stop triggers it."""
 
     @classmethod
     def from_config(
@@ -190,31 +233,51 @@ class Episode:
                 violation=str(getattr(planned.violation, "message", None) or planned.violation),
                 worker=self.worker,
                 wall_time=time.perf_counter() - t0,
+                executed=False,
             )
         reseed = getattr(self.backend, "reseed", None)
         if callable(reseed):
             reseed(task.seed)
-        await self.backend.prepare(planned.plan)
+        perturbation = self._perturb(task)
+        try:
+            await self.backend.prepare(planned.plan)
+        except Exception as exc:
+            kind = _failure_kind(exc)
+            if kind is None:
+                raise  # not a known fault: the evaluator's retry handles it
+            # A hardware fault before anything was thrown: a failed rollout, never a cost.
+            log.error("rollout %d: prepare failed: %s", task.rollout_id, exc)
+            return self._failed(task, x, t0, f"{kind}: {exc}", [Fault(kind, str(exc))], perturbation)
         runtime = self.runtime_factory(
-            self.backend.arms, self.backend.clock, self.experiment.runtime, observers=self.observers
+            self.backend.arms,
+            self.backend.clock,
+            self.experiment.runtime,
+            observers=self.observers,
+            estop=self.estop,
         )
-        for obs in self.observers:  # e.g. the bus observer: lets an authenticated e-stop stop this runtime
-            if callable(attach := getattr(obs, "attach_runtime", None)):
-                attach(runtime)
         executed = await runtime.execute(planned.plan)
-        for obs in self.observers:
-            if callable(detach := getattr(obs, "detach_runtime", None)):
-                detach(runtime)
-        trail = await self.backend.finish()
-        for obs in self.observers:  # the simulator's ball on the bus
-            if callable(on_trail := getattr(obs, "on_trail", None)):
-                with contextlib.suppress(Exception):
-                    on_trail(trail, task.rollout_id)
-        value = self.reward(trail, self.experiment.task)
         faults = _faults(getattr(executed, "faults", ()))
+        stop = getattr(executed, "stop_reason", "completed")
         trajectories: dict[str, Trajectory] | None = None
         if self.experiment.output.keep_joint_trajectories:
             trajectories = getattr(executed, "trajectories", None)
+        if stop in FAILED_STOPS:
+            # The arms hold (or are torque-off) already; the run's records keep what was measured.
+            first = next((f.message for f in faults if f.kind == stop), stop)
+            detail = next((f.message for f in faults if f.kind not in ("hardware_fault", stop)), None)
+            reason = f"{stop}: {first}" + (f" ({detail})" if detail and detail != first else "")
+            log.error("rollout %d failed: %s", task.rollout_id, reason)
+            timing = _timing(getattr(executed, "timing", None))
+            return self._failed(task, x, t0, reason, faults, perturbation, timing, trajectories)
+        trail = await self.backend.finish()
+        for obs in self.observers:  # the simulator's ball on the bus
+            if callable(on_trail := getattr(obs, "on_trail", None)):
+                try:
+                    on_trail(trail, task.rollout_id)
+                except Exception as exc:  # the bus is never required for a rollout
+                    self._log_once("on_trail", f"bus: the ball's trail was not published ({exc!r})")
+        value = self.reward(trail, self.experiment.task)
+        failure = self._backend_failure(faults)
         return RolloutResult(
             rollout_id=task.rollout_id,
             generation=task.generation,
@@ -229,12 +292,100 @@ class Episode:
             faults=faults,
             worker=self.worker,
             wall_time=time.perf_counter() - t0,
+            perturbation=perturbation,
+            executed=failure is None,
+            failure=failure,
         )
+
+    def _failed(
+        self,
+        task: RolloutTask,
+        x: np.ndarray,
+        t0: float,
+        reason: str,
+        faults: list[Fault],
+        perturbation: Perturbation | None = None,
+        timing: dict[str, Any] | None = None,
+        trajectories: dict[str, Trajectory] | None = None,
+    ) -> RolloutResult:
+        """A failed rollout (the contract of :class:`~hilrt.types.RolloutResult`): its cost is what throwing
+        nothing costs (never cheaper than an executed throw), or the invalid-plan penalty if that is higher."""
+        empty = BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+        try:
+            nothing = float(self.reward(empty, self.experiment.task).cost)
+        except Exception:  # a reward that cannot score an empty trail
+            nothing = -math.inf
+        cost = max(nothing, float(self.experiment.policy.invalid_penalty))
+        return RolloutResult(
+            rollout_id=task.rollout_id,
+            generation=task.generation,
+            x=x,
+            cost=cost,
+            valid=True,
+            joint_trajectories=trajectories,
+            timing=timing or {},
+            faults=faults,
+            worker=self.worker,
+            wall_time=time.perf_counter() - t0,
+            perturbation=perturbation,
+            executed=False,
+            failure=reason,
+        )
+
+    _logged: set[str] = field(default_factory=set)
+
+    def _log_once(self, key: str, message: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            log.warning("%s (logged once per episode)", message)
+
+    def _backend_failure(self, faults: list[Fault]) -> str | None:
+        """Why the backend says the last execution gave no throw (``backend.rollout_failure()`` → a
+        :class:`Fault`, a message or None; e.g. the camera saw no flight), appended to ``faults``."""
+        check = getattr(self.backend, "rollout_failure", None)
+        if not callable(check):
+            return None
+        f = check()
+        if f is None:
+            return None
+        if not isinstance(f, Fault):
+            f = Fault(kind="backend", message=str(f))
+        faults.append(f)
+        return f"{f.kind}: {f.message}"
+
+    _warned_ignored: bool = False
+
+    def _perturb(self, task: RolloutTask) -> Perturbation | None:
+        """Draw and hand the backend this rollout's perturbation (None: the backend as configured)."""
+        cfg = self.experiment.perturb
+        p = draw(cfg, task.seed) if task.perturb and cfg.active else None
+        apply = getattr(self.backend, "perturb", None)
+        if not callable(apply):
+            if p is not None:
+                raise NotBuiltError(
+                    f"backend {getattr(self.backend, 'name', type(self.backend).__name__)!r} cannot apply "
+                    "perturbations (`perturb:`): not built for it"
+                )
+            return None
+        apply(p)
+        ignored = getattr(self.backend, "perturb_ignored", None)
+        if p is not None and callable(ignored) and not self._warned_ignored:
+            self._warned_ignored = True
+            names = list(ignored(cfg))
+            if names:
+                import logging
+
+                logging.getLogger("hilrt.learn").warning(
+                    "backend %s does not model perturbation(s) %s: ignored",
+                    getattr(self.backend, "name", "?"),
+                    ", ".join(names),
+                )
+        return p
 
     def run_sync(self, task: RolloutTask, loop: asyncio.AbstractEventLoop | None = None) -> RolloutResult:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""
         if loop is None:
-            return asyncio.run(self.run(task))
+            return virtual_loop.run(self.run(task))
         return loop.run_until_complete(self.run(task))
 
     _bus: Any = None
@@ -249,12 +400,14 @@ class Episode:
             return
         try:
             self._bus = BusSession.shared(self.experiment.bus, role="worker")  # one session per process
+            relay = EstopRelay(self._bus, self.experiment.robot.name, estop=self.estop)
+            relay.listen()  # from now on, not only once a rollout runs
             realtime = bool(getattr(self.backend, "realtime", False))
             self.observers = (
                 *self.observers,
-                BusObserver.for_config(self._bus, self.experiment, realtime=realtime)
+                BusObserver.for_config(self._bus, self.experiment, realtime=realtime, relay=relay)
                 if telemetry
-                else EstopRelay(self._bus, self.experiment.robot.name),
+                else relay,
             )
         except Exception as exc:  # the bus is never required for a rollout
             import logging
@@ -307,11 +460,12 @@ class EpisodeSpec:
         """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and
         loop statistics on the bus, through a Zenoh session this worker opens itself (sessions do not
         survive a fork); every worker's runtime obeys an authenticated bus e-stop."""
-        pm = manager or PluginManager.default()
+        modules = []
         for name in self.plugin_modules:
             # An object registered by hand is not a module: then entry points must provide it.
             with contextlib.suppress(ImportError):
-                pm.register(importlib.import_module(name))
+                modules.append(importlib.import_module(name))
+        pm = (manager or PluginManager.default()).including(modules)
         episode = Episode.from_config(self.experiment, pm, self.parts, worker=worker)
         if self.experiment.bus.enabled:
             episode.attach_bus(telemetry=telemetry)

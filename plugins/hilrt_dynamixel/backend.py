@@ -28,6 +28,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hilrt.config import ExperimentConfig
+from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
 from hilrt.runtime import WallClock
@@ -42,6 +43,19 @@ from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
+
+
+class PrepareError(RuntimeError):
+    """A fault while moving to the start pose; ``fault_kind`` is the first fault's kind (``bus_timeout``,
+    ``hardware_error``, …) so the rollout is a failed rollout naming it."""
+
+    def __init__(self, message: str, fault_kind: str = "prepare") -> None:
+        super().__init__(message)
+        self.fault_kind = fault_kind
+
+
+class OperatorStop(RuntimeError):
+    """The operator chose to stop (answered 's' to a prompt that cannot be skipped)."""
 
 
 class SideOptions(BaseModel):
@@ -132,6 +146,12 @@ class DynamixelOptions(BaseModel):
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
     emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+    prompts: bool | None = Field(
+        None,
+        description="ask the operator before the first motion and at each step that needs a person (terminal "
+        "and bus, hilrt.learn.operator); default: on when an arm is on a real port",
+    )
+    assume_yes: bool = Field(False, description="answer every operator prompt 'enter' (hilrt run --yes)")
     without_ball: bool = Field(
         False,
         description="allow real servos with no ball tracking (driver and timing checks; rewards measure nothing)",
@@ -259,6 +279,10 @@ class DynamixelBackend:
                 write_limits=options.write_limits,
             )
         self._warned_no_tracker = False
+        self.prompts = options.prompts if options.prompts is not None else bool(real)
+        self._operator: Operator | None = None
+        self._operator_bus: Any = None
+        self._first_motion_confirmed = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
     def _spawn_emulator(self, faults: list[str]) -> str:
@@ -333,6 +357,38 @@ class DynamixelBackend:
         self._stop_emulators()
         self.clock.close()
 
+    # -- the operator -----------------------------------------------------------------------------------------
+    @property
+    def operator(self) -> Operator:
+        """The operator (terminal + bus prompts), made on first use."""
+        if self._operator is None:
+            bus = None
+            if self.experiment.bus.enabled and not self.options.assume_yes:
+                try:
+                    from hilrt.bus.session import BusSession
+
+                    bus = self._operator_bus = BusSession.shared(self.experiment.bus, role="worker")
+                except Exception as exc:  # the bus is never required: the terminal still asks
+                    log.warning("operator: prompts only in the terminal (bus: %s)", exc)
+            self._operator = Operator(self.experiment.robot.name, yes=self.options.assume_yes, bus=bus)
+        return self._operator
+
+    async def ask(self, text: str, choices: dict[str, str] | None = None) -> str:
+        """Ask the operator (without blocking the event loop); the answer's key."""
+        return (await asyncio.to_thread(self.operator.ask, text, choices)).key
+
+    async def _confirm_first_motion(self) -> None:
+        if self._first_motion_confirmed or not self.prompts:
+            return
+        key = await self.ask(
+            f"the arms will move to the start pose at {self.options.prepare_speed} rad/s: support the arms, "
+            "clear the workspace, press Enter",
+            {"enter": "move", "s": "do not move (stop the run)"},
+        )
+        if key != "enter":
+            raise OperatorStop("the operator declined the first motion")
+        self._first_motion_confirmed = True
+
     async def prepare(self, plan: WaypointPlan) -> None:
         """Torque on and move both arms in a straight joint-space line to ``plan``'s start pose."""
         for s in SIDES:
@@ -341,13 +397,16 @@ class DynamixelBackend:
                     f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
                 )
         await self.connect()
+        await self._confirm_first_motion()
         arms = self.arms
+        for a in arms.values():
+            a.check_hardware()  # a servo in hardware error is not retried (a failed rollout, kind hardware_error)
         for a in arms.values():
             if not a.enabled:
                 await a.enable()
         faults = [f for a in arms.values() for f in a.faults()]
         if faults:
-            raise RuntimeError(f"prepare: {faults[0].message}")
+            raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
         if self.twin is not None:
             await self.reset()
             o = self.options
@@ -365,7 +424,7 @@ class DynamixelBackend:
                 # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
                 self.twin.control.call("seat", max_offset=10.0)
             except RuntimeError as exc:
-                raise RuntimeError(f"prepare: {exc}") from None
+                raise PrepareError(f"prepare: {exc}", "start_pose") from None
             return
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
@@ -385,14 +444,14 @@ class DynamixelBackend:
             if faults:
                 for arm in arms.values():
                     await arm.hold()
-                raise RuntimeError(f"prepare: {faults[0].message}")
+                raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
             err = max(float(np.max(np.abs(st.position - q1[s]))) for s, st in zip(arms, states, strict=True))
             if a >= 1.0 and err <= self.options.prepare_tolerance:
                 return
             if clock.now() - t0 > duration + self.options.prepare_timeout:
                 for arm in arms.values():
                     await arm.hold()
-                raise RuntimeError(f"prepare: start pose not reached (error {err:.3f} rad)")
+                raise PrepareError(f"prepare: start pose not reached (error {err:.3f} rad)", "start_pose")
 
     async def reset(self) -> None:
         """Twin only: the ball back on its stand (what a person does at the robot) and the pick: both arms
@@ -435,7 +494,7 @@ class DynamixelBackend:
             await move(seq[t:], 0.5 * o.pick_speed)
             self.twin.control.call("seat")  # a known limit of the twin's cradles (PhysicsTwin.seat_ball)
         except RuntimeError as exc:
-            raise RuntimeError(f"pick: {exc}") from None
+            raise PrepareError(f"pick: {exc}", "pick") from None
 
     async def finish(self) -> BallTrail:
         """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
@@ -450,6 +509,16 @@ class DynamixelBackend:
         return BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
 
     def close(self) -> None:
+        if self._operator is not None:
+            self._operator.close()
+            self._operator = None
+        if self._operator_bus is not None:
+            with contextlib.suppress(Exception):
+                self._operator_bus.close()
+            self._operator_bus = None
+        self._close_arms()
+
+    def _close_arms(self) -> None:
         """Arms per ``runtime.on_shutdown`` (hold or torque off), buses closed, emulators stopped."""
         torque_off = self.experiment.runtime.on_shutdown == "torque_off"
         for a in self.arms.values():
@@ -490,4 +559,4 @@ def make_backend(
     return DynamixelBackend(options, experiment, seed)
 
 
-__all__ = ["DynamixelBackend", "DynamixelOptions", "SideOptions", "make_backend"]
+__all__ = ["DynamixelBackend", "DynamixelOptions", "PrepareError", "SideOptions", "make_backend"]
