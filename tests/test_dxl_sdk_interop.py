@@ -65,6 +65,26 @@ def test_sdk_ping_read_write_sync(sdk_bus) -> None:  # type: ignore[no-untyped-d
     assert emu.crc_errors == 0
 
 
+def test_sdk_bulk_read_and_bulk_write(sdk_bus) -> None:  # type: ignore[no-untyped-def]
+    # ROBOTIS' own controller for these arms reads with GroupBulkRead: different items from different servos.
+    emu, port, ph = sdk_bus
+    gbw = sdk.GroupBulkWrite(port, ph)
+    assert gbw.addParam(2, ct.RETURN_DELAY_TIME[0], 1, [9])
+    assert gbw.addParam(5, ct.RETURN_DELAY_TIME[0], 1, [4])
+    assert gbw.txPacket() == sdk.COMM_SUCCESS
+    gbr = sdk.GroupBulkRead(port, ph)
+    assert gbr.addParam(1, ct.MODEL_NUMBER[0], 2)
+    assert gbr.addParam(2, ct.RETURN_DELAY_TIME[0], 1)
+    assert gbr.addParam(5, ct.RETURN_DELAY_TIME[0], 1)
+    assert gbr.addParam(6, ct.PRESENT_POSITION[0], 8)
+    assert gbr.txRxPacket() == sdk.COMM_SUCCESS  # after the write: the emulator handles packets in order
+    assert gbr.getData(1, ct.MODEL_NUMBER[0], 2) == 54024
+    assert gbr.getData(2, ct.RETURN_DELAY_TIME[0], 1) == 9
+    assert gbr.getData(5, ct.RETURN_DELAY_TIME[0], 1) == 4
+    assert gbr.isAvailable(6, ct.PRESENT_POSITION[0], 4)
+    assert emu.crc_errors == 0 and emu.unstuffed == 0
+
+
 def test_transaction_bench_runs_all_three_clients(capsys) -> None:  # type: ignore[no-untyped-def]
     from hilrt_dynamixel.bench import measure
 
