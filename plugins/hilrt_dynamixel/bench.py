@@ -15,6 +15,7 @@ import json
 import os
 import select
 import time
+from typing import Any
 
 import numpy as np
 
@@ -98,11 +99,123 @@ def bench_sdk(path: str, n: int) -> np.ndarray:
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--ticks", type=int, default=2000, help="ticks per client and round (2000)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (3)")
+    ap.add_argument(
+        "--torque-off",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: N trials of the torque-off latency (event → bytes at the servos) behind a queue of "
+        "slow reads, jumping the queue vs queued, and through the runtime's e-stop",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.torque_off:
+        print(json.dumps(measure_torque_off(args.torque_off), indent=2))
+        return 0
     print(json.dumps(measure(args.ticks, args.rounds), indent=2))
     return 0
+
+
+def _summary(a: list[float]) -> dict[str, float]:
+    x = np.asarray(a) * 1e3
+    return {"p50_ms": float(np.median(x)), "p99_ms": float(np.percentile(x, 99)), "max_ms": float(x.max())}
+
+
+async def _torque_off_trials(emu: ServoBusEmulator, trials: int, queue: int, delay: float) -> dict[str, Any]:
+    """Per trial, with ``queue`` SYNC_READs waiting and replies ``delay`` s slow (inside the timeout): the
+    latency of ``arm.disable`` (jumps the queue) and of a torque-off queued like any write (the old way)."""
+    from hilrt.runtime import WallClock
+    from hilrt_dynamixel.arm import DynamixelArm
+
+    clock = WallClock()
+    arm = DynamixelArm("left", DynamixelBus(emu.path, timeout=0.2, retries=0), IDS, clock)
+    await arm.connect()
+    out: dict[str, list[float]] = {
+        "jump_wire": [],
+        "jump_written": [],
+        "jump_confirmed": [],
+        "queued_wire": [],
+    }
+    for _ in range(trials):
+        for mode in ("jump", "queued"):
+            emu.reply_delay = 0.0
+            await arm.enable()
+            emu.reply_delay = delay
+            reads = [
+                asyncio.ensure_future(arm.bus.sync_read(ct.PRESENT_POSITION[0], 8, IDS)) for _ in range(queue)
+            ]
+            await asyncio.sleep(0.001)
+            n0 = len(emu.torque_off_at)
+            t_event = time.perf_counter()
+            if mode == "jump":
+                await arm.disable(t_event)
+                t_done = time.perf_counter()
+                assert arm.last_torque_off is not None and arm.last_torque_off.ok
+                out["jump_written"].append(arm.last_torque_off.latency)
+                out["jump_confirmed"].append(t_done - t_event)
+            else:
+                await arm.bus.broadcast_write(ct.TORQUE_ENABLE, 0)
+            while len(emu.torque_off_at) == n0:
+                await asyncio.sleep(0.0005)
+            out[f"{mode}_wire"].append(emu.torque_off_at[n0] - t_event)
+            await asyncio.gather(*reads, return_exceptions=True)
+    emu.reply_delay = 0.0
+    await arm.bus.close()
+    clock.close()
+    return out
+
+
+async def _estop_trials(emu: ServoBusEmulator, trials: int) -> list[float]:
+    """Event (``EStop.trigger``) → torque-off bytes at the servos, through the runtime (``on_estop:
+    torque_off``) while it executes a plan on one emulated arm."""
+    from hilrt.config.schema import RuntimeConfig
+    from hilrt.runtime import Runtime, WallClock
+    from hilrt.runtime.estop import EStop
+    from hilrt.runtime.plans import swing_plan
+    from hilrt_dynamixel.arm import DynamixelArm
+
+    clock = WallClock()
+    arm = DynamixelArm("left", DynamixelBus(emu.path, timeout=0.05, retries=1), IDS, clock)
+    await arm.connect()
+    cfg = RuntimeConfig(on_estop="torque_off", watchdog_missed_deadlines=100, barrier_timeout=1.0)
+    out = []
+    rng = np.random.default_rng(0)
+    for _ in range(trials):
+        await arm.enable()
+        estop = EStop()
+        runtime = Runtime({"left": arm}, clock, cfg, estop=estop)
+        plan = swing_plan(duration=1.0, amplitude=0.0, sides=("left",))
+        n0 = len(emu.torque_off_at)
+        box: list[float] = []
+
+        async def trip(box: list[float] = box, estop: EStop = estop) -> None:
+            await asyncio.sleep(0.2 + 0.004 * rng.random())  # at a random phase of the 4 ms tick
+            box.append(time.perf_counter())
+            estop.trigger("bench")
+
+        trip_task = asyncio.ensure_future(trip())
+        await runtime.execute(plan)
+        await trip_task
+        while len(emu.torque_off_at) == n0:
+            await asyncio.sleep(0.0005)
+        out.append(emu.torque_off_at[n0] - box[0])
+    await arm.bus.close()
+    clock.close()
+    return out
+
+
+def measure_torque_off(trials: int, queue: int = 12, delay: float = 0.003) -> dict[str, Any]:
+    """Torque-off latency figures (ms) and the ratio queued / jumping the queue, at the servos' end of the pty
+    (the emulator stamps each torque-off it receives with ``perf_counter``, the clock of the event)."""
+    with ServoBusEmulator(IDS) as emu:
+        bus = asyncio.run(_torque_off_trials(emu, trials, queue, delay))
+        estop = asyncio.run(_estop_trials(emu, trials))
+    res: dict[str, Any] = {k: _summary(v) for k, v in bus.items()}
+    res["runtime_estop_wire"] = _summary(estop)
+    res["setup"] = {"trials": trials, "queued_reads": queue, "reply_delay_ms": delay * 1e3, "goal_ms": 8.0}
+    res["ratio_p50_queued/jump"] = res["queued_wire"]["p50_ms"] / res["jump_wire"]["p50_ms"]
+    return res
 
 
 def measure(ticks: int, rounds: int) -> dict[str, dict[str, float]]:
