@@ -433,8 +433,12 @@ class ServoBusEmulator:
                     self._next_noise,
                     min((at for at, _ in self._armed), default=now + 0.2),
                 )
+            wait = nxt - now
+            # A reply due within 1 ms is waited for by polling (input still served): a sleeping thread on a
+            # loaded host wakes milliseconds late, and Return Delay Time is in microseconds.
+            wait = 0.0 if wait < 1e-3 else wait
             try:
-                ready, _, _ = select.select([self._master, self._wake_r], [], [], max(0.0, nxt - now))
+                ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
             except (OSError, ValueError):
                 return
             if self._stop:
