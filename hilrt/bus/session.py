@@ -51,20 +51,25 @@ class BusError(RuntimeError):
     """The bus could not be opened or used (message says why and what to try)."""
 
 
+_EXIT_LOCK = threading.Lock()
+
+
 def _close_all() -> None:
-    with _OPEN_LOCK:
-        sessions = list(_OPEN)
-    for s in sessions:
-        s._refs = 1  # exiting: close shared sessions too
-        s.close(timeout=1.0)
+    with _EXIT_LOCK:  # the exit thread and atexit may both get here
+        with _OPEN_LOCK:
+            sessions = list(_OPEN)
+        for s in sessions:
+            s._refs = 1  # exiting: close shared sessions too
+            s.close(timeout=1.0)
 
 
 def _forget_after_fork() -> None:
     # Zenoh's threads do not survive fork(): a child must neither use nor close its parent's sessions.
-    global _SHARED
+    global _SHARED, _HOOKED
     with contextlib.suppress(Exception):
         _OPEN.clear()
     _SHARED = None
+    _HOOKED = False  # the exit thread did not survive the fork either
 
 
 if hasattr(os, "register_at_fork"):
@@ -76,13 +81,17 @@ def _install_exit_hook() -> None:
     if _HOOKED:
         return
     _HOOKED = True
-    # threading._register_atexit runs before the interpreter joins non-daemon threads (plain atexit runs
-    # after, too late for zenoh's callback threads); concurrent.futures relies on the same hook.
-    reg = getattr(threading, "_register_atexit", None)
-    if reg is not None:
-        with contextlib.suppress(RuntimeError):  # interpreter already shutting down
-            reg(_close_all)
+    # Sessions must close before the interpreter joins non-daemon threads (a thread blocked on a Zenoh callback
+    # or query would keep the process alive); plain atexit runs after that join, too late. The main thread
+    # finishes first, so a daemon thread waiting for it closes the sessions at the start of shutdown, beside
+    # the join. atexit stays as the fallback for exits that do not finish the main thread normally.
+    threading.Thread(target=_close_when_main_ends, name="hilrt-bus-exit", daemon=True).start()
     atexit.register(_close_all)
+
+
+def _close_when_main_ends() -> None:
+    threading.main_thread().join()
+    _close_all()
 
 
 def _client_endpoint(listen: str) -> str:
