@@ -18,6 +18,7 @@ LAYER = {
     "hilrt.bus": 4,
     "hilrt.learn": 5,
     "hilrt.testing": 6,
+    "hilrt.viz": 6,
     "hilrt.bench": 6,
     "hilrt.cli": 6,
 }

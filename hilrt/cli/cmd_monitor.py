@@ -54,6 +54,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="with --once: collect for S s after a run is seen",
     )
+    p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="stream the robot (URDF joints), waypoints, ball trail, hoop and fitness to a rerun viewer",
+    )
+    p.add_argument(
+        "--rerun-connect", metavar="URL", help="with --rerun: a running viewer (rerun+http://HOST:9876/proxy)"
+    )
+    p.add_argument("--rerun-save", type=Path, metavar="FILE.rrd", help="with --rerun: write an .rrd instead")
+    p.add_argument("--duration", type=float, metavar="S", help="with --rerun: stop after S seconds")
     p.add_argument("--namespace", help="Zenoh namespace of the rig (bus.namespace)")
     p.add_argument("--certs", type=Path, metavar="DIR", help="operator credentials (`hilrt bus certs`)")
     p.add_argument(
@@ -340,6 +350,10 @@ def main(args: argparse.Namespace) -> int:
     if args.json and not args.once:
         raise CLIError("--json needs --once (the live dashboard is for terminals)")
     deadline = None if timeout is None else time.monotonic() + timeout
+    if args.rerun:
+        return _rerun(args, deadline)
+    if args.rerun_connect or args.rerun_save or args.duration is not None:
+        raise CLIError("--rerun-connect, --rerun-save and --duration go with --rerun")
     bus = _open(args, deadline)
     endpoint = ", ".join(bus.endpoints)
     try:
@@ -409,3 +423,30 @@ def _live(
         if keys is not None:
             keys.restore()
     return 0
+
+
+def _rerun(args: argparse.Namespace, deadline: float | None) -> int:
+    from hilrt.viz.rerun_view import RerunView, watch_bus
+
+    if args.duration is not None and args.duration <= 0:
+        raise CLIError(f"--duration must be positive; found {args.duration}")
+    if args.once or args.json or args.send:
+        raise CLIError("--rerun streams to a viewer; it does not go with --once, --json or --send")
+    bus = _open(args, deadline)
+    try:
+        if args.rerun_save is not None:
+            view = RerunView.to_file(args.rerun_save)
+        else:
+            view = RerunView.viewer(connect=args.rerun_connect)
+        with view:
+            where = args.rerun_save or args.rerun_connect or "a rerun viewer"
+            print(f"streaming {', '.join(bus.endpoints)} to {where} (Ctrl-C to stop)", file=sys.stderr)
+            try:
+                n = watch_bus(view, bus, duration=args.duration)
+            except KeyboardInterrupt:
+                n = -1
+        if n >= 0:
+            print(f"{n} messages → {where}", file=sys.stderr)
+        return 0
+    finally:
+        bus.close()

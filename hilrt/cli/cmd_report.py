@@ -20,6 +20,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="+", type=Path, metavar="DIR", help="run directory (several with --compare)")
     p.add_argument("--compare", action="store_true", help="overlay the fitness curves of the runs DIR...")
     p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="write DIR/report/run.rrd for rerun: robot, planned waypoints, landing points, hoop, fitness",
+    )
+    p.add_argument(
         "--out", type=Path, help="where to write (default: DIR/report, or ./compare with --compare)"
     )
     p.set_defaults(func=main)
@@ -47,6 +52,10 @@ def main(args: argparse.Namespace) -> int:
             raise CLIError(
                 f"{d}: not a run directory with finished generations (no config.yaml / generations.jsonl)"
             )
+    if args.rerun:
+        if args.compare or len(args.dirs) != 1:
+            raise CLIError("--rerun takes one run directory (not --compare)")
+        return _rerun(args.dirs[0], args.out, getattr(args, "parts", None))
     if args.compare:
         index, figures = report.compare(args.dirs, args.out or Path("compare"))
     else:
@@ -60,4 +69,20 @@ def main(args: argparse.Namespace) -> int:
     for f in figures:
         print(f)
     print(index)
+    return 0
+
+
+def _rerun(run_dir: Path, out: Path | None, parts) -> int:  # type: ignore[no-untyped-def]
+    from hilrt.config import load_config
+    from hilrt.viz.rerun_view import RerunView, log_run_dir
+
+    out = out or run_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "run.rrd"
+    robot = load_config(run_dir / "config.yaml").robot
+    with RerunView.to_file(path, robot, name=run_dir.name) as view:
+        counts = log_run_dir(view, run_dir, policy=_policy(run_dir, parts))
+    print(
+        f"{counts['generations']} generations, {counts['rollouts']} rollouts → {path} (open with `rerun {path}`)"
+    )
     return 0

@@ -44,7 +44,13 @@ class FakeRun:
         self.np = np
         self.bus = BusSession.open(cfg, role="runner")
         self.run = RunPublisher(self.bus, robot, run_id, generations=10)
-        self.run.set_config({"name": "fake", "robot": {"name": robot}})
+        self.run.set_config(
+            {
+                "name": "fake",
+                "robot": {"name": robot},
+                "task": {"hoop": {"center": [1.5, 0.0, 1.7], "radius": 0.25}},
+            }
+        )
         self.run.on_command(self.run.control.handle)
         self.observer = BusObserver(self.bus, robot, decimation=1)
         self.popsize = popsize
