@@ -154,6 +154,15 @@ def test_the_tick_guards_fast_path_is_the_full_clamp_and_path_check() -> None:
     assert fast > 200  # the fast path was taken, and agreed
     bad, *_ = guard.check(np.full(6, np.nan), np.zeros((2, 6)), 0.004, True, True)
     assert bad == 0  # a NaN reading is off the path
+    # Following a precomputed schedule: only the path is checked, the sample is written as it is.
+    qq = np.stack([np.full(6, 0.2), np.zeros(6)])
+    off = qq[0].copy()
+    off[4] += 0.31
+    assert guard.check(off, qq, 0.004, True, True, follows=True)[0] == 4
+    off[4] = np.nan
+    assert guard.check(off, qq, 0.004, True, True, follows=True)[0] == 4
+    bad, qc, _, clamped = guard.check(qq[0] + 0.29, qq, 0.004, True, True, follows=True)
+    assert bad is None and np.shares_memory(qc, qq) and not clamped
 
 
 def test_percentiles_are_numpys() -> None:

@@ -111,6 +111,7 @@ class ControlTask:
         deadline, n_tick = t0, 0
         last_read_t = -math.inf
         stale = missed_row = 0
+        last_grid = -1  # the grid tick of the last command, if it was a grid sample written unclamped
 
         while True:
             self.sleeping = True
@@ -174,7 +175,9 @@ class ControlTask:
                     self._goal_fault(q_meas)
                     return
             # -- safety: path tolerance and the clamp -----------------------------------------------------
-            j, qc, qdc, clamped = check(q_meas, qq, t_cmd - t_prev, ctrl.inside_limits, not settling)
+            gi = ctrl.grid_index
+            follows = gi > 0 and gi == last_grid + 1 and ctrl.grid_smooth
+            j, qc, qdc, clamped = check(q_meas, qq, t_cmd - t_prev, ctrl.inside_limits, not settling, follows)
             if j is not None:
                 self.stop(
                     "path_tolerance",
@@ -184,6 +187,9 @@ class ControlTask:
                 return
             if clamped:
                 st.clamped += 1
+                last_grid = -1
+            else:
+                last_grid = gi  # the command written is that grid sample, unchanged
 
             # -- write -----------------------------------------------------------------------------------
             p2 = perf()

@@ -250,7 +250,8 @@ class Runtime:
         for s in sides:
             arm = self.arms[s]
             ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)), arm.limits)
-            ctrl.begin(t0)
+            # The nominal grid pays off where ticks land on it exactly: on a virtual clock.
+            ctrl.begin(t0, self.period if not getattr(self.clock, "realtime", True) else None)
             q_first = arm.limits.clip(q_start[s])  # the clamp's first q_prev: inside the position limits
             ex.tasks[s] = ControlTask(
                 s, arm, self.clock, ex, ctrl, q_first, self.config, self.estop, self.observers

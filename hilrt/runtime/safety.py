@@ -69,15 +69,45 @@ class CommandClamp:
         return qc, qd, clamped
 
 
+_ALL_TRUE = int(np.ones(8, dtype=bool).view(np.uint64)[0])
+"""Eight ``True`` bytes read as one 64-bit word."""
+
+
+class _AllTrue:
+    """A bool buffer of shape ``shape`` whose "all true?" is one word compare (``.all()`` costs ≈ 1.5 µs).
+
+    The buffer is padded to whole 64-bit words with ``True``; a comparison ufunc writes into :attr:`view`.
+    """
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        size = int(np.prod(shape))
+        self._buf = np.ones(-(-size // 8) * 8, dtype=bool)
+        self.view = self._buf[:size].reshape(shape)
+        self._words = self._buf.view(np.uint64)
+        self._one = self._words.shape[0] == 1
+
+    def all(self) -> bool:
+        w = self._words
+        return w[0] == _ALL_TRUE if self._one else bool(np.all(w == _ALL_TRUE))
+
+
 class TickGuard:
     """One arm's per-tick safety: the measured position within the path tolerance of the desired one, and the
     command clamped (:class:`CommandClamp`).
 
-    In the common case — the controller says the segment lies within the limits, and every joint moves less
-    than ``velocity * dt`` since the previous command — the command needs no clamping, and both checks are
-    one pass over a 2×n buffer ``|[q_meas - q_des, q_des - q_prev]| - [path_tolerance, step]`` (four ufuncs and
-    three row copies instead of eight ufuncs on 6-vectors: each call costs ≈ 0.5-0.8 µs whatever its size).
-    Otherwise the full clamp runs. The previous command is kept here (:meth:`start` sets the first).
+    Every numpy call costs ≈ 0.5-1 µs on a control tick whatever the size of its 6-vectors, so the common
+    cases take fewer of them (the result is always that of the full clamp; a test checks it):
+
+    - the command follows a precomputed schedule (``follows``: the previous command was its previous sample,
+      unclamped, and this sample is within the limits and one period's step from it): only the path check,
+      ``|q_meas - q_des| <= path_tolerance`` (three ufuncs and a word compare);
+    - the segment lies within the limits (``inside``): both checks in one pass over a 2×n buffer,
+      ``|[q_meas - q_des, q_des - q_prev]| <= [path_tolerance, step]``; if every joint is within both, the
+      command needs no clamping;
+    - otherwise the full clamp.
+
+    A NaN anywhere counts as a violation (the comparisons are ``<=``). The previous command is kept here
+    (:meth:`start` sets the first).
 
     Args:
         limits: the arm's limits. path_tolerance: array, shape (n_joints,), rad.
@@ -92,17 +122,19 @@ class TickGuard:
         self._a, self._b = self._m[:2], self._m[1:]  # (measured, desired) - (desired, previous)
         self._lim = np.zeros((2, n))  # rows: path tolerance, step allowed in dt
         self._lim[0] = path_tolerance
-        self._step = self._lim[1]
+        self._path_tol, self._step = self._lim[0], self._lim[1]
         self._dt = -1.0
         self._d = np.empty((2, n))
-        self._path_tol = self._lim[0]
+        self._e = np.empty(n)
+        self._ok2 = _AllTrue((2, n))
+        self._ok1 = _AllTrue((n,))
 
     def start(self, q_prev: np.ndarray) -> None:
         """The first "previous command": the measured start, clipped into the position limits."""
         self._prev[:] = q_prev
 
     def check(
-        self, q_meas: np.ndarray, qq: np.ndarray, dt: float, inside: bool, path: bool
+        self, q_meas: np.ndarray, qq: np.ndarray, dt: float, inside: bool, path: bool, follows: bool = False
     ) -> tuple[int | None, np.ndarray, np.ndarray | None, bool]:
         """``(bad_joint, q, qd, clamped)`` for this tick.
 
@@ -110,13 +142,21 @@ class TickGuard:
             q_meas: array, shape (n_joints,): the reading. qq: array, shape (2, n_joints): desired position
                 and velocity. dt: time since the previous command, s. inside: the controller's word that the
                 segment lies within the position and velocity limits. path: check the path tolerance (not
-                while settling at the goal).
+                while settling at the goal). follows: see the class doc (the controller's nominal grid).
 
         Returns:
             ``bad_joint``: the first joint outside the path tolerance (or not a number), else None — then
             nothing is to be written; otherwise the safe command and whether it had to be clamped.
         """
         q_des, qd_des = qq[0], qq[1]
+        if follows:
+            if path:
+                e = np.abs(np.subtract(q_meas, q_des, out=self._e), out=self._e)
+                np.less_equal(e, self._path_tol, out=self._ok1.view)
+                if not self._ok1.all():
+                    return int(np.argmin(self._ok1.view)), q_des, qd_des, False
+            self._prev[:] = q_des
+            return None, q_des, qd_des, False
         # Grid times t0 + n·period differ by one period only to the last bit: compare with a tolerance so the
         # step is not recomputed every tick (1 ns is a step of nanoradians, far below any servo's resolution).
         if not -1e-9 <= dt - self._dt <= 1e-9:
@@ -124,14 +164,15 @@ class TickGuard:
             self._dt = dt
         self._meas[:] = q_meas if path else q_des
         self._des[:] = q_des
-        d = np.subtract(self._a, self._b, out=self._d)
-        np.abs(d, out=d)
-        np.subtract(d, self._lim, out=d)
-        if inside and np.maximum.reduce(d, axis=None) <= 0.0:
+        d = np.abs(np.subtract(self._a, self._b, out=self._d), out=self._d)
+        ok = self._ok2
+        np.less_equal(d, self._lim, out=ok.view)
+        if inside and ok.all():
             self._prev[:] = q_des
             return None, q_des, qd_des, False
-        if path and not np.maximum.reduce(d[0]) <= 0.0:  # written so that a NaN counts as outside
-            return int(np.argmax(~(d[0] <= 0.0))), q_des, qd_des, False
+        row = ok.view[0]
+        if path and np.count_nonzero(row) < row.shape[0]:
+            return int(np.argmin(row)), q_des, qd_des, False
         qc, qdc, clamped = self.clamp.clamp(q_des, qd_des, self._prev, dt)
         self._prev[:] = qc
         return None, qc, qdc, clamped

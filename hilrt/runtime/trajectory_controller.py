@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.motion.hermite import hermite_coefficients, segment_bounds
+from hilrt.motion.hermite import eval_coefficients, hermite_coefficients, segment_bounds
 from hilrt.types import JointLimits, WaypointPlan
 
 
@@ -81,6 +81,7 @@ class JointTrajectoryController:
         # The basis rows [[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]], filled in place each tick (no allocation).
         self._basis = np.zeros((2, 4))
         self._basis[0, 0] = self._basis[1, 1] = 1.0
+        self._v = None if limits is None else np.asarray(limits.velocity, dtype=float)
         self._seg_inside = [False] * self.n_segments
         self._wp_inside = [False] * self.q_wp.shape[0]
         if limits is not None:
@@ -90,6 +91,13 @@ class JointTrajectoryController:
                 np.all(lo >= lower, axis=1) & np.all(hi <= upper, axis=1) & np.all(speed <= v, axis=1)
             ).tolist()
             self._wp_inside = np.all((self.q_wp >= lower) & (self.q_wp <= upper), axis=1).tolist()
+        self._grid: tuple[float, float, list[int], list[float], np.ndarray, list[bool], list[bool]] | None = (
+            None
+        )
+        self.grid_index = -1
+        """The grid tick the last :meth:`desired_stack` sample was looked up at, or -1 (evaluated)."""
+        self.grid_smooth = False
+        """That sample is within the limits and one period's step from the previous grid sample."""
         self.inside_limits = False
         """The last :meth:`desired_stack` sample's segment lies within the limits (see ``limits``)."""
         self.k = 0
@@ -99,10 +107,54 @@ class JointTrajectoryController:
         self.settling = False
         self.t_end: float | None = None
 
-    def begin(self, t0: float) -> None:
-        """Start segment 0 at clock time ``t0``."""
+    def begin(self, t0: float, period: float | None = None) -> None:
+        """Start segment 0 at clock time ``t0``.
+
+        With ``period``, the desired states at the control grid ``t0 + n·period`` are precomputed for the
+        nominal schedule (every waypoint released on time, as on a virtual clock), in one vectorised pass:
+        :meth:`desired_stack` then looks a grid tick up instead of evaluating it, whenever the controller's
+        state is the nominal one at that tick (else, e.g. after a late release or off the grid on the wall
+        clock, it evaluates the segment as usual).
+        """
         self.k, self.seg_start, self.waiting, self.settling, self.t_end = 0, float(t0), False, False, None
         self.seg_end = self.seg_start + self.h[0]
+        self._grid = None
+        if period is not None and self.tol.waypoint is None:
+            self._grid = self._nominal_grid(float(t0), float(period))
+
+    def _nominal_grid(
+        self, t0: float, period: float
+    ) -> tuple[float, float, list[int], list[float], np.ndarray, list[bool]]:
+        # Segment starts exactly as release() computes them on time (seg_start + h, bit for bit).
+        starts = [t0]
+        for h in self.h:
+            starts.append(starts[-1] + h)
+        n = int((starts[-1] - t0) / period) + 2
+        t = np.array([t0 + i * period for i in range(n)])  # the control tasks' deadlines, bit for bit
+        s = np.asarray(starts)
+        k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, self.n_segments - 1)
+        settle = t >= s[-1]
+        tau = np.clip(t - s[k], 0.0, np.asarray(self.h)[k])
+        q, qd = eval_coefficients(self.coeffs[k], tau)
+        q[settle], qd[settle] = self.q_wp[-1], 0.0
+        qq = np.stack([q, qd], axis=1)  # (n, 2, n_joints)
+        qq.flags.writeable = False  # handed out as views: nobody may change them
+        inside = np.where(settle, self._wp_inside[-1], np.asarray(self._seg_inside)[k])
+        # From grid tick i-1 to i every joint steps less than the velocity limit allows in one period (with a
+        # margin for the last bits of the clock): a command that followed the grid needs no clamping.
+        smooth = np.zeros(n, dtype=bool)
+        if self._v is not None and n > 1:
+            step = np.abs(np.diff(q, axis=0))
+            smooth[1:] = np.all(step <= self._v * period * (1.0 - 1e-6), axis=1)
+        return (
+            t0,
+            period,
+            np.where(settle, -1, k).tolist(),
+            starts,
+            qq,
+            (inside & smooth).tolist(),
+            inside.tolist(),
+        )
 
     @property
     def next_waypoint(self) -> int:
@@ -149,6 +201,18 @@ class JointTrajectoryController:
         One 2×4 @ 4×n product from the segment's precomputed coefficients (the basis is filled in place);
         while waiting or settling the held waypoint with zero velocity.
         """
+        grid = self._grid
+        if grid is not None and not self.waiting:
+            t0, period, ks, starts, qq, smooth, inside = grid
+            i = int((t - t0) / period + 0.5)
+            if 0 <= i < len(ks) and t == t0 + i * period:
+                k = ks[i]
+                if (k == -1) if self.settling else (k == self.k and self.seg_start == starts[k]):
+                    self.inside_limits = inside[i]
+                    self.grid_index = i
+                    self.grid_smooth = smooth[i]
+                    return qq[i]
+        self.grid_index = -1
         if self.settling or self.waiting:
             i = -1 if self.settling else self.k + 1
             hold = self._hold
