@@ -176,3 +176,31 @@ def test_percentiles_are_numpys() -> None:
             np.percentile(a, [0, 1, 50, 99, 100]),
             atol=1e-15,
         )
+
+
+def test_the_nominal_grid_gives_the_evaluated_samples_bit_for_bit() -> None:
+    """On a virtual clock the controller looks grid ticks up; the samples are those it would evaluate, to the
+    last bit (a simulated throw is chaotic enough that a last-bit change moves where the ball lands)."""
+    from hilrt.runtime import JointTrajectoryController, Tolerances, manipulator_h_limits
+
+    plan = swing_plan(duration=0.8, dt=0.013)  # waypoints off the 4 ms grid
+    tol, lim = Tolerances.build(6, 0.5, 0.05, 0.5), manipulator_h_limits()
+    looked_up = JointTrajectoryController(plan, "left", tol, lim)
+    evaluated = JointTrajectoryController(plan, "left", tol, lim)
+    t0, period = 3.7, 1 / 250
+    looked_up.begin(t0, period)
+    evaluated.begin(t0)
+    hits = 0
+    for n in range(int(plan.t[-1] / period) + 3):
+        t = t0 + n * period
+        for c in (looked_up, evaluated):  # nominal barrier: every waypoint released at its nominal end
+            while c.due(t, np.zeros(6)):
+                c.arrive()
+                c.release(c.segment_end())
+        a, b = looked_up.desired_stack(t), evaluated.desired_stack(t)
+        np.testing.assert_array_equal(a, b)
+        assert looked_up.inside_limits == evaluated.inside_limits
+        hits += looked_up.grid_index == n
+    assert (
+        hits >= int(plan.t[-1] / period) + 1
+    )  # every tick of the plan was a lookup (settling past it: evaluated)

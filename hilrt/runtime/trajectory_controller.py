@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilrt.motion.hermite import eval_coefficients, hermite_coefficients, segment_bounds
+from hilrt.motion.hermite import hermite_coefficients, segment_bounds
 from hilrt.types import JointLimits, WaypointPlan
 
 
@@ -135,9 +135,16 @@ class JointTrajectoryController:
         k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, self.n_segments - 1)
         settle = t >= s[-1]
         tau = np.clip(t - s[k], 0.0, np.asarray(self.h)[k])
-        q, qd = eval_coefficients(self.coeffs[k], tau)
-        q[settle], qd[settle] = self.q_wp[-1], 0.0
-        qq = np.stack([q, qd], axis=1)  # (n, 2, n_joints)
+        # The same basis and the same product as desired_stack() evaluates per tick, batched: bit-identical
+        # samples (a simulated throw is chaotic enough that the last bit of a command moves the ball).
+        t2 = tau * tau
+        basis = np.zeros((n, 2, 4))
+        basis[:, 0, 0] = basis[:, 1, 1] = 1.0
+        basis[:, 0, 1], basis[:, 0, 2], basis[:, 0, 3] = tau, t2, t2 * tau
+        basis[:, 1, 2], basis[:, 1, 3] = 2.0 * tau, 3.0 * t2
+        qq = np.matmul(basis, self.coeffs[k])  # (n, 2, n_joints)
+        qq[settle, 0], qq[settle, 1] = self.q_wp[-1], 0.0
+        q = qq[:, 0]
         qq.flags.writeable = False  # handed out as views: nobody may change them
         inside = np.where(settle, self._wp_inside[-1], np.asarray(self._seg_inside)[k])
         # From grid tick i-1 to i every joint steps less than the velocity limit allows in one period (with a
@@ -230,7 +237,7 @@ class JointTrajectoryController:
         b[0, 3] = t2 * tau
         b[1, 2] = 2.0 * tau
         b[1, 3] = 3.0 * t2
-        return np.dot(b, self._segments[self.k])  # np.dot: a third cheaper than @ on these small arrays
+        return np.dot(b, self._segments[self.k])  # np.dot: a third cheaper than @, the same bits
 
     def goal_reached(self, q_measured: np.ndarray) -> bool:
         return bool(np.all(np.abs(q_measured - self.q_wp[-1]) <= self.tol.goal))
