@@ -35,8 +35,8 @@ def test_rosenbrock_comparison_writes_json_and_figure(tmp_path, capsys):
     )
     assert rc == 0
     data = json.loads(out.read_text())
-    assert set(data["summary"]) == {"cmaes", "groups", "power", "random"}
-    assert len(data["runs"]) == 8
+    assert set(data["summary"]) == {"cmaes", "groups", "power", "random", "rwa"}
+    assert len(data["runs"]) == 10
     assert (
         data["summary"]["cmaes"]["success_rate"] == 1.0
     )  # CMA-ES solves 2-D Rosenbrock in 600 rollouts (≤ 480 over 20 seeds)

@@ -38,6 +38,7 @@ OPTIMIZERS: dict[str, dict[str, Any]] = {
     "cmaes": {"name": "cmaes", "sigma0": 1.0},
     "groups": {"name": "groups"},
     "power": {"name": "power"},
+    "rwa": {"name": "rwa"},
     "random": {"name": "random"},
 }
 
@@ -311,6 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", help="with --experiment: extra config overrides (KEY=VALUE)")
     ap.add_argument("--perturb-set", action="append", help="with --replays: perturb: overrides (KEY=VALUE)")
     ap.add_argument("--tables", action="store_true", help="print the chapter-5 tables of --runs (markdown)")
+    ap.add_argument("--weights-study", action="store_true", help="rank vs reward weights on the 54-D sphere")
     ap.add_argument(
         "--sensitivity",
         type=Path,
@@ -318,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         help="hit rate of RUN_DIR's final mean under each perturbation",
     )
     args = ap.parse_args(argv)
-    if args.experiment or args.tables or args.sensitivity:
+    if args.experiment or args.tables or args.sensitivity or args.weights_study:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         import chapter5
 

@@ -319,6 +319,9 @@ def tables(runs: Path) -> str:
 
 def main(args: Any) -> int:
     runs = Path(args.runs)
+    if getattr(args, "weights_study", False):
+        print(weights_study())
+        return 0
     if getattr(args, "sensitivity", None):
         print(sensitivity(Path(args.sensitivity), args.replays or 20))
         return 0
@@ -380,4 +383,39 @@ def sensitivity(run: Path, repeats: int) -> str:
             out = replay(cfg, x, repeats=repeats, perturb=True)
             rows.append(f"| {key} | {a:g} | {out['successes']}/{repeats} | {_f(out['cost_median'])} |")
             print(rows[-1], flush=True)
+    return "\n".join(rows) + "\n"
+
+
+def weights_study(seeds: int = 10, generations: int = 48, d: int = 54) -> str:
+    """Rank vs reward elite weights of groups and rwa on the d-D sphere from x0 = 2, with and without 30 % of the
+    rollouts "rejected" (cost + 1000, as a rejected plan's penalty dwarfs a throw's cost): median |mean|² (markdown)."""
+    import hilrt_groups
+    from hilrt.plugins import PluginManager
+
+    pm = PluginManager(load_entry_points=False)
+    pm.register(hilrt_groups)
+    rows = ["| optimiser | weights | rejected | median \\|mean\\|² after the run |", "|---|---|---|---|"]
+    for name in ("groups", "rwa"):
+        for label, opts in (("rank", {"weights": "rank"}), ("reward (range)", {"weights": "reward"})):
+            for rej in (0.0, 0.3):
+                finals = []
+                for seed in range(seeds):
+                    opt = pm.create(
+                        "optimizer",
+                        name,
+                        opts,
+                        x0=np.full(d, 2.0),
+                        lower=np.full(d, -5.0),
+                        upper=np.full(d, 5.0),
+                        groups={"a": np.arange(d // 2), "b": np.arange(d // 2, d)},
+                        seed=seed,
+                    )
+                    rng = np.random.default_rng(seed)
+                    for _ in range(generations):
+                        x = opt.ask()
+                        c = np.sum(x**2, axis=1)
+                        c = np.where(rng.uniform(size=len(c)) < rej, 1000.0 + c, c)
+                        opt.tell(x, c)
+                    finals.append(float(np.sum(opt.mean**2)))
+                rows.append(f"| {name} | {label} | {rej:.0%} | {statistics.median(finals):.3g} |")
     return "\n".join(rows) + "\n"
