@@ -20,7 +20,7 @@ policy:
 # "Perturbations"): used by `hilrt evaluate --perturb`, and by training when `train: true`.
 perturb:
   train: false
-  ball_offset: 0.005
+  ball_offset: 0.003
   servo_gain: 0.1
   latency: 0.008
   contact: 0.1
