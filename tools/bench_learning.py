@@ -312,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", help="with --experiment: extra config overrides (KEY=VALUE)")
     ap.add_argument("--perturb-set", action="append", help="with --replays: perturb: overrides (KEY=VALUE)")
     ap.add_argument("--tables", action="store_true", help="print the chapter-5 tables of --runs (markdown)")
+    ap.add_argument(
+        "--write-docs", type=Path, default=None, help="with --tables: write them into this file's block"
+    )
     ap.add_argument("--weights-study", action="store_true", help="rank vs reward weights on the 54-D sphere")
     ap.add_argument(
         "--sensitivity",

@@ -326,7 +326,13 @@ def main(args: Any) -> int:
         print(sensitivity(Path(args.sensitivity), args.replays or 20))
         return 0
     if args.tables:
-        print(tables(runs))
+        text = tables(runs)
+        doc = getattr(args, "write_docs", None)
+        if doc:
+            write_block(Path(doc), "chapter5", text)
+            print(f"wrote the tables into {doc}")
+        else:
+            print(text)
         return 0
     name = args.experiment
     if name not in EXPERIMENTS:
@@ -419,3 +425,11 @@ def weights_study(seeds: int = 10, generations: int = 48, d: int = 54) -> str:
                     finals.append(float(np.sum(opt.mean**2)))
                 rows.append(f"| {name} | {label} | {rej:.0%} | {statistics.median(finals):.3g} |")
     return "\n".join(rows) + "\n"
+
+
+def write_block(path: Path, name: str, text: str) -> None:
+    """Replace the text between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in ``path``."""
+    doc = path.read_text()
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    a, b = doc.index(begin) + len(begin), doc.index(end)
+    path.write_text(doc[:a] + "\n" + text + doc[b:])
