@@ -40,6 +40,7 @@ from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
+from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
 
@@ -158,6 +159,24 @@ class DynamixelOptions(BaseModel):
     emulator_process: bool = Field(
         False, description="run each emulator in its own process (no GIL shared with the control loop)"
     )
+    twin: bool = Field(
+        False,
+        description="digital twin: both buses are an emulator in physics mode (PyBullet robot, ball, stand, "
+        "hoop) in its own process; left/right are ignored (docs/twin.md)",
+    )
+    physics: dict[str, Any] = Field(
+        default_factory=dict, description="twin: options of the simulated world (pybullet backend's fields)"
+    )
+    stand: tuple[float, float, float] | None = Field(
+        None, description="twin: ball centre on its stand, robot frame, m (default: hilrt.motion.pick)"
+    )
+    gui: bool = Field(False, description="twin: open PyBullet's window on the twin (needs a display)")
+    pick_speed: float = Field(
+        1.5,
+        gt=0.0,
+        le=3.0,
+        description="twin: peak joint speed of the pick's empty moves (half with the ball), rad/s",
+    )
 
     @field_validator("baud")
     @classmethod
@@ -206,7 +225,7 @@ class DynamixelBackend:
         self.experiment = experiment
         self.clock = WallClock.from_config(experiment.runtime)
         self.period = 1.0 / experiment.runtime.rate_hz
-        real = [side for side in SIDES if not getattr(options, side).emulate]
+        real = [] if options.twin else [side for side in SIDES if not getattr(options, side).emulate]
         if real and not options.without_ball:
             # Moving the real robot through a whole experiment whose rewards measure nothing would waste the
             # hardware and report a run that learnt from no data.
@@ -221,9 +240,14 @@ class DynamixelBackend:
         self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
         self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
+        self.twin: TwinProcess | None = None
+        if options.twin:
+            self.twin = TwinProcess(experiment, gui=options.gui, return_delay=250, baud=options.baud)
         for side in SIDES:
             so: SideOptions = getattr(options, side)
-            if so.emulate and options.emulator_process:
+            if self.twin is not None:
+                port = self.twin.paths[side]
+            elif so.emulate and options.emulator_process:
                 port = self._spawn_emulator(so.faults)
             elif so.emulate:
                 # The emulated arm rests at home with servos mounted as the model says (identity
@@ -383,6 +407,25 @@ class DynamixelBackend:
         faults = [f for a in arms.values() for f in a.faults()]
         if faults:
             raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
+        if self.twin is not None:
+            await self.reset()
+            o = self.options
+            start = {s: np.asarray(plan.start(s), dtype=float) for s in SIDES}
+            try:
+                await move_through(
+                    arms,
+                    self.clock,
+                    [start],
+                    o.prepare_speed,
+                    self.period,
+                    o.prepare_tolerance,
+                    o.prepare_timeout,
+                )
+                # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
+                self.twin.control.call("seat", max_offset=10.0)
+            except RuntimeError as exc:
+                raise PrepareError(f"prepare: {exc}", "start_pose") from None
+            return
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
         q1 = {s: arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in arms}
@@ -409,6 +452,49 @@ class DynamixelBackend:
                 for arm in arms.values():
                     await arm.hold()
                 raise PrepareError(f"prepare: start pose not reached (error {err:.3f} rad)", "start_pose")
+
+    async def reset(self) -> None:
+        """Twin only: the ball back on its stand (what a person does at the robot) and the pick: both arms
+        through :func:`hilrt.motion.pick.pick_sequence` from where they are, ending with the ball lifted."""
+        if self.twin is None:
+            raise RuntimeError("reset: only the twin can put the ball back on its stand")
+        from hilrt.motion.pick import pick_sequence
+
+        await self.connect()
+        for a in self.arms.values():
+            if not a.enabled:
+                await a.enable()
+        now = await self.arms["left"].exchange(None)
+        stand = np.asarray(self.twin.control.call("status")["stand"])
+        seq = pick_sequence(stand, self.experiment.robot, start=now.position)
+        k = next(i for i, p in enumerate(seq) if p.name == "above") + 1
+        o = self.options
+
+        async def move(poses: list, speed: float) -> None:
+            await move_through(
+                self.arms,
+                self.clock,
+                [{"left": p.left, "right": p.right} for p in poses],
+                speed,
+                self.period,
+                o.prepare_tolerance,
+                o.prepare_timeout,
+            )
+
+        try:
+            await move(seq[:k], o.pick_speed)  # cradles open and out of the way
+            # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
+            self.twin.control.call("place_ball")
+            await asyncio.sleep(0.2)
+            t = next(i for i, p in enumerate(seq) if p.name == "touch") + 1
+            await move(seq[k:t], 0.5 * o.pick_speed)  # around the ball, at half speed
+            # The stand leaves the scene before the squeeze (physics.PhysicsTwin.stand_collides says why): the
+            # ball drops the last millimetres into the cradles and the squeeze seats it where a throw expects.
+            self.twin.control.call("stand", collide=False)
+            await move(seq[t:], 0.5 * o.pick_speed)
+            self.twin.control.call("seat")  # a known limit of the twin's cradles (PhysicsTwin.seat_ball)
+        except RuntimeError as exc:
+            raise PrepareError(f"pick: {exc}", "pick") from None
 
     async def finish(self) -> BallTrail:
         """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
@@ -461,6 +547,9 @@ class DynamixelBackend:
                 proc.terminate()
                 proc.wait(timeout=5)
         self.emulator_procs.clear()
+        if self.twin is not None:
+            self.twin.close()
+            self.twin = None
 
 
 def make_backend(
