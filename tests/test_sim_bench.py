@@ -29,3 +29,18 @@ def test_bench_sim_rejects_bad_arguments(capsys):
     assert "repeats" in capsys.readouterr().err
     assert cli_main(["bench", "sim", "--repeats", "1", "--backend", "nonesuch"]) == 2
     assert "nonesuch" in capsys.readouterr().err
+    assert cli_main(["bench", "sim", "--repeats", "1", "--option", "flight_world"]) == 2
+    assert "KEY=VALUE" in capsys.readouterr().err
+    assert cli_main(["bench", "sim", "--repeats", "1", "--option", "no_such_option=1"]) == 2
+    assert "no_such_option" in capsys.readouterr().err
+
+
+def test_bench_sim_measures_a_lever_switched_off(capsys):
+    """With the flight world off the backend steps the whole scene all along; the same throw either way."""
+    assert cli_main(["bench", "sim", "--repeats", "1", "--json", "--option", "flight_world=false"]) == 0
+    off = json.loads(capsys.readouterr().out)
+    assert off["options"] == {"flight_world": False}
+    assert cli_main(["bench", "sim", "--repeats", "1", "--json"]) == 0
+    on = json.loads(capsys.readouterr().out)
+    assert on["throw"]["landing_point_m"] == pytest.approx(off["throw"]["landing_point_m"], abs=1e-9)
+    assert on["throw"]["ball_final_bare_m"] == pytest.approx(on["throw"]["ball_final_hilrt_m"], abs=1e-3)

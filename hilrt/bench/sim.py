@@ -54,6 +54,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--backend", default="pybullet", help="simulator backend plugin (pybullet; mujoco when installed)"
     )
+    p.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a backend option (YAML value), e.g. --option flight_world=false to measure a lever (repeatable)",
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -142,6 +149,7 @@ def run(
     plan_kind: str = "throw",
     demo: Path | None = None,
     backend_name: str = "pybullet",
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-able result."""
     from hilrt.config import ExperimentConfig
@@ -156,7 +164,9 @@ def run(
         plan = top_speed_plan(demo or _demo_path())
     pm = PluginManager.default()
     with silenced(sys.stdout):
-        backend = pm.create("backend", backend_name, {"physics_hz": physics_hz}, experiment=cfg, seed=0)
+        backend = pm.create(
+            "backend", backend_name, {**(options or {}), "physics_hz": physics_hz}, experiment=cfg, seed=0
+        )
     if not hasattr(backend, "bare_baseline"):
         backend.close()
         raise CLIError(f"backend {backend_name!r} has no bare baseline to compare with (bare_baseline())", 3)
@@ -234,6 +244,7 @@ def run(
             "ball_final_bare_m": [round(float(v), 4) for v in base[-1]["final"]],
         },
         "backend": backend_name,
+        "options": options or {},
         "engine": bare.engine,
         "hilrt": s_ours,
         "bare": s_bare,
@@ -244,6 +255,18 @@ def run(
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "goals": {"overhead_pct_max": 30, "realtime_factor_min": 40},
     }  # fmt: skip
+
+
+def _options(pairs: list[str]) -> dict[str, Any]:
+    import yaml
+
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise CLIError(f"--option wants KEY=VALUE, got {pair!r}", exit_code=2)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -257,7 +280,7 @@ def main(args: argparse.Namespace) -> int:
     from hilrt.plugins import NotBuiltError, UnknownPluginError
 
     try:
-        out = run(args.physics_hz, args.repeats, args.plan, args.demo, args.backend)
+        out = run(args.physics_hz, args.repeats, args.plan, args.demo, args.backend, _options(args.option))
     except (ConfigError, ValidationError, UnknownPluginError) as exc:
         raise CLIError(str(exc), exit_code=2) from None
     except NotBuiltError as exc:
