@@ -346,3 +346,22 @@ def test_a_world_that_fails_to_build_disconnects_its_client(monkeypatch):
     with pytest.raises(RuntimeError, match="no hoop"):
         world.World(ExperimentConfig(name="sim-test"), PyBulletOptions())
     assert clients and not before(physicsClientId=clients[0])["isConnected"]
+
+
+DEMO_LANDING_BEFORE_THE_SPEED_LEVERS = (1.4124, 0.0003)
+"""Where the demonstration throw landed at commit e08c05c (500 Hz), before the flight world and the floor filter."""
+
+
+def test_the_speed_levers_kept_the_release_physics():
+    """The demonstration throw lands within 1 cm of where it landed before the speed levers, and 1 kHz within
+    1 cm of 500 Hz (measured: identical to 0.1 mm, and 0.72 cm apart)."""
+    plan = _demo_throw_plan()
+    fast, fine = _backend(physics_hz=500), _backend(physics_hz=1000)
+    try:
+        t5, t1 = _throw(fast, plan), _throw(fine, plan)
+        assert fast.flight_steps > 0  # the levers were on
+        assert np.linalg.norm(t5.landing_point[:2] - DEMO_LANDING_BEFORE_THE_SPEED_LEVERS) < 0.01
+        assert np.linalg.norm(t5.landing_point - t1.landing_point) < 0.01
+    finally:
+        fast.close()
+        fine.close()

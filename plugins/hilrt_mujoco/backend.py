@@ -35,6 +35,13 @@ def _ratio(a: float, b: float, what: str) -> int:
     return int(n)
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice when it is a contiguous ascending range (cheaper indexing), else itself."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
 class Scene:
     """The compiled model, its data and the addresses the backend reads and writes."""
 
@@ -49,9 +56,14 @@ class Scene:
         self.ball_q = int(ball.qposadr[0])
         self.ball_v = int(ball.dofadr[0])
         self.ball_geom = m.geom("ball").id
-        self.robot_bodies = {i for i in range(1, m.nbody) if m.body(i).name != "ball"}
-        self.geom_body = m.geom_bodyid.copy()
+        ball_body = m.body("ball").id
+        self.robot_geom = (m.geom_bodyid > 0) & (m.geom_bodyid != ball_body)
+        """Per geom: part of the robot."""
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
+        # Contiguous addresses (MuJoCo lays the arms' joints and actuators out in order): plain slices.
+        self.qsl = _as_slice(self.qadr)
+        self.dsl = _as_slice(self.dadr)
+        self.asl = _as_slice(self.act)
 
     def reset(self, q: np.ndarray, ball_xyz: np.ndarray, ball_vel: np.ndarray | None = None) -> None:
         """Arms at ``q`` (12,) at rest, the ball at ``ball_xyz`` with ``ball_vel``; nothing kept from before."""
@@ -70,11 +82,9 @@ class Scene:
         d = self.data
         if d.ncon == 0:
             return False
-        geoms = d.contact.geom[: d.ncon]
-        bg = self.ball_geom
-        other = np.where(geoms[:, 0] == bg, geoms[:, 1], np.where(geoms[:, 1] == bg, geoms[:, 0], -1))
-        other = other[other >= 0]
-        return any(int(self.geom_body[g]) in self.robot_bodies for g in other)
+        # The ball is the only thing the robot can touch (collision bits): any contact with a robot geom.
+        g = d.contact.geom[: d.ncon]
+        return bool(self.robot_geom[g].any())
 
 
 class MuJoCoBackend:
@@ -103,6 +113,7 @@ class MuJoCoBackend:
         self.ff = np.zeros(12)
         self.torque = np.ones(12, dtype=bool)
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
+        self._torque_key = np.ones(12, dtype=bool).tobytes()
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
             "right": SimArm(self, "right", slice(6, 12)),
@@ -233,10 +244,13 @@ class MuJoCoBackend:
         v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
         if self.motor_log is not None:
             self.motor_log.append((v.tolist(), n))
-        d.ctrl[sc.act] = v
-        # A disabled (limp) joint: no torque from its servo.
-        m.actuator_forcerange[sc.act, 1] = np.where(self.torque, sc.effort, 0.0)
-        m.actuator_forcerange[sc.act, 0] = -m.actuator_forcerange[sc.act, 1]
+        d.ctrl[sc.asl] = v
+        key = self.torque.tobytes()
+        if key != self._torque_key:  # a disabled (limp) joint: no torque from its servo
+            self._torque_key = key
+            limit = np.where(self.torque, sc.effort, 0.0)
+            m.actuator_forcerange[sc.act, 1] = limit
+            m.actuator_forcerange[sc.act, 0] = -limit
         every = self.trail_every
         for _ in range(n):
             mujoco.mj_step(m, d)
@@ -249,9 +263,9 @@ class MuJoCoBackend:
     def _read_joints(self) -> None:
         sc = self.scene
         d = sc.data
-        self.q[:] = d.qpos[sc.qadr]
-        self.qd[:] = d.qvel[sc.dadr]
-        self.tau[:] = d.actuator_force[sc.act]
+        self.q[:] = d.qpos[sc.qsl]
+        self.qd[:] = d.qvel[sc.dsl]
+        self.tau[:] = d.actuator_force[sc.asl]
 
     def _record(self) -> None:
         sc = self.scene
