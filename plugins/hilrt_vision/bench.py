@@ -74,7 +74,7 @@ def scenes(quick: bool) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, l
     distances = [1.0, 2.0, 3.0, 4.0] if quick else [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
     offsets = [(0.0, 0.0), (0.3, 0.1)] if quick else [(0.0, 0.0), (0.3, 0.1), (-0.25, -0.15)]
     balls = [
-        (f"{d:.1f} m ({dx:+.2f}, {dz:+.2f})", [*eye, dx * d, d, dz * d])
+        (f"{d:.1f} m ({dx:+.2f}, {dz:+.2f})", eye + np.array([dx * d, d, dz * d]))
         for d in distances
         for dx, dz in offsets
     ]
