@@ -142,3 +142,16 @@ def test_a_lens_without_distortion_or_offset_is_registration_free():
     k = kinect_v2(scale=0.25).color
     same = RGBDCamera(k, DepthLens(k.width, k.height, k.K, k.dist), Rigid.identity(), Rigid.identity())
     assert same.is_registered and not kinect_v2(scale=0.25).is_registered
+
+
+def test_the_benchmarks_scenes_and_bare_pipeline(cam, tracker):
+    from hilrt_vision.bench import bare, scenes
+
+    balls, decoys = scenes(quick=True)
+    assert len(balls) == 8 and all(np.shape(xyz) == (3,) for _, xyz in balls) and len(decoys) == 4
+    xyz = balls[2][1]
+    frame = render(cam, [Sphere(tuple(xyz), R)])
+    p = cam.world_from_color.apply(bare(frame))
+    ours = tracker.observe(frame).xyz
+    # The bare pipeline ranges the near surface with unregistered depth: about a radius off; the tracker is not.
+    assert np.linalg.norm(p - xyz) > 0.05 > 10 * np.linalg.norm(ours - xyz)
