@@ -3,10 +3,12 @@
     hilrt bench evaluators configs/sim_hoop.yaml --rollouts 48 --workers 2 --json out.json
     hilrt bench evaluators --fake --sleep 0.02 --rollouts 48     # evaluator overhead alone
 
-Every evaluator runs the same tasks (x0 plus seeded noise, the same rollout seeds), so the costs must agree;
-the script checks that and reports, per evaluator, the start-up time (workers building their backend,
+Every evaluator runs the same tasks (x0 plus seeded noise, the same rollout seeds), so the costs must agree
+to the bit; the script checks that (``same_costs``; ``differing`` lists the rollouts that do not, with each
+evaluator's cost, worker and failure) and reports, per evaluator, the start-up time (workers building their backend,
 measured on a warm-up batch of one rollout per worker) and the steady rollouts/s, with the ratio to
-``inline`` (one backend in this process, the baseline). The machine is shared: run it alone.
+``inline`` (one backend in this process, the baseline). The machine is shared: run it alone. Do not edit the sources while it runs: the workers import them when
+they start, after the inline evaluator has run (they refuse to start on a difference, ``hilrt.learn.sources``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from hilrt.cli import CLIError
 from hilrt.config import ExperimentConfig, PluginSection, load_config
 from hilrt.learn.episode import Parts, make_tasks
 from hilrt.learn.runner import prepare_config
+from hilrt.learn.sources import differences, source_digest, top_packages
 from hilrt.plugins import PluginManager
 
 
@@ -67,6 +70,9 @@ def _cpu(ev: Any) -> float | None:
 def bench(args: argparse.Namespace) -> dict[str, Any]:
     cfg, pm, parts = _setup(args)
     policy = parts.policy(cfg)
+    # What this process runs (imported by now); the pools' workers import the files when they start.
+    packages = top_packages(i.module for i in pm.infos(("backend", "reward")))
+    sources = source_digest(packages)
     rng = np.random.default_rng(0)
     x0, lo, hi = (np.asarray(v, dtype=float) for v in (policy.x0, policy.lower, policy.upper))
     x = np.clip(x0 + args.sigma * rng.standard_normal((args.rollouts + args.workers, x0.size)), lo, hi)
@@ -80,6 +86,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         "workers": args.workers,
     }
     costs: dict[str, list[float]] = {}
+    rollouts: dict[str, list[Any]] = {}
     for name in args.evaluators:
         t0 = time.perf_counter()
         try:
@@ -104,6 +111,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         cpu = _cpu(ev) - cpu0 if cpu0 is not None else None
         ev.close()
         costs[name] = [r.cost for r in res]
+        rollouts[name] = res
         out[name] = {
             "startup_s": round(startup, 3),
             "wall_s": round(wall, 3),
@@ -116,8 +124,41 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     for name in args.evaluators:
         if base and "rollouts_per_s" in out.get(name, {}):
             out[name]["ratio_to_inline"] = round(out[name]["rollouts_per_s"] / base, 2)
-    ref = next(iter(costs.values()), None)
-    out["same_costs"] = all(np.allclose(c, ref) for c in costs.values()) if ref is not None else None
+    out["differing"] = differing(rollouts)
+    out["same_costs"] = not out["differing"] if rollouts else None
+    out["sources_changed"] = differences(sources, source_digest(packages))
+    if out["sources_changed"]:
+        # The inline evaluator ran the code imported at the start, the workers what was on disk when they
+        # started: two programs, so the comparison says nothing about the evaluators.
+        print(
+            "the source files changed during the benchmark (" + ", ".join(out["sources_changed"][:5]) + "): "
+            "the evaluators ran different code, the comparison is void; run it again without editing",
+            file=sys.stderr,
+        )
+        out["same_costs"] = None
+    for d in out["differing"][:10]:
+        print(f"rollout {d['rollout_id']} differs: {d['evaluators']}", file=sys.stderr)
+    return out
+
+
+def differing(rollouts: dict[str, list[Any]]) -> list[dict[str, Any]]:
+    """The rollouts whose cost is not the same (to the bit) under every evaluator: id and, per evaluator,
+    cost, worker and failure (what a same-seed difference needs to be traced: which worker ran it, and what
+    it ran before)."""
+    names = list(rollouts)
+    out = []
+    for i, row in enumerate(zip(*(rollouts[n] for n in names), strict=True)):
+        if len({float(r.cost).hex() for r in row}) > 1:
+            out.append(
+                {
+                    "index": i,
+                    "rollout_id": row[0].rollout_id,
+                    "evaluators": {
+                        n: {"cost": float(r.cost), "worker": r.worker, "failure": r.failure}
+                        for n, r in zip(names, row, strict=True)
+                    },
+                }
+            )
     return out
 
 
@@ -143,4 +184,4 @@ def main(args: argparse.Namespace) -> int:
     print(text)
     if args.json:
         args.json.write_text(text + "\n")
-    return 0 if out["same_costs"] is not False else 1
+    return 0 if out["same_costs"] or (out["same_costs"] is None and not out["sources_changed"]) else 1

@@ -33,6 +33,7 @@ import numpy as np
 
 from hilrt.config import ExperimentConfig
 from hilrt.learn.perturb import draw
+from hilrt.learn.sources import Digest, check_sources, source_digest, top_packages
 from hilrt.plugins import NotBuiltError, PluginManager
 from hilrt.runtime import virtual_loop
 from hilrt.runtime.estop import EStop
@@ -433,11 +434,14 @@ class EpisodeSpec:
 
     ``plugin_modules`` are modules to register with the worker's plugin manager before building (plugins the
     parent registered by hand, e.g. a test's fake backend; entry-point plugins load by themselves).
+    ``sources`` is the digest of the source files of ``hilrt`` and those plugins when the spec was made
+    (:mod:`hilrt.learn.sources`): a worker checks it before it imports anything (:meth:`check_sources`).
     """
 
     experiment: ExperimentConfig
     parts: Parts = field(default_factory=Parts)
     plugin_modules: tuple[str, ...] = ()
+    sources: Digest = ()
 
     @classmethod
     def for_run(
@@ -454,7 +458,15 @@ class EpisodeSpec:
                 }
             )
         )
-        return cls(cfg, parts or Parts(), modules)
+        parts = parts or Parts()
+        used = (*modules, *(getattr(f, "__module__", "") or "" for f in (parts.policy, parts.runtime)))
+        return cls(cfg, parts, modules, source_digest(top_packages(used)))
+
+    def check_sources(self, worker: str) -> None:
+        """Raise :class:`~hilrt.learn.sources.SourcesChanged` if the source files on disk are not the ones
+        this spec was made with: a worker starting now would import other code than the parent's (a file
+        edited during the run), and its rollouts would not be the others' for the same seeds."""
+        check_sources(self.sources, f"worker {worker}")
 
     def build(self, worker: str, manager: PluginManager | None = None, telemetry: bool = False) -> Episode:
         """The worker's episode; with ``telemetry`` (one worker per run) its runtime publishes joint states and

@@ -40,6 +40,7 @@ def _worker_main(conn: Connection, spec: EpisodeSpec, name: str) -> None:
     """Body of one worker process: build the episode, then serve rollouts until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        spec.check_sources(name)  # this process imports the plugins now, maybe long after the parent did
         episode = spec.build(name, telemetry=name == "process-1")
     except BaseException as exc:
         try:

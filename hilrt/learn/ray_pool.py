@@ -45,6 +45,7 @@ class _RayWorker:
 
     def __init__(self, spec: EpisodeSpec, name: str) -> None:
         self.name = name
+        spec.check_sources(name)  # this actor imports the plugins now, maybe long after the parent did
         self.episode = spec.build(name, telemetry=name == "ray-1")
         self.loop = virtual_loop.new_event_loop()
 
