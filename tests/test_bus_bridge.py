@@ -86,23 +86,29 @@ async def test_slow_subscriber_never_blocks_the_control_task(buses):
     pub = cl.publisher(keys.arm_state("bot", "right"), "joint_state")
     assert await asyncio.to_thread(cl.wait_for_subscribers, pub, 3.0)
 
-    gaps = []
-
-    async def control_task():
+    async def control_task(gaps: list[float], done: asyncio.Event | None = None, n: int = 100) -> None:
         last = time.perf_counter()
-        for _ in range(100):
+        while (done is None and len(gaps) < n) or (done is not None and not done.is_set()):
             await asyncio.sleep(0.004)
             now = time.perf_counter()
             gaps.append(now - last)
             last = now
 
+    base: list[float] = []
+    await control_task(base)  # the same task on this loop with a quiet bus: the baseline
+
     def flood():
         for i in range(5000):
             pub.put(codec.joint_state("bot", "right", js, seq=i))
 
-    task = asyncio.create_task(control_task())
+    gaps: list[float] = []
+    done = asyncio.Event()
+    task = asyncio.create_task(control_task(gaps, done))
+    t0 = time.perf_counter()
     await asyncio.to_thread(flood)
-    await until(lambda: sub.received >= 5000 or task.done(), 5.0)
+    await until(lambda: sub.received >= 5000, 5.0)
+    busy = time.perf_counter() - t0
+    done.set()
     await task
     assert await until(lambda: sub.received + sub.invalid >= 4000)
     batch = sub.drain()
@@ -111,5 +117,9 @@ async def test_slow_subscriber_never_blocks_the_control_task(buses):
     # drop-oldest: what is left is the newest contiguous tail
     seqs = [m["seq"] for _, m in batch]
     assert seqs == sorted(seqs) and seqs[-1] == max(seqs)
-    assert max(gaps) < 1.0  # loose: the machine is shared; a blocked loop would stall for the whole flood
+    # While 5000 samples arrive the task keeps its pace: ticks at the baseline's median period (within 3x,
+    # the machine is shared) and as many ticks as the flood's duration allows; a loop blocked by the delivery
+    # would tick once or twice in that time.
+    assert float(np.median(gaps)) < 3 * float(np.median(base))
+    assert len(gaps) >= 0.3 * busy / float(np.median(base)), (len(gaps), busy)
     sub.close()
