@@ -104,3 +104,21 @@ def test_out_dir_that_holds_a_run_is_refused(cfg_file: Path, tmp_path: Path, cap
     )
     assert main(["run", str(cfg_file), "--generations", "1", "--out", str(out), "-q"]) == 2
     assert f"--resume {out}" in capsys.readouterr().err
+
+
+@pytest.mark.physics
+def test_run_end_to_end_with_the_real_parts(tmp_path: Path, capsys) -> None:
+    """`hilrt run` as users call it: the real policy, runtime, PyBullet backend and CMA-ES, nothing injected."""
+    code = cli_main(
+        ["run", "configs/sim_hoop.yaml", "--generations", "1", "--out", str(tmp_path / "r"), "-q",
+         "--set", "optimizer.popsize=2", "--set", "optimizer.sigma0=0.1", "--set", "evaluator.name=inline",
+         "--set", "bus.enabled=false"]
+    )  # fmt: skip
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    rolls = [json.loads(line) for line in (tmp_path / "r" / "rollouts.jsonl").read_text().splitlines()]
+    assert len(rolls) == 2 and all(r["executed"] and r["valid"] for r in rolls)
+    # the throw really ran: the runtime ticked both arms and the simulated ball landed somewhere
+    assert all(r["timing"]["arms"][s]["ticks"] > 100 for r in rolls for s in ("left", "right"))
+    assert all(len(r["landing_point"]) == 3 and r["reward_parts"]["released"] == 1.0 for r in rolls)
+    assert rolls[0]["cost"] != rolls[1]["cost"]  # two different vectors, two different throws
