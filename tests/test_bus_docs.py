@@ -74,3 +74,40 @@ def test_example_payload_is_valid(template):
     codec.validate(example, kind=KIND_OF[info["topic"]])
     assert example["v"] == codec.SCHEMA_VERSION
     assert set(codec.REQUIRED[example["kind"]]) <= set(example)
+
+
+def test_the_schemas_in_the_docs_are_generated_from_the_models() -> None:
+    """Regenerate with `python -m hilrt.bus.messages` and paste between the markers of docs/bus.md."""
+    from hilrt.bus import messages
+
+    text = DOC.read_text()
+    begin, end = text.index(messages.DOC_BEGIN), text.index(messages.DOC_END) + len(messages.DOC_END)
+    assert text[begin:end] == messages.doc_section()
+
+
+def test_the_models_check_types_not_only_presence() -> None:
+    """The hand-written checks saw only missing fields; the models also refuse mistyped ones."""
+    import numpy as np
+
+    from hilrt.types import JointState
+
+    msg = codec.joint_state(
+        "bot", "left", JointState(t=0.0, position=np.zeros(6), velocity=np.zeros(6)), seq=1
+    )
+    codec.validate(orjson.loads(codec.encode(msg)))
+    with pytest.raises(codec.PayloadError, match="side"):
+        codec.validate({**msg, "side": "middle"})
+    with pytest.raises(codec.PayloadError, match="position"):
+        codec.validate({**msg, "position": "up"})
+    st = codec.status("r", "bot", "running")
+    with pytest.raises(codec.PayloadError, match="state"):
+        codec.validate({**st, "state": "dancing"})
+    assert set(codec.RUN_STATES) == set(messages_states())
+
+
+def messages_states() -> tuple[str, ...]:
+    import typing
+
+    from hilrt.bus.messages import StatusMessage
+
+    return typing.get_args(StatusMessage.model_fields["state"].annotation)

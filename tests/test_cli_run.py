@@ -114,8 +114,7 @@ def test_run_end_to_end_with_the_real_parts(tmp_path: Path, capsys) -> None:
          "--set", "optimizer.popsize=2", "--set", "optimizer.sigma0=0.1", "--set", "evaluator.name=inline",
          "--set", "bus.enabled=false"]
     )  # fmt: skip
-    out, err = capsys.readouterr()
-    assert code == 0, err
+    assert code == 0, capsys.readouterr().err
     rolls = [json.loads(line) for line in (tmp_path / "r" / "rollouts.jsonl").read_text().splitlines()]
     assert len(rolls) == 2 and all(r["executed"] and r["valid"] for r in rolls)
     # the throw really ran: the runtime ticked both arms and the simulated ball landed somewhere

@@ -3,7 +3,8 @@
 Every message is a JSON object with ``"v"`` (the schema version, :data:`SCHEMA_VERSION`) and ``"kind"``; its
 Zenoh encoding is ``application/json;hilrt.<kind>.v<v>`` so any Zenoh client can tell what it is holding.
 Builders take the shared dataclasses of :mod:`hilrt.types` and return plain dicts; :func:`encode` turns a dict
-into bytes with orjson (≈ 2 µs for a joint state) and :func:`decode` checks the version and required fields.
+into bytes with orjson (≈ 2 µs for a joint state) and :func:`decode` checks the version and the kind's
+pydantic model (:mod:`hilrt.bus.messages`, where the schemas of docs/bus.md come from).
 """
 
 from __future__ import annotations
@@ -15,25 +16,15 @@ from typing import Any
 
 import numpy as np
 import orjson
+from pydantic import ValidationError
 
+from hilrt.bus import messages
 from hilrt.types import BallObservation, Fault, JointState, RolloutResult
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = messages.SCHEMA_VERSION
 
-REQUIRED: dict[str, tuple[str, ...]] = {
-    "joint_state": ("robot", "side", "t", "wall", "seq", "position", "velocity"),
-    "loop_stats": ("robot", "wall", "arms"),
-    "ball": ("robot", "t", "wall", "xyz", "confidence", "source"),
-    "fault": ("robot", "fault", "message", "wall"),
-    "rollout": ("run_id", "rollout_id", "generation", "cost", "success", "valid", "wall"),
-    "generation": ("run_id", "generation", "n_rollouts", "best_cost", "generation_best_cost", "wall"),
-    "status": ("run_id", "robot", "state", "generation", "rollouts", "wall"),
-    "config": ("run_id", "config", "wall"),
-    "best": ("run_id", "cost", "x", "wall"),
-    "command": ("verb", "wall"),
-    "prompt": ("robot", "prompt_id", "text", "choices", "state", "wall"),
-}
-"""Fields every message of a kind carries (besides ``v`` and ``kind``)."""
+REQUIRED: dict[str, tuple[str, ...]] = {kind: messages.required(kind) for kind in messages.MODELS}
+"""Fields every message of a kind carries (besides ``v`` and ``kind``), from :mod:`hilrt.bus.messages`."""
 
 RUN_STATES: tuple[str, ...] = (
     "starting",
@@ -97,18 +88,15 @@ def validate(msg: Any, *, kind: str | None = None) -> None:
     missing = [f for f in REQUIRED[k] if f not in msg]
     if missing:
         raise PayloadError(f"{k} message lacks {', '.join(missing)}")
+    try:
+        messages.MODELS[k].model_validate(msg)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise PayloadError(f"{k} message: {where}: {first['msg']}") from None
 
 
-def json_schema(kind: str) -> dict[str, Any]:
-    """The JSON schema of a kind's messages (a generic object for a kind this hilrt does not know)."""
-    if kind not in REQUIRED:
-        return {"title": "hilrt message", "type": "object"}
-    return {
-        "title": f"hilrt.{kind}.v{SCHEMA_VERSION}",
-        "type": "object",
-        "properties": {"v": {"const": SCHEMA_VERSION}, "kind": {"const": kind}},
-        "required": ["v", "kind", *REQUIRED[kind]],
-    }
+json_schema = messages.json_schema
 
 
 def _msg(kind: str, **fields: Any) -> dict[str, Any]:
