@@ -14,8 +14,10 @@ from scipy.spatial.transform import Rotation
 from hilrt.cli import main as cli
 from hilrt.config import ExperimentConfig
 from hilrt.motion.validation import hold_points
+from hilrt.plugins import PluginManager
 from hilrt.runtime.extrinsics import fit_rigid, robust_rigid
 from hilrt.runtime.rgbd import RGBDCamera, Rigid
+from hilrt.runtime.sensors import Frame
 from hilrt_vision.synthetic import Sphere, kinect_v2, render
 
 TRUE = Rigid(
@@ -144,3 +146,38 @@ def test_bad_pairs_are_one_clear_line(tmp_path, capsys, content, message):
     f.write_text(content)
     assert cli(["vision", "calibrate", str(f)]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.physics
+def test_cli_calibrates_the_pybullet_camera(tmp_path, capsys):
+    """The simulated Kinect (PyBullet, TinyRenderer): the ball parked at known places, the recording told nothing
+    of where the camera stands; the fit finds the camera's pose from the options' eye/target/up."""
+    from hilrt.runtime.recording import save_frame_dir
+    from hilrt_pybullet.camera import camera_pose
+
+    exp = ExperimentConfig(name="calib-sim")
+    opts = {"eye": (0.9, -3.0, 1.6), "target": (0.6, 0.0, 1.3), "scale": 0.25}
+    cam = PluginManager.default().create("camera", "pybullet_rgbd", opts, experiment=exp)
+    rng = np.random.default_rng(5)
+    pts = rng.uniform([0.3, -1.0, 1.0], [1.2, 0.5, 1.9], (7, 3))
+    frames = []
+    try:
+        for p in pts:
+            cam.place_ball(p)
+            f = cam.render()
+            frames.append(Frame.of(f.model.with_world_from_color(Rigid.identity()), f.t, f.color, f.depth))
+    finally:
+        cam.close()
+    d = save_frame_dir(tmp_path / "sim", frames, stems=[f"p{i}" for i in range(len(pts))])
+    for i, p in enumerate(pts):
+        (d / f"p{i}.json").write_text(json.dumps({"t": float(i), "robot": p.tolist()}))
+    assert cli(["vision", "calibrate", str(d), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    truth = camera_pose(np.array(opts["eye"]), np.array(opts["target"]), np.array([0.0, 0.0, 1.0]))
+    r, t = np.array(out["world_from_color"]["R"]), np.array(out["world_from_color"]["t"])
+    # Tracked positions mapped by the fit land on the robot's (what a user needs), and the pose is the camera's
+    # to within PyBullet's own bias (its tessellated ball reads ≈ 7 mm deep, docs/vision.md).
+    assert out["rms_mm"] < 3.0 and all(p["inlier"] for p in out["pairs"])
+    assert (
+        np.linalg.norm(t - truth[:3, 3]) < 0.015 and _angle_deg(r, truth[:3, :3]) < 0.5
+    )  # measured 7 mm, 0.2°
