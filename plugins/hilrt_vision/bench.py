@@ -155,7 +155,14 @@ def measure(quick: bool = False, repeat: int = 7, seed: int = 0) -> dict[str, An
         register_depth(cam, f.depth)
         reg.append(time.perf_counter() - a)
     ms, bare_ms = 1e3 * float(np.median(ours)), 1e3 * float(np.median(theirs))
+    goals = {
+        "fps_ge_60": 1e3 / ms >= 60.0,
+        "ratio_to_bare_ge_0.8": bare_ms / ms >= 0.8,
+        "error_le_10_mm": bool(errors) and max(errors) <= 0.01 and misses == 0,
+        "no_false_positives": not false_positives,
+    }
     return {
+        "goals": goals,
         "fps": round(1e3 / ms, 1),
         "ms_median": round(ms, 3),
         "ms_p90": round(1e3 * float(np.percentile(ours, 90)), 3),
@@ -218,4 +225,5 @@ def main(args: argparse.Namespace) -> int:
         f"false positives {out['false_positives']} of {out['frames']['no_ball']} frames without a ball"
     )
     print(f"whole-frame registration (not used by the tracker): {out['register_full_frame_ms_median']} ms")
+    print("goals: " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals"].items()))
     return 0
