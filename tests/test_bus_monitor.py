@@ -118,11 +118,13 @@ def test_monitor_is_read_only_without_credentials(capsys):
     cfg = loopback_bus_config()
     run = FakeRun(cfg, robot="bot", run_id="r-1")
     try:
-        rc = cli(["monitor", "--connect", cfg.listen[0], "--send", "estop", "--timeout", "3"])
+        rc = cli(["monitor", "--connect", cfg.listen[0], "--send", "stop", "--timeout", "3"])
     finally:
         run.close()
     assert rc == 2
-    assert "read-only" in capsys.readouterr().err
+    assert (
+        "read-only" in capsys.readouterr().err
+    )  # the e-stop is the exception: tests/test_bus_local_estop.py
     assert run.run.control.stop_requested is None
 
 

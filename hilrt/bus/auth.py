@@ -52,34 +52,68 @@ def tls_transport(certs: Path, identity: str) -> dict[str, Any]:
     return {"link": {"tls": tls}}
 
 
+LOCAL_LINK = "unixsock-stream"
+"""The link of the hub's local e-stop socket: only processes on this machine that may open the socket file
+(mode 0600: the user who runs the robot) can reach it."""
+
+
 def command_acl(tls_commands: bool) -> dict[str, Any]:
-    """Access control for the hub: commands are refused unless they came over mutual TLS.
+    """Access control for the hub: commands are refused unless they came over mutual TLS, except the
+    e-stop from a session on the hub's local socket (:data:`LOCAL_LINK`; docs/bus.md, "Threat model").
 
     Deny rules are checked on ingress only, so the hub still forwards an accepted command to the arm
-    processes connected over TCP.
+    processes connected over TCP. Deny wins over allow in Zenoh's rules, so the local socket gets its own
+    subject with a rule that names every verb but ``estop``.
     """
-    links = list(PLAIN_LINKS) if tls_commands else [*PLAIN_LINKS, "tls"]
+    from hilrt.bus.keys import COMMAND_VERBS
+
+    remote = [p for p in PLAIN_LINKS if p != LOCAL_LINK] + ([] if tls_commands else ["tls"])
+    deny = {"messages": ["put", "delete"], "flows": ["ingress"], "permission": "deny"}
     return {
         "enabled": True,
         "default_permission": "allow",
         "rules": [
+            {"id": "no_unauthenticated_commands", **deny, "key_exprs": ["hilrt/*/cmd/**"]},
             {
-                "id": "no_unauthenticated_commands",
-                "messages": ["put", "delete"],
-                "flows": ["ingress"],
-                "permission": "deny",
-                "key_exprs": ["hilrt/*/cmd/**"],
-            }
+                "id": "local_estop_only",
+                **deny,
+                # every verb but estop, and anything below a verb ("**" may be empty, so not cmd/*/**)
+                "key_exprs": [f"hilrt/*/cmd/{v}" for v in COMMAND_VERBS if v != "estop"]
+                + ["hilrt/*/cmd/*/*/**"],
+            },
         ],
-        "subjects": [{"id": "unauthenticated_links", "link_protocols": links}],
+        "subjects": [
+            {"id": "unauthenticated_links", "link_protocols": remote},
+            {"id": "local_socket", "link_protocols": [LOCAL_LINK]},
+        ],
         "policies": [
             {
                 "id": "commands",
                 "rules": ["no_unauthenticated_commands"],
                 "subjects": ["unauthenticated_links"],
-            }
+            },
+            {"id": "local_estop", "rules": ["local_estop_only"], "subjects": ["local_socket"]},
         ],
     }
+
+
+def local_estop_path(cfg: Any, hub: bool = True) -> Path | None:
+    """The hub's local e-stop socket for a :class:`~hilrt.config.schema.BusConfig` (None when off).
+
+    ``estop_socket: auto`` is ``<tmp>/hilrt-estop-<port>.sock`` after the hub's first TCP listen port (for a
+    client, ``hub=False``: the port it connects to), so two hubs on one machine get two sockets and a client
+    finds the one of the hub it would connect to."""
+    import tempfile
+
+    v = getattr(cfg, "estop_socket", None)
+    if not v:
+        return None
+    if v != "auto":
+        return Path(v).expanduser()
+    listen, connect = list(getattr(cfg, "listen", []) or []), list(getattr(cfg, "connect", []) or [])
+    eps = listen + connect if hub else connect + listen
+    port = next((e.rsplit(":", 1)[-1] for e in eps if e.startswith("tcp/") and ":" in e), "7447")
+    return Path(tempfile.gettempdir()) / f"hilrt-estop-{port}.sock"
 
 
 def _openssl(*args: str, cwd: Path) -> None:

@@ -33,7 +33,7 @@ import orjson
 import zenoh
 
 from hilrt.bus import codec, keys
-from hilrt.bus.auth import command_acl, tls_transport
+from hilrt.bus.auth import LOCAL_LINK, command_acl, local_estop_path, tls_transport
 from hilrt.config.schema import BusConfig
 
 log = logging.getLogger(__name__)
@@ -125,11 +125,17 @@ def zenoh_config_dict(
         if certs is not None:
             lst += list(cfg.tls_listen)
             d["transport"] = tls_transport(certs, "hub")
+        sock = local_estop_path(cfg)
+        if sock is not None:
+            lst.append(f"{LOCAL_LINK}/{sock}")
         d.update(mode=cfg.mode if cfg.mode != "client" else "peer", listen={"endpoints": lst})
         d["connect"] = {"endpoints": list(connect if connect is not None else cfg.connect)}
         d["access_control"] = command_acl(tls_commands=certs is not None)
     else:
-        if connect:
+        sock = local_estop_path(cfg, hub=False)
+        if identity == "local" and sock is not None:
+            eps = [f"{LOCAL_LINK}/{sock}"]
+        elif connect:
             eps = list(connect)
         elif cfg.connect:
             eps = list(cfg.connect)
@@ -145,6 +151,20 @@ def zenoh_config_dict(
             connect={"endpoints": eps, "timeout_ms": int(cfg.connect_timeout * 1000)},
         )
     return d
+
+
+def _clear_stale_socket(path: Path) -> None:
+    """Remove the socket file of a hub that is gone (nothing accepts on it), so this hub can listen there."""
+    if not path.exists():
+        return
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        probe.connect(str(path))
+    except OSError:
+        with contextlib.suppress(FileNotFoundError):  # another hub may have removed it meanwhile
+            path.unlink()
+    finally:
+        probe.close()
 
 
 class BusSession:
@@ -194,6 +214,9 @@ class BusSession:
         if is_hub and connect and listen == []:
             is_hub = False
         d = zenoh_config_dict(cfg, hub=is_hub, listen=listen, connect=connect, certs=certs, identity=identity)
+        sock = local_estop_path(cfg) if is_hub else None
+        if sock is not None:
+            _clear_stale_socket(sock)
         try:
             z = zenoh.open(zenoh.Config.from_json5(orjson.dumps(d).decode()))
         except zenoh.ZError as exc:
@@ -206,6 +229,8 @@ class BusSession:
             verb = "listen on" if is_hub else "connect to"
             raise BusError(f"cannot {verb} {', '.join(where)}: {str(exc).split(' at ')[0]}") from None
         eps = d["listen"]["endpoints"] if is_hub else d["connect"]["endpoints"]
+        if sock is not None and sock.exists():
+            os.chmod(sock, 0o600)  # the local e-stop: this user's processes only
         log.debug("bus: %s session (%s) on %s", role, "hub" if is_hub else "client", eps)
         return cls(z, cfg, role, is_hub, eps)
 

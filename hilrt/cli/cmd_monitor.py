@@ -210,15 +210,41 @@ def render(snap: dict[str, Any], endpoint: str) -> Any:
     return Group(*parts)
 
 
+def _local_session(args: argparse.Namespace) -> Any:
+    """A session on the hub's local e-stop socket (docs/bus.md, "Threat model"), opened once per monitor."""
+    from hilrt.bus import BusError, BusSession
+    from hilrt.bus.auth import local_estop_path
+    from hilrt.config.schema import BusConfig
+
+    cached = getattr(args, "_local_bus", None)
+    if cached is not None:
+        return cached
+    cfg = BusConfig(connect=list(args.connect) or ["tcp/127.0.0.1:7447"], namespace=args.namespace)
+    sock = local_estop_path(cfg, hub=False)
+    if sock is None or not sock.exists():
+        raise CLIError(
+            f"no local e-stop socket at {sock}: the hub does not run on this machine (or its bus.estop_socket "
+            "is off); an e-stop from another machine needs operator credentials (--certs DIR)"
+        )
+    try:
+        args._local_bus = BusSession.open(cfg, role="monitor", identity="local")
+    except BusError as exc:
+        raise CLIError(f"local e-stop socket {sock}: {exc}") from None
+    return args._local_bus
+
+
 def _send_verb(bus: Any, state: Any, args: argparse.Namespace, verb: str) -> tuple[bool, str]:
     """Send one command; (whether a subscriber matched, what to tell the user). CLIError without credentials."""
     from hilrt.bus import send_command
 
     if args.certs is None:
-        raise CLIError(
-            "the monitor is read-only: commands need operator credentials (--certs DIR, made by "
-            "`hilrt bus certs`, and a hub started with bus.certs)"
-        )
+        if verb != "estop":
+            raise CLIError(
+                "the monitor is read-only: commands need operator credentials (--certs DIR, made by "
+                "`hilrt bus certs`, and a hub started with bus.certs); only the e-stop is accepted without "
+                "them, from this machine"
+            )
+        bus = _local_session(args)
     run_id = args.run_id
     robot = args.robot
     if robot is None or (run_id is None and verb != "estop"):
@@ -291,7 +317,7 @@ class _Keys:
 
     @staticmethod
     def available(args: argparse.Namespace) -> bool:
-        return args.certs is not None and sys.stdin.isatty()
+        return sys.stdin.isatty()  # without --certs only the e-stop key works (the local socket)
 
     def _read(self) -> None:
         import os
@@ -368,6 +394,9 @@ def main(args: argparse.Namespace) -> int:
         return _live(watcher, args, endpoint, deadline, timeout)
     finally:
         bus.close()
+        local = getattr(args, "_local_bus", None)
+        if local is not None:
+            local.close()
 
 
 def _live(

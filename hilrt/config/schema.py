@@ -274,6 +274,11 @@ class BusConfig(Section):
         description="the hub's mutual-TLS endpoint for commanding sessions (used only with `certs`)",
     )
     connect_timeout: float = Field(5.0, gt=0.0, description="s a client waits for the hub when opening")
+    estop_socket: str | None = Field(
+        "auto",
+        description="the hub's local e-stop socket (unix domain, mode 0600): an e-stop from it needs no "
+        "certificate, every other command does; auto = <tmp>/hilrt-estop-<port>.sock, null = off",
+    )
 
     @field_validator("certs")
     @classmethod
