@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -171,6 +172,10 @@ def _show_plans(cfg, pm, report, parts) -> None:  # type: ignore[no-untyped-def]
         episode.close()
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
 def main(args: argparse.Namespace) -> int:
     from hilrt.cli.common import load_experiment, plugin_manager
     from hilrt.learn.evaluator import EvaluatorError
@@ -235,6 +240,10 @@ def main(args: argparse.Namespace) -> int:
     runner.publisher = _publisher(runner.cfg, runner.run_dir.path.name)
     print(f"run directory: {runner.run_dir.path}", file=sys.stderr)
     _say_how_to_watch(runner.publisher)
+    # SIGTERM ends a run like Ctrl-C: the rollout stops where it is, the backend closes its arms as
+    # runtime.on_shutdown says (hold or torque off), the records so far are kept. (The default SIGTERM would
+    # kill the process with the servos still following the last goal.)
+    old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         summary = runner.run()
     except KeyboardInterrupt:
@@ -248,6 +257,7 @@ def main(args: argparse.Namespace) -> int:
     except (EvaluatorError, RunDirBusy) as exc:
         raise CLIError(str(exc), exit_code=exc.exit_code) from None
     finally:
+        signal.signal(signal.SIGTERM, old_term)
         if runner.publisher is not None:
             close = getattr(runner.publisher, "close", None)
             if callable(close):

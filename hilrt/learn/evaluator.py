@@ -188,12 +188,31 @@ class InlineEvaluator:
         return out
 
     def close(self) -> None:
+        if self._loop is not None and not self._loop.is_closed():
+            # A rollout interrupted (Ctrl-C, SIGTERM) left its tasks pending: cancel them while the backend is
+            # still open, so the runtime's own cancellation path leaves the arms as on_shutdown says; a loop
+            # closed over pending tasks would instead destroy them later ("Task was destroyed … Event loop is
+            # closed").
+            _cancel_pending(self._loop)
         if self._episode is not None:
             self._episode.close()
             self._episode = None
         if self._loop is not None:
             self._loop.close()
             self._loop = None
+
+
+def _cancel_pending(loop: asyncio.AbstractEventLoop, timeout: float = 2.0) -> None:
+    """Cancel the loop's unfinished tasks and let them finish (at most ``timeout`` s of the loop's time)."""
+    tasks = [t for t in asyncio.all_tasks(loop) if not t.done()]
+    if not tasks:
+        return
+    for t in tasks:
+        t.cancel()
+    loop.run_until_complete(asyncio.wait(tasks, timeout=timeout))
+    for t in tasks:
+        if t.done() and not t.cancelled() and t.exception() is not None:
+            log.warning("an interrupted rollout's task ended with %r", t.exception())
 
 
 def make_inline(

@@ -269,7 +269,7 @@ class DynamixelBus:
                     await asyncio.wait({waiter}, timeout=timeout)
                 finally:
                     self._waiter = None
-                    if not waiter.done():
+                    if not waiter.done() and not waiter.get_loop().is_closed():
                         waiter.cancel()
                 self._check_turn(gen, what)
                 if not waiter.done() or waiter.cancelled():
