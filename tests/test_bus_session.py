@@ -11,6 +11,7 @@ import time
 import pytest
 
 from hilrt.bus import BusError, BusSession, codec, keys
+from hilrt.bus.auth import local_estop_path
 from hilrt.bus.session import zenoh_config_dict
 from hilrt.config.schema import BusConfig
 from hilrt.testing import loopback_bus_config
@@ -34,7 +35,9 @@ def hub(cfg):
 def test_config_topology_defaults():
     c = BusConfig()
     hub = zenoh_config_dict(c, hub=True)
-    assert hub["mode"] == "peer" and hub["listen"]["endpoints"] == ["tcp/127.0.0.1:7447"]
+    # loopback TCP, and the local e-stop socket (docs/bus.md, "Threat model")
+    assert hub["mode"] == "peer" and hub["listen"]["endpoints"][0] == "tcp/127.0.0.1:7447"
+    assert hub["listen"]["endpoints"][1:] == [f"unixsock-stream/{local_estop_path(c)}"]
     assert hub["scouting"]["multicast"]["enabled"] is False and hub["scouting"]["gossip"]["enabled"] is False
     assert hub["access_control"]["enabled"] is True
     cl = zenoh_config_dict(BusConfig(listen=["tcp/0.0.0.0:9000"]), hub=False)
