@@ -26,7 +26,9 @@ def test_bench_lists_the_cores_and_the_plugins_benchmarks(capsys: pytest.Capture
     assert main(["bench"]) == 0
     out = capsys.readouterr().out
     rows = {line.split()[0]: line for line in out.splitlines() if line.startswith("  ")}
-    assert {"loop", "sim", "bus", "motion", "learn", "evaluators", "serial", "vision"} <= set(rows)
+    assert {"loop", "sim", "bus", "motion", "learn", "evaluators", "learning", "serial", "vision"} <= set(
+        rows
+    )
     assert rows["serial"].endswith("[dynamixel]") and rows["vision"].endswith("[vision]")
     assert rows["loop"].endswith("[bench]")
 
@@ -68,3 +70,11 @@ def test_unknown_and_broken_benchmarks_say_so(capsys: pytest.CaptureFixture[str]
     assert "unknown benchmark 'nope'" in capsys.readouterr().err
     assert main(["bench", "broken"], manager=pm) == 3
     assert "cannot load benchmark 'broken' (thirdparty)" in capsys.readouterr().err
+
+
+def test_the_learning_study_needs_a_checkout(
+    tmp_path, monkeypatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "learning", "--seeds", "1"]) == 3
+    assert "tools/bench_learning.py is not here" in capsys.readouterr().err

@@ -23,6 +23,7 @@ BUILTIN: tuple[tuple[str, str], ...] = (
     ("motion", "DMP fitting/rollout and waypoint planning speed (vs movement_primitives, pydmps)"),
     ("learn", "optimiser overhead per generation (vs bare pycma)"),
     ("evaluators", "rollouts/s of the inline, process-pool and Ray evaluators on the same batch"),
+    ("learning", "sample efficiency of the optimisers over seeds (tools/bench_learning.py; many minutes)"),
 )
 
 
