@@ -133,3 +133,26 @@ def test_a_throw_filmed_at_30_fps_scores_like_the_simulators_trail(tracker):
     assert distance_reward(trail, EXP.task).cost == pytest.approx(
         distance_reward(truth, EXP.task).cost, abs=0.05
     )
+
+
+def test_the_simulated_kinect_with_its_own_depth_camera_tracks_like_registered_depth(tracker):
+    """``pybullet_rgbd`` with ``depth: kinect``: depth from a second camera 5.2 cm aside at the Kinect's depth
+    intrinsics and a different resolution; registration makes it track as well as depth rendered from the
+    colour camera itself (what is left is PyBullet's ≈ 7-12 mm mesh bias, the same in both)."""
+    pm = PluginManager.default()
+    reg = pm.create("camera", "pybullet_rgbd", {"scale": 0.25}, experiment=EXP)
+    kin = pm.create(
+        "camera", "pybullet_rgbd", {"scale": 0.25, "depth": "kinect", "depth_scale": 0.5}, experiment=EXP
+    )
+    try:
+        for xyz in ([0.75, -2.0, 1.5], [1.2, -1.0, 1.7], [0.3, 0.5, 1.2]):
+            reg.place_ball(xyz)
+            kin.place_ball(xyz)
+            a, b = reg.render(), kin.render()
+            assert b.depth.shape == (212, 256) and not b.model.is_registered
+            oa, ob = tracker.observe(a), tracker.observe(b)
+            assert np.linalg.norm(ob.xyz - xyz) < 0.015
+            assert np.linalg.norm(ob.xyz - oa.xyz) < 0.003
+    finally:
+        reg.close()
+        kin.close()

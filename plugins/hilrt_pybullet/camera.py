@@ -17,16 +17,15 @@ import numpy as np
 import pybullet as p
 
 from hilrt.config import ExperimentConfig
-from hilrt.runtime.rgbd import RGBDCamera
+from hilrt.runtime.rgbd import DepthLens, Lens, RGBDCamera, Rigid
 from hilrt.runtime.sensors import Frame, Intrinsics
-from hilrt_pybullet.camera_options import KINECT_V2_COLOR, SimCameraOptions
+from hilrt_pybullet.camera_options import KINECT_V2_COLOR, KINECT_V2_DEPTH, SimCameraOptions
 from hilrt_pybullet.options import PyBulletOptions
 from hilrt_pybullet.world import World
 
 
-def scaled_intrinsics(scale: float) -> Intrinsics:
-    """Kinect v2 colour intrinsics for an image ``scale`` × 1920×1080."""
-    k = KINECT_V2_COLOR
+def scaled_intrinsics(scale: float, k: dict[str, float] = KINECT_V2_COLOR) -> Intrinsics:
+    """Kinect v2 colour (or ``k``'s) intrinsics for an image ``scale`` × its size."""
     w, h = round(k["width"] * scale), round(k["height"] * scale)
     sx, sy = w / k["width"], h / k["height"]
     return Intrinsics(
@@ -114,8 +113,17 @@ class SimRGBDCamera:
         self.camera_to_robot = camera_pose(
             np.array(options.eye), np.array(options.target), np.array(options.up)
         )
-        # Depth is rendered from the colour camera's own viewpoint: registered to colour.
-        self.model = RGBDCamera.registered(self.intrinsics, self.camera_to_robot, fps=options.fps)
+        if options.depth == "registered":  # depth rendered from the colour camera's own viewpoint
+            self.model = RGBDCamera.registered(self.intrinsics, self.camera_to_robot, fps=options.fps)
+        else:  # a second camera beside it, as on a Kinect (PyBullet renders no lens distortion)
+            kd = Lens.from_intrinsics(scaled_intrinsics(options.depth_scale, KINECT_V2_DEPTH))
+            self.model = RGBDCamera(
+                Lens.from_intrinsics(self.intrinsics),
+                DepthLens(kd.width, kd.height, kd.K, kd.dist, scale_m=1.0),
+                Rigid(np.eye(3), np.array([-options.baseline, 0.0, 0.0])),
+                Rigid.from_matrix(self.camera_to_robot),
+                options.fps,
+            )
         self._next_t: float | None = None
         self.frames = 0
 
@@ -134,6 +142,18 @@ class SimRGBDCamera:
         """A frame of the scene as it is now (no waiting)."""
         o = self.options
         color, depth = render_rgbd(self.world.cid, self.intrinsics, o.eye, o.target, o.up, o.near, o.far)
+        if not self.model.is_registered:
+            pose = self.model.world_from_depth
+            eye = pose.t
+            _, depth = render_rgbd(
+                self.world.cid,
+                self.model.depth.intrinsics,
+                eye,
+                eye + pose.R[:, 2],
+                -pose.R[:, 1],
+                o.near,
+                o.far,
+            )
         self.frames += 1
         return Frame.of(self.model, self._now(), color, depth)
 
