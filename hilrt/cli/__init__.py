@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "bus",
     "bench",
     "robot",
+    "demo",
     "dxl",
     "vision",
     "version",

@@ -177,6 +177,11 @@ class Operator:
         choices = dict(DEFAULT_CHOICES if choices is None else choices)
         pid = f"{self._tag}-{next(self._ids)}"
         keys_text = "; ".join(f"{'Enter' if k == 'enter' else k}: {v}" for k, v in choices.items())
+        if not self.yes:
+            while not self._answers.empty():  # keys pressed before the question are not answers to it
+                self._answers.get_nowait()
+            with self._lock:
+                self._current = pid  # before the question is shown: an answer typed right after it counts
         print(f"operator: {text} [{keys_text}]", file=self.out, flush=True)
         if self.yes:
             ans = Answer(pid, "enter", "yes")
@@ -184,10 +189,6 @@ class Operator:
             self._publish(pid, text, choices, state="answered", answer="enter", by="yes")
             self.history.append(ans)
             return ans
-        while not self._answers.empty():  # keys pressed before the question are not answers to it
-            self._answers.get_nowait()
-        with self._lock:
-            self._current = pid
         deadline = None if timeout is None else time.monotonic() + timeout
         try:
             while True:

@@ -22,6 +22,8 @@ import contextlib
 import logging
 import subprocess
 import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,6 +42,8 @@ from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
+from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
+from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
 
 log = logging.getLogger("hilrt.dynamixel")
 
@@ -136,6 +140,16 @@ class DynamixelOptions(BaseModel):
     prepare_tolerance: float = Field(0.02, gt=0.0, description="rad: start pose reached")
     prepare_timeout: float = Field(3.0, gt=0.0, description="s allowed beyond the move's nominal time")
     emulator_tau: float = Field(0.02, gt=0.0, description="emulated servo time constant, s")
+    emulator_hand: Path | None = Field(
+        None,
+        description="a demonstration file the emulated arms are moved along 'by hand' while limp (after "
+        "limp(): kinesthetic teaching on the emulator, hilrt_dynamixel.hand); relative to the cwd",
+    )
+    emulator_hand_delay: float = Field(
+        4.0,
+        ge=0.0,
+        description="s from limp() to the hand's first motion (after the recorder's 3 s countdown)",
+    )
     prompts: bool | None = Field(
         None,
         description="ask the operator before the first motion and at each step that needs a person (terminal "
@@ -209,6 +223,8 @@ class DynamixelBackend:
                 "configs/hil_hoop.yaml runs the same experiment on emulated servos."
             )
         self.emulators: dict[str, ServoBusEmulator] = {}
+        self.hands: dict[str, list[HandGuided]] = {}
+        self._hand_paths: dict[str, list[HandTrajectory]] | None = None
         self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
         self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
@@ -227,6 +243,7 @@ class DynamixelBackend:
                     baud=options.baud,
                     faults=so.faults,
                     seed=seed,
+                    model_factory=self._hand_factory(side),
                 ).start()
                 self.emulators[side] = emu
                 port = emu.path
@@ -251,6 +268,38 @@ class DynamixelBackend:
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
+
+    def _hand_factory(self, side: str) -> ModelFactory | None:
+        """Emulated servos a hand can move while limp (``emulator_hand``), else the default models."""
+        if self.options.emulator_hand is None:
+            return None
+        if self._hand_paths is None:
+            self._hand_paths = load_hand_trajectory(
+                self.options.emulator_hand, self.options.emulator_hand_delay
+            )
+        base = first_order_factory(self.options.emulator_tau)
+        ids = list(self.options.ids)
+        models = self.hands.setdefault(side, [])
+
+        def make(servo_id: int, info: ct.ModelInfo, q0: float) -> HandGuided:
+            m = HandGuided(base(servo_id, info, q0))
+            m.hand = self._hand_paths[side][ids.index(servo_id)]  # type: ignore[index]
+            models.append(m)
+            return m
+
+        return make
+
+    async def limp(self) -> None:
+        """Torque off on both arms (a person holds them: kinesthetic teaching); on the emulator with
+        ``emulator_hand`` the hand starts moving them."""
+        await self.connect()
+        for a in self.arms.values():
+            await a.disable()
+        await asyncio.sleep(0.05)  # the broadcast torque-off has no reply: let it land before the hand starts
+        t = time.monotonic()
+        for models in self.hands.values():
+            for m in models:
+                m.start(t)
 
     def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options

@@ -1,0 +1,141 @@
+"""Kinesthetic teaching end to end: `hilrt demo record` in its own process, keys through a real pty, the
+emulated arms moved "by hand" along the shipped demonstration while limp; then `hilrt demo show`."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from hilrt.cli import main as cli
+from hilrt.learn.teach import Recording, trim_still
+from hilrt.motion.demonstration import load_demonstration
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = ROOT / "data" / "demo_throw.csv"
+
+
+def _config(tmp_path: Path) -> Path:
+    cfg = {
+        "name": "teach",
+        "demonstration": {"path": str(DEMO)},
+        "evaluator": {"name": "inline"},
+        "bus": {"enabled": False},
+        "backend": {
+            "name": "dynamixel",
+            "left": {"emulate": True},
+            "right": {"emulate": True},
+            "timeout": 0.05,
+            "home": [0.0, 1.3, 0.45, 0.0, -0.6, 0.0],
+            "emulator_hand": str(DEMO),
+            "emulator_hand_delay": 1.5,
+        },
+    }
+    path = tmp_path / "teach.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def _lines(stream, q: queue.Queue) -> None:
+    for line in stream:
+        q.put(line)
+    q.put(None)
+
+
+def _wait_for(q: queue.Queue, text: str, seen: list[str], timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            line = q.get(timeout=0.2)
+        except queue.Empty:
+            continue
+        assert line is not None, f"process ended before {text!r}:\n{''.join(seen)}"
+        seen.append(line)
+        if text in line:
+            return
+    raise AssertionError(f"no {text!r} within {timeout} s:\n{''.join(seen)}")
+
+
+def test_record_by_hand_through_a_pty_then_show(tmp_path: Path) -> None:
+    cfg = _config(tmp_path)
+    out = tmp_path / "demo.csv"
+    master, slave = os.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hilrt", "demo", "record", str(cfg), "--out", str(out), "--countdown", "1"],
+        stdin=slave,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    os.close(slave)
+    q: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc.stderr, q), daemon=True).start()
+    seen: list[str] = []
+    try:
+        _wait_for(q, "Enter turns the torque off", seen)
+        os.write(master, b"\r")
+        _wait_for(q, "recording until Enter", seen)
+        time.sleep(3.0)  # the hand starts 0.5 s into the recording and moves for 1.6 s
+        os.write(master, b"\r")  # stop
+        _wait_for(q, "Enter turns the torque on", seen)
+        os.write(master, b"\r")
+        stdout, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    assert proc.returncode == 0, "".join(seen)
+    assert "stopped by operator" in stdout and "Traceback" not in "".join(seen)
+    assert "● rec" in "".join(seen)  # the live joint display
+
+    rec = load_demonstration(out)  # the loader reads it
+    ref = load_demonstration(DEMO)
+    assert abs(rec.rate - 250.0) < 1.0
+    for name in ("left_joint2", "left_joint3", "right_joint2", "right_joint3"):
+        r, d = rec.column(name), ref.column(name)
+        # the whole swing was captured: start, extreme and end angles of the hand's motion
+        assert abs(r[0] - d[0]) < 0.02 and abs(r[-1] - d[-1]) < 0.02, name
+        assert abs(r.max() - d.max()) < 0.02 and abs(r.min() - d.min()) < 0.02, name
+    # …and with the same timing: the recording's motion lasts as long as the demonstration's
+    moving = lambda demo: np.ptp(demo.t[np.abs(np.gradient(demo.column("left_joint3"), demo.t)) > 0.2])  # noqa: E731
+    assert abs(moving(rec) - moving(ref)) < 0.1
+
+    png = tmp_path / "fit.png"
+    assert cli(["demo", "show", str(out), "--out", str(png), "--json"]) == 0
+    assert png.stat().st_size > 10_000
+
+
+def test_show_fit_error_of_the_recording_matches_the_source(tmp_path: Path, capsys) -> None:
+    """Baseline in the same test: a 'recording' equal to the shipped demo resampled irregularly and back
+    fits as well as the shipped demo; a still recording is rejected as nothing to fit."""
+    assert cli(["demo", "show", str(DEMO), "--out", str(tmp_path / "a.png"), "--json"]) == 0
+    ref = {e["joint"]: e["rms"] for e in json.loads(capsys.readouterr().out)["errors"]}
+    d = load_demonstration(DEMO)
+    rng = np.random.default_rng(3)
+    t = np.sort(np.concatenate([[0.0, d.t[-1]], rng.uniform(0, d.t[-1], 250)]))
+    q = {s: np.stack([np.interp(t, d.t, d.q[s][:, k]) for k in range(6)], axis=1) for s in d.q}
+    rec = Recording(t, q, [], "duration").resampled(250.0)
+    from hilrt.motion.demonstration import from_arrays, save_demonstration
+
+    path = save_demonstration(from_arrays(rec.t, rec.columns()), tmp_path / "irregular.csv")
+    assert cli(["demo", "show", str(path), "--out", str(tmp_path / "b.png"), "--json"]) == 0
+    got = {e["joint"]: e["rms"] for e in json.loads(capsys.readouterr().out)["errors"]}
+    for j in ref:
+        assert got[j] < ref[j] + 0.003, (j, got[j], ref[j])
+
+
+def test_trim_keeps_the_motion_and_a_margin() -> None:
+    t = np.arange(0, 3, 0.004)
+    q = {s: np.zeros((t.size, 6)) for s in ("left", "right")}
+    q["left"][:, 1] = np.clip(t - 1.0, 0, 1)  # moves from 1 s to 2 s
+    keep = trim_still(t, q, 0.25)
+    assert abs(t[keep][0] - 0.75) < 0.02 and abs(t[keep][-1] - 2.25) < 0.02
