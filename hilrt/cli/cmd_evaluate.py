@@ -15,9 +15,6 @@ from pathlib import Path
 from hilrt.cli import CLIError
 from hilrt.cli.common import add_config_args, load_experiment
 
-PARTS = None
-"""The :class:`hilrt.learn.episode.Parts` to replay with; None for the real policy and runtime (tests swap it)."""
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -62,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError("--which goes with --run")
     cfg, pm = load_experiment(args)
     cfg = prepare_config(cfg)
-    parts = PARTS or Parts()
+    parts = getattr(args, "parts", None) or Parts()  # injected by hilrt.cli.main(..., parts=)
     policy = parts.policy(cfg)
     if args.demo:
         x, what = policy.x0, "the demonstration"
