@@ -44,6 +44,7 @@ from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
+from hilrt_dynamixel.trial import move_to, trial_swing
 
 log = logging.getLogger("hilrt.dynamixel")
 
@@ -276,6 +277,8 @@ class DynamixelBackend:
         self._operator: Operator | None = None
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
+        self._trial_done = False
+        self.trial_duration: float | None = None
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
     def _hand_factory(self, side: str) -> ModelFactory | None:
@@ -414,6 +417,32 @@ class DynamixelBackend:
             raise OperatorStop("the operator declined the first motion")
         self._first_motion_confirmed = True
 
+    async def _first_trial(self, plan: WaypointPlan) -> None:
+        """Once per session, with ``first_throw_speed`` < 1: the first plan played slowly without the ball
+        (:mod:`hilrt_dynamixel.trial`), after the operator's go."""
+        speed = self.options.first_throw_speed
+        if speed >= 1.0 or self._trial_done:
+            return
+        if self.prompts:
+            key = await self.ask(
+                f"trial swing: the first throw at {speed:.0%} speed, without the ball: clear the workspace, "
+                "press Enter; s skips the trial",
+                {"enter": "swing", "s": "skip the trial"},
+            )
+            if key != "enter":
+                self._trial_done = True
+                return
+        o = self.options
+        start = {s: self.arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in self.arms}
+        try:
+            await move_to(self.arms, self.clock, start, o.prepare_speed, self.period, o.prepare_timeout)
+            took = await trial_swing(self.arms, self.clock, plan, speed, self.period)
+        except RuntimeError as exc:
+            raise PrepareError(f"trial swing: {exc}", "trial_swing") from None
+        self._trial_done = True
+        self.trial_duration = took
+        log.info("trial swing at %.0f%% speed done in %.2f s", 100 * speed, took)
+
     async def prepare(self, plan: WaypointPlan) -> None:
         """Torque on and move both arms in a straight joint-space line to ``plan``'s start pose."""
         for s in SIDES:
@@ -432,6 +461,7 @@ class DynamixelBackend:
         faults = [f for a in arms.values() for f in a.faults()]
         if faults:
             raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
+        await self._first_trial(plan)
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
         q1 = {s: arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in arms}
