@@ -28,7 +28,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)"
     )
-    e.add_argument("--link", default=None, help="also make PATH a symlink to the pty (removed at exit)")
+    e.add_argument(
+        "--link",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="also make PATH a symlink to the pty (removed at exit); with --physics: the left bus, a second "
+        "--link the right bus",
+    )
     e.add_argument("--baud", type=int, default=3_000_000, help="the servos' baud rate (default 3000000)")
     e.add_argument(
         "--fault",
@@ -39,6 +46,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "noise:BYTES_PER_S, optionally @SECONDS after start",
     )
     e.add_argument("--seed", type=int, default=0, help="seed of the faults' random draws")
+    e.add_argument(
+        "--physics",
+        choices=["pybullet"],
+        default=None,
+        help="physics mode: two buses (left, right; ids 1-6 each) whose servos are the joints of the "
+        "simulated robot, with ball, stand and hoop (docs/twin.md)",
+    )
+    e.add_argument("--gui", action="store_true", help="with --physics: open PyBullet's window")
+    e.add_argument(
+        "--config", default=None, help="with --physics: experiment YAML (robot, task, backend.physics)"
+    )
     s = dsub.add_parser("scan", help="ping servo ids on a bus and list model, firmware and name")
     s.add_argument("--port", help="serial device or emulator pty, e.g. /dev/ttyUSB0 (default: the config's)")
     s.add_argument(
