@@ -54,3 +54,36 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
         assert np.all(xyz[:, 2] > stand[2] + 0.06), (xyz[-1], stand)
         assert np.all(np.abs(xyz[:, :2] - stand[:2]) < 0.05)
         assert all(truth["contact"])
+
+
+def test_a_ball_dropped_during_the_pick_is_detected_and_picked_again() -> None:
+    """Robot issue #13: the pick's check (ball between the grippers after the lift) and its retry, on the twin.
+    The first attempt's ball falls out after the lift (put on the floor by the test); the check says dropped,
+    the cradles open, the ball goes back on the stand and the second attempt holds it."""
+    backend = _twin(pick_retries=2)
+    assert backend.twin is not None
+    ctl = backend.twin.control
+    original = backend._pick_attempt
+
+    async def dropping(k: int) -> None:
+        await original(k)
+        if k == 1:
+            ctl.call("place_ball", xyz=[0.9, 0.3, 0.13])  # slips out of the cradles and lands on the floor
+
+    backend._pick_attempt = dropping  # type: ignore[method-assign]
+    try:
+        asyncio.run(backend.reset())
+        held = backend.observe_ball()
+    finally:
+        backend.close()
+    (result,) = backend.pick_log
+    assert result.attempts == 2, result
+    assert "dropped" in result.failures[0] and "attempt 1" in result.failures[0]
+    assert held is not None and held[2] > 0.2  # lifted, not on the floor
+
+
+def test_a_stand_out_of_reach_is_refused() -> None:
+    from hilrt.config import ConfigError
+
+    with pytest.raises(ConfigError, match="out of the arms' reach"):
+        _twin(stand=[1.5, 0.0, 1.0])

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from hilrt.config import ExperimentConfig
+from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
@@ -39,6 +39,7 @@ from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.arm import DynamixelArm
 from hilrt_dynamixel.calibration import Calibration, home_check
+from hilrt_dynamixel.cycle import PickError, PickFailed, PickResult, ball_held, check_stand, pick_with_retries
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
@@ -183,9 +184,20 @@ class DynamixelOptions(BaseModel):
         default_factory=dict, description="twin: options of the simulated world (pybullet backend's fields)"
     )
     stand: tuple[float, float, float] | None = Field(
-        None, description="twin: ball centre on its stand, robot frame, m (default: hilrt.motion.pick)"
+        None,
+        description="ball centre on its stand, robot frame, m (default: hilrt.motion.pick.default_stand); checked "
+        "against the arms' reach and the pick's collisions when the backend starts",
     )
     gui: bool = Field(False, description="twin: open PyBullet's window on the twin (needs a display)")
+    pick: bool | None = Field(
+        None,
+        description="pick the ball from its stand before each throw (seed §4.3); default: on for the twin and "
+        "real ports, off for the plain emulator (no ball)",
+    )
+    pick_retries: int = Field(
+        2, ge=0, le=10, description="pick attempts after a failed one before the operator is asked"
+    )
+    pick_settle: float = Field(0.3, ge=0.0, le=5.0, description="s held after the lift before the check")
     pick_speed: float = Field(
         1.5,
         gt=0.0,
@@ -257,6 +269,11 @@ class DynamixelBackend:
         self.emulator_procs: list[subprocess.Popen[str]] = []
         self.buses: dict[str, DynamixelBus] = {}
         self.arms: dict[str, DynamixelArm] = {}  # type: ignore[assignment]
+        if options.stand is not None:
+            problems = check_stand(np.asarray(options.stand, dtype=float), experiment.robot)
+            if problems:
+                raise ConfigError(f"backend.stand: {problems[0]}")
+        self.pick_enabled = options.pick if options.pick is not None else bool(options.twin or real)
         self.twin: TwinProcess | None = None
         if options.twin:
             self.twin = TwinProcess(experiment, gui=options.gui, return_delay=250, baud=options.baud)
@@ -302,6 +319,7 @@ class DynamixelBackend:
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._trial_done = False
+        self.pick_log: list[PickResult] = []
         self.trial_duration: float | None = None
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
@@ -400,6 +418,12 @@ class DynamixelBackend:
                         f"(largest error {float(np.max(np.abs(state.position - home))):.3f} rad)",
                     )
                 )
+        if self.pick_enabled:
+            stand = self.stand_position()
+            problems = check_stand(stand, self.experiment.robot)
+            out += [(False, p) for p in problems] or [
+                (True, f"stand at {np.round(stand, 3).tolist()} m: within reach, the pick is collision-free")
+            ]
         return out
 
     def release(self) -> None:
@@ -486,7 +510,7 @@ class DynamixelBackend:
         if faults:
             raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
         await self._first_trial(plan)
-        if self.twin is not None:
+        if self.pick_enabled:
             await self.reset()
             o = self.options
             start = {s: np.asarray(plan.start(s), dtype=float) for s in SIDES}
@@ -500,8 +524,9 @@ class DynamixelBackend:
                     o.prepare_tolerance,
                     o.prepare_timeout,
                 )
-                # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
-                self.twin.control.call("seat", max_offset=10.0)
+                if self.twin is not None:
+                    # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
+                    self.twin.control.call("seat", max_offset=10.0)
             except RuntimeError as exc:
                 raise PrepareError(f"prepare: {exc}", "start_pose") from None
             return
@@ -532,48 +557,124 @@ class DynamixelBackend:
                     await arm.hold()
                 raise PrepareError(f"prepare: start pose not reached (error {err:.3f} rad)", "start_pose")
 
-    async def reset(self) -> None:
-        """Twin only: the ball back on its stand (what a person does at the robot) and the pick: both arms
-        through :func:`hilrt.motion.pick.pick_sequence` from where they are, ending with the ball lifted."""
-        if self.twin is None:
-            raise RuntimeError("reset: only the twin can put the ball back on its stand")
-        from hilrt.motion.pick import pick_sequence
+    # -- the pick (seed §4.3): twin's motion, checks/retries/operator of hilrt_dynamixel.cycle ----------------
+    def stand_position(self) -> np.ndarray:
+        """The ball's centre on its stand, robot frame (m): ``backend.stand``, the twin's, or the default."""
+        if self.twin is not None:
+            return np.asarray(self.twin.control.call("status")["stand"], dtype=float)
+        if self.options.stand is not None:
+            return np.asarray(self.options.stand, dtype=float)
+        from hilrt.motion.pick import default_stand
 
+        return default_stand(self.experiment)
+
+    async def reset(self) -> None:
+        """The ball on its stand and picked: attempts of :meth:`_pick_attempt`, each checked by
+        :meth:`_check_held`, retried ``pick_retries`` times, then the operator decides
+        (:func:`hilrt_dynamixel.cycle.pick_with_retries`; :class:`~hilrt_dynamixel.cycle.PickFailed` when the
+        rollout is skipped). Ends with the ball lifted between the grippers."""
         await self.connect()
         for a in self.arms.values():
             if not a.enabled:
                 await a.enable()
+        result = await pick_with_retries(
+            self._pick_attempt, self._check_held, self._open_cradles, self.ask, self.options.pick_retries
+        )
+        self.pick_log.append(result)
+        if self.twin is not None:
+            try:
+                self.twin.control.call("seat")  # a known limit of the twin's cradles (PhysicsTwin.seat_ball)
+            except RuntimeError as exc:
+                raise PrepareError(f"pick: {exc}", "pick") from None
+
+    def _pick_sequence(self, start: np.ndarray | None = None) -> list:
+        from hilrt.motion.pick import pick_sequence
+
+        return pick_sequence(self.stand_position(), self.experiment.robot, start=start)
+
+    async def _move(self, poses: list, speed: float) -> None:
+        o = self.options
+        await move_through(
+            self.arms,
+            self.clock,
+            [{"left": p.left, "right": p.right} for p in poses],
+            speed,
+            self.period,
+            o.prepare_tolerance,
+            o.prepare_timeout,
+        )
+
+    async def _pick_attempt(self, attempt: int) -> None:
+        """One pick: cradles open beside the stand, the ball put on it (the twin does it; on the robot a person,
+        asked), around the ball, squeeze, lift. Raises :class:`~hilrt_dynamixel.cycle.PickError`."""
         now = await self.arms["left"].exchange(None)
-        stand = np.asarray(self.twin.control.call("status")["stand"])
-        seq = pick_sequence(stand, self.experiment.robot, start=now.position)
+        seq = self._pick_sequence(start=now.position)
         k = next(i for i, p in enumerate(seq) if p.name == "above") + 1
         o = self.options
-
-        async def move(poses: list, speed: float) -> None:
-            await move_through(
-                self.arms,
-                self.clock,
-                [{"left": p.left, "right": p.right} for p in poses],
-                speed,
-                self.period,
-                o.prepare_tolerance,
-                o.prepare_timeout,
-            )
-
         try:
-            await move(seq[:k], o.pick_speed)  # cradles open and out of the way
-            # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
-            self.twin.control.call("place_ball")
-            await asyncio.sleep(0.2)
+            await self._move(seq[:k], o.pick_speed)  # cradles open and out of the way
+            if self.twin is not None:
+                # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
+                self.twin.control.call("place_ball")
+                await asyncio.sleep(0.2)
+            else:
+                key = await self.ask(
+                    "put the ball on the stand, press Enter; s skips this rollout; space e-stops",
+                    {"enter": "ball is on the stand", "s": "skip this rollout", "space": "e-stop"},
+                )
+                if key != "enter":
+                    raise PickFailed(
+                        "e-stop by the operator" if key == "space" else "the operator skipped this rollout",
+                        "estop" if key == "space" else "failed_pick",
+                    )
             t = next(i for i, p in enumerate(seq) if p.name == "touch") + 1
-            await move(seq[k:t], 0.5 * o.pick_speed)  # around the ball, at half speed
-            # The stand leaves the scene before the squeeze (physics.PhysicsTwin.stand_collides says why): the
-            # ball drops the last millimetres into the cradles and the squeeze seats it where a throw expects.
-            self.twin.control.call("stand", collide=False)
-            await move(seq[t:], 0.5 * o.pick_speed)
-            self.twin.control.call("seat")  # a known limit of the twin's cradles (PhysicsTwin.seat_ball)
+            await self._move(seq[k:t], 0.5 * o.pick_speed)  # around the ball, at half speed
+            if self.twin is not None:
+                # The stand leaves the scene before the squeeze (physics.PhysicsTwin.stand_collides says why):
+                # the ball drops the last millimetres into the cradles and the squeeze seats it.
+                self.twin.control.call("stand", collide=False)
+            await self._move(seq[t:], 0.5 * o.pick_speed)  # squeeze and lift
+        except PickFailed:
+            raise
         except RuntimeError as exc:
-            raise PrepareError(f"pick: {exc}", "pick") from None
+            faults = [f for a in self.arms.values() for f in a.faults()]
+            if faults and faults[0].kind == "hardware_error":
+                raise PrepareError(f"pick: {exc}", "hardware_error") from None  # not a retry: a servo fault
+            raise PickError(f"pick motion: {exc}") from None
+
+    def observe_ball(self) -> np.ndarray | None:
+        """Where the ball is now (robot frame, m), or None when nobody can see it. The tracker is not wired into
+        this backend yet; on the twin its simulated ball stands in for it (the pick check's only use)."""
+        if self.twin is None:
+            return None
+        truth = self.twin.control.call("truth", since=time.monotonic() - 0.2)
+        return np.asarray(truth["xyz"][-1], dtype=float) if truth["xyz"] else None
+
+    async def _check_held(self) -> tuple[bool | None, str]:
+        """After the lift: is the ball between the grippers (:func:`hilrt_dynamixel.cycle.ball_held`)?"""
+        from hilrt.motion.pick import LIFT
+
+        await asyncio.sleep(self.options.pick_settle)  # a ball that slips does so in the first moments
+        states = {s: await self.arms[s].exchange(None) for s in SIDES}
+        return ball_held(
+            self.observe_ball(),
+            states["left"].position,
+            states["right"].position,
+            self.experiment.robot,
+            self.stand_position(),
+            LIFT,
+        )
+
+    async def _open_cradles(self) -> None:
+        """After a failed attempt: the cradles open beside the stand (the ball, if still there, stays)."""
+        seq = self._pick_sequence()
+        opened = [p for p in seq if p.name in ("open", "above")]
+        try:
+            await self._move(opened, 0.5 * self.options.pick_speed)
+        except RuntimeError as exc:
+            raise PrepareError(
+                f"pick: cannot open the cradles after a failed attempt: {exc}", "pick"
+            ) from None
 
     async def finish(self) -> BallTrail:
         """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
