@@ -113,7 +113,12 @@ def dry_run(
     """The dry run of ``cfg`` (see the module docstring); nothing moves."""
     parts = parts or Parts()
     report = plan_checks(cfg, pm, parts, rollouts)
-    backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
+    options = dict(cfg.backend.options)
+    model = pm.get("backend", cfg.backend.name).config_model
+    if model is not None and "without_ball" in model.model_fields:
+        # A backend that refuses to run rollouts without ball tracking may still be checked: nothing is thrown.
+        options["without_ball"] = True
+    backend = pm.create("backend", cfg.backend.name, options, experiment=cfg, seed=cfg.seed)
     try:
         report.preflight = asyncio.run(_preflight(backend))
     except Exception as exc:  # a bus that cannot be opened, a servo that does not answer: a finding

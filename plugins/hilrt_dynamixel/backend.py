@@ -638,8 +638,10 @@ class DynamixelBackend:
             raise
         except RuntimeError as exc:
             faults = [f for a in self.arms.values() for f in a.faults()]
-            if faults and faults[0].kind == "hardware_error":
-                raise PrepareError(f"pick: {exc}", "hardware_error") from None  # not a retry: a servo fault
+            if faults or "no valid reply" in str(exc):
+                # The bus or a servo failed, not the pick: a failed rollout of that kind, not a pick retry.
+                kind = faults[0].kind if faults else "bus_timeout"
+                raise PrepareError(f"pick: {exc}", kind) from None
             raise PickError(f"pick motion: {exc}") from None
 
     def observe_ball(self) -> np.ndarray | None:
