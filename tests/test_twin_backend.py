@@ -20,7 +20,10 @@ pytestmark = [pytest.mark.physics, pytest.mark.realtime, pytest.mark.slow]
 
 def _twin(**options: object) -> DynamixelBackend:
     cfg = ExperimentConfig.model_validate(
-        {"name": "twin", "backend": {"name": "dynamixel", "twin": True, "timeout": 0.05, **options}}
+        {
+            "name": "twin",
+            "backend": {"name": "dynamixel", "twin": True, "timeout": 0.05, "assume_yes": True, **options},
+        }
     )
     backend = PluginManager.default().create("backend", "dynamixel", cfg.backend.options, experiment=cfg)
     assert isinstance(backend, DynamixelBackend) and backend.twin is not None

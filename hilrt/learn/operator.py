@@ -86,6 +86,8 @@ class Operator:
         self._tag = f"{os.getpid()}-{int(time.time())}"
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._eof = self._in is None and not yes
+        """No terminal input (stdin closed, or none): only the bus can answer."""
         self._old_tty: Any = None
         self._reader: threading.Thread | None = None
         self._listener: Any = None
@@ -127,18 +129,27 @@ class Operator:
             try:
                 ch = os.read(fd, 1).decode(errors="replace")
             except OSError:
-                return
+                break
             if not ch:
-                return
+                break
             self._key(_KEYS.get(ch, ch.lower()))
+        self._eof = True
+        self._answers.put(("", "", "eof"))
 
     def _read_lines(self) -> None:
         assert self._in is not None
-        for line in self._in:
-            if self._stop.is_set():
-                return
-            text = line.rstrip("\r\n")
-            self._key("enter" if text == "" else "space" if text.strip() == "" else text.strip().lower()[:1])
+        try:
+            for line in self._in:
+                if self._stop.is_set():
+                    return
+                text = line.rstrip("\r\n")
+                self._key(
+                    "enter" if text == "" else "space" if text.strip() == "" else text.strip().lower()[:1]
+                )
+        except (OSError, ValueError):
+            pass
+        self._eof = True
+        self._answers.put(("", "", "eof"))  # wakes a waiting ask()
 
     def _key(self, key: str) -> None:
         for cb in self._key_callbacks.get(key, ()):
@@ -192,6 +203,12 @@ class Operator:
         deadline = None if timeout is None else time.monotonic() + timeout
         try:
             while True:
+                if self._eof and self.bus is None:
+                    self._publish(pid, text, choices, state="timeout")
+                    raise OperatorTimeout(
+                        f"nobody can answer {text!r}: the terminal input is closed and there is no bus "
+                        "(give --yes to answer every prompt, or run with a terminal)"
+                    )
                 self._publish(pid, text, choices, state="open")
                 wait = (
                     REPUBLISH if deadline is None else max(0.0, min(REPUBLISH, deadline - time.monotonic()))
@@ -203,6 +220,8 @@ class Operator:
                         self._publish(pid, text, choices, state="timeout")
                         raise OperatorTimeout(f"no answer to {text!r} within {timeout:g} s") from None
                     continue
+                if by == "eof":
+                    continue  # the loop's first check raises when nobody else can answer
                 if got_pid != pid:
                     continue
                 if key not in choices:

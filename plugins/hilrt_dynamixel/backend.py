@@ -45,7 +45,7 @@ from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
-from hilrt_dynamixel.trial import move_to, trial_swing
+from hilrt_dynamixel.trial import trial_swing
 from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
@@ -165,7 +165,7 @@ class DynamixelOptions(BaseModel):
     prompts: bool | None = Field(
         None,
         description="ask the operator before the first motion and at each step that needs a person (terminal "
-        "and bus, hilrt.learn.operator); default: on when an arm is on a real port",
+        "and bus, hilrt.learn.operator); default: on for real ports and the twin",
     )
     assume_yes: bool = Field(False, description="answer every operator prompt 'enter' (hilrt run --yes)")
     without_ball: bool = Field(
@@ -314,7 +314,8 @@ class DynamixelBackend:
                 write_limits=options.write_limits,
             )
         self._warned_no_tracker = False
-        self.prompts = options.prompts if options.prompts is not None else bool(real)
+        # The twin stands in for the robot: the same prompts (answered by a person, the bus or --yes).
+        self.prompts = options.prompts if options.prompts is not None else bool(real or options.twin)
         self._operator: Operator | None = None
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
@@ -473,8 +474,8 @@ class DynamixelBackend:
             return
         if self.prompts:
             key = await self.ask(
-                f"trial swing: the first throw at {speed:.0%} speed, without the ball: clear the workspace, "
-                "press Enter; s skips the trial",
+                f"trial swing: the first throw at {speed:.0%} speed, without the ball: take the ball off, move the "
+                "stand out of the way (the start pose is where the stand is), press Enter; s skips the trial",
                 {"enter": "swing", "s": "skip the trial"},
             )
             if key != "enter":
@@ -482,8 +483,19 @@ class DynamixelBackend:
                 return
         o = self.options
         start = {s: self.arms[s].limits.clip(np.asarray(plan.start(s), dtype=float)) for s in self.arms}
+        if self.twin is not None:  # what the operator does on the robot: ball off, stand out of the way
+            self.twin.control.call("place_ball", xyz=[0.0, 1.5, 0.13])
+            self.twin.control.call("stand", collide=False)
         try:
-            await move_to(self.arms, self.clock, start, o.prepare_speed, self.period, o.prepare_timeout)
+            await move_through(
+                self.arms,
+                self.clock,
+                [start],
+                o.prepare_speed,
+                self.period,
+                o.prepare_tolerance,
+                o.prepare_timeout,
+            )
             took = await trial_swing(self.arms, self.clock, plan, speed, self.period)
         except RuntimeError as exc:
             raise PrepareError(f"trial swing: {exc}", "trial_swing") from None
@@ -613,11 +625,7 @@ class DynamixelBackend:
         o = self.options
         try:
             await self._move(seq[:k], o.pick_speed)  # cradles open and out of the way
-            if self.twin is not None:
-                # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
-                self.twin.control.call("place_ball")
-                await asyncio.sleep(0.2)
-            else:
+            if self.prompts:
                 key = await self.ask(
                     "put the ball on the stand, press Enter; s skips this rollout; space e-stops",
                     {"enter": "ball is on the stand", "s": "skip this rollout", "space": "e-stop"},
@@ -627,6 +635,10 @@ class DynamixelBackend:
                         "e-stop by the operator" if key == "space" else "the operator skipped this rollout",
                         "estop" if key == "space" else "failed_pick",
                     )
+            if self.twin is not None:
+                # The ball goes back on its stand only now: a person at the robot does it while the arms wait.
+                self.twin.control.call("place_ball")
+                await asyncio.sleep(0.2)
             t = next(i for i, p in enumerate(seq) if p.name == "touch") + 1
             await self._move(seq[k:t], 0.5 * o.pick_speed)  # around the ball, at half speed
             if self.twin is not None:

@@ -36,32 +36,6 @@ def stretched_targets(
     return t, out
 
 
-async def move_to(
-    arms: dict[str, Any], clock: Any, q1: dict[str, np.ndarray], speed: float, period: float, timeout: float
-) -> None:
-    """A straight joint-space line from where the arms are to ``q1`` (side -> (6,)) at ``speed`` rad/s for the
-    joint that moves furthest; RuntimeError (arms holding) on a fault or if q1 is not reached in time."""
-    states = await asyncio.gather(*(arms[s].exchange(None) for s in arms))
-    q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
-    dist = max(float(np.max(np.abs(q1[s] - q0[s]))) for s in arms)
-    duration = dist / speed
-    t0 = clock.now()
-    deadline = t0
-    while True:
-        deadline += period
-        await clock.sleep_until(deadline)
-        a = min(1.0, (clock.now() - t0) / duration) if duration > 0 else 1.0
-        states = await asyncio.gather(*(arms[s].exchange(q0[s] + a * (q1[s] - q0[s])) for s in arms))
-        faults = [f for arm in arms.values() for f in arm.faults()]
-        err = max(float(np.max(np.abs(st.position - q1[s]))) for s, st in zip(arms, states, strict=True))
-        if faults or clock.now() - t0 > duration + timeout:
-            for arm in arms.values():
-                await arm.hold()
-            raise RuntimeError(faults[0].message if faults else f"pose not reached (error {err:.3f} rad)")
-        if a >= 1.0 and err <= 0.02:
-            return
-
-
 async def trial_swing(
     arms: dict[str, Any], clock: Any, plan: WaypointPlan, speed: float, period: float
 ) -> float:
@@ -82,4 +56,4 @@ async def trial_swing(
     return clock.now() - t0
 
 
-__all__ = ["move_to", "stretched_targets", "trial_swing"]
+__all__ = ["stretched_targets", "trial_swing"]
