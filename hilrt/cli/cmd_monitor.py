@@ -54,6 +54,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="with --once: collect for S s after a run is seen",
     )
+    p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="stream the robot (URDF joints), waypoints, ball trail, hoop and fitness to a rerun viewer",
+    )
+    p.add_argument(
+        "--rerun-connect", metavar="URL", help="with --rerun: a running viewer (rerun+http://HOST:9876/proxy)"
+    )
+    p.add_argument("--rerun-save", type=Path, metavar="FILE.rrd", help="with --rerun: write an .rrd instead")
+    p.add_argument("--duration", type=float, metavar="S", help="with --rerun: stop after S seconds")
     p.add_argument("--namespace", help="Zenoh namespace of the rig (bus.namespace)")
     p.add_argument("--certs", type=Path, metavar="DIR", help="operator credentials (`hilrt bus certs`)")
     p.add_argument(
@@ -210,15 +220,41 @@ def render(snap: dict[str, Any], endpoint: str) -> Any:
     return Group(*parts)
 
 
+def _local_session(args: argparse.Namespace) -> Any:
+    """A session on the hub's local e-stop socket (docs/bus.md, "Threat model"), opened once per monitor."""
+    from hilrt.bus import BusError, BusSession
+    from hilrt.bus.auth import local_estop_path
+    from hilrt.config.schema import BusConfig
+
+    cached = getattr(args, "_local_bus", None)
+    if cached is not None:
+        return cached
+    cfg = BusConfig(connect=list(args.connect) or ["tcp/127.0.0.1:7447"], namespace=args.namespace)
+    sock = local_estop_path(cfg, hub=False)
+    if sock is None or not sock.exists():
+        raise CLIError(
+            f"no local e-stop socket at {sock}: the hub does not run on this machine (or its bus.estop_socket "
+            "is off); an e-stop from another machine needs operator credentials (--certs DIR)"
+        )
+    try:
+        args._local_bus = BusSession.open(cfg, role="monitor", identity="local")
+    except BusError as exc:
+        raise CLIError(f"local e-stop socket {sock}: {exc}") from None
+    return args._local_bus
+
+
 def _send_verb(bus: Any, state: Any, args: argparse.Namespace, verb: str) -> tuple[bool, str]:
     """Send one command; (whether a subscriber matched, what to tell the user). CLIError without credentials."""
     from hilrt.bus import send_command
 
     if args.certs is None:
-        raise CLIError(
-            "the monitor is read-only: commands need operator credentials (--certs DIR, made by "
-            "`hilrt bus certs`, and a hub started with bus.certs)"
-        )
+        if verb != "estop":
+            raise CLIError(
+                "the monitor is read-only: commands need operator credentials (--certs DIR, made by "
+                "`hilrt bus certs`, and a hub started with bus.certs); only the e-stop is accepted without "
+                "them, from this machine"
+            )
+        bus = _local_session(args)
     run_id = args.run_id
     robot = args.robot
     if robot is None or (run_id is None and verb != "estop"):
@@ -291,7 +327,7 @@ class _Keys:
 
     @staticmethod
     def available(args: argparse.Namespace) -> bool:
-        return args.certs is not None and sys.stdin.isatty()
+        return sys.stdin.isatty()  # without --certs only the e-stop key works (the local socket)
 
     def _read(self) -> None:
         import os
@@ -340,6 +376,10 @@ def main(args: argparse.Namespace) -> int:
     if args.json and not args.once:
         raise CLIError("--json needs --once (the live dashboard is for terminals)")
     deadline = None if timeout is None else time.monotonic() + timeout
+    if args.rerun:
+        return _rerun(args, deadline)
+    if args.rerun_connect or args.rerun_save or args.duration is not None:
+        raise CLIError("--rerun-connect, --rerun-save and --duration go with --rerun")
     bus = _open(args, deadline)
     endpoint = ", ".join(bus.endpoints)
     try:
@@ -368,6 +408,9 @@ def main(args: argparse.Namespace) -> int:
         return _live(watcher, args, endpoint, deadline, timeout)
     finally:
         bus.close()
+        local = getattr(args, "_local_bus", None)
+        if local is not None:
+            local.close()
 
 
 def _live(
@@ -409,3 +452,30 @@ def _live(
         if keys is not None:
             keys.restore()
     return 0
+
+
+def _rerun(args: argparse.Namespace, deadline: float | None) -> int:
+    from hilrt.viz.rerun_view import RerunView, watch_bus
+
+    if args.duration is not None and args.duration <= 0:
+        raise CLIError(f"--duration must be positive; found {args.duration}")
+    if args.once or args.json or args.send:
+        raise CLIError("--rerun streams to a viewer; it does not go with --once, --json or --send")
+    bus = _open(args, deadline)
+    try:
+        if args.rerun_save is not None:
+            view = RerunView.to_file(args.rerun_save)
+        else:
+            view = RerunView.viewer(connect=args.rerun_connect)
+        with view:
+            where = args.rerun_save or args.rerun_connect or "a rerun viewer"
+            print(f"streaming {', '.join(bus.endpoints)} to {where} (Ctrl-C to stop)", file=sys.stderr)
+            try:
+                n = watch_bus(view, bus, duration=args.duration)
+            except KeyboardInterrupt:
+                n = -1
+        if n >= 0:
+            print(f"{n} messages → {where}", file=sys.stderr)
+        return 0
+    finally:
+        bus.close()
