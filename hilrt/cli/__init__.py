@@ -30,6 +30,7 @@ COMMANDS: tuple[str, ...] = (
     "bus",
     "bench",
     "robot",
+    "demo",
     "dxl",
     "vision",
     "version",
