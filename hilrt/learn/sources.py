@@ -35,29 +35,31 @@ def top_packages(modules: Iterable[str]) -> tuple[str, ...]:
     return tuple(sorted({"hilrt", *(m.split(".", 1)[0] for m in modules if m)}))
 
 
-def _files(package: str) -> tuple[Path, list[Path]]:
-    """The directory holding ``package`` and its ``.py`` files (found on ``sys.path``, not imported)."""
+def _files(package: str) -> list[tuple[str, Path]]:
+    """``(name, path)`` of the ``.py`` files of ``package`` (found on ``sys.path``, not imported); ``name`` is
+    relative to the directory holding the package."""
     spec = importlib.util.find_spec(package)
-    if spec is None or spec.origin is None:
-        return Path(), []
-    if spec.submodule_search_locations:  # a package: every module below it
+    if spec is None:
+        return []
+    if spec.submodule_search_locations:  # a package (also a namespace package): every module below it
         roots = [Path(p) for p in spec.submodule_search_locations]
-        return roots[0].parent, sorted(f for r in roots for f in r.rglob("*.py"))
+        return sorted((str(f.relative_to(r.parent)), f) for r in roots for f in r.rglob("*.py"))
+    if spec.origin is None or not spec.origin.endswith(".py"):
+        return []
     origin = Path(spec.origin)
-    return origin.parent, [origin] if origin.suffix == ".py" else []
+    return [(origin.name, origin)]
 
 
 def source_digest(packages: Iterable[str]) -> Digest:
     """sha256 of every ``.py`` file of ``packages`` as they are on disk now (≈ 30 ms for ``hilrt``)."""
     out: list[tuple[str, str]] = []
     for package in packages:
-        base, files = _files(package)
-        for f in files:
+        for name, f in _files(package):
             try:
                 data = f.read_bytes()
             except OSError:  # removed while we looked: a difference like any other
                 data = b"<unreadable>"
-            out.append((str(f.relative_to(base)), hashlib.sha256(data).hexdigest()))
+            out.append((name, hashlib.sha256(data).hexdigest()))
     return tuple(sorted(out))
 
 
