@@ -15,9 +15,11 @@ See docs/bus.md for the layout, an example payload per key, and how to set up au
 from hilrt.bus.bridge import AsyncSubscriber, LoopInbox
 from hilrt.bus.codec import SCHEMA_VERSION, PayloadError
 from hilrt.bus.commands import Command, CommandListener, send_command
-from hilrt.bus.publisher import BallPublisher, BusObserver, EstopRelay, RunControl, RunPublisher
+from hilrt.bus.estop_relay import EstopRelay
+from hilrt.bus.run_publisher import RunControl, RunPublisher
 from hilrt.bus.runtime_link import RuntimeLink
 from hilrt.bus.session import BusError, BusSession
+from hilrt.bus.telemetry import BallPublisher, BusObserver
 
 __all__ = [
     "SCHEMA_VERSION",

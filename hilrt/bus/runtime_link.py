@@ -14,8 +14,9 @@ from __future__ import annotations
 from typing import Any
 
 from hilrt.bus.commands import Command, CommandListener
-from hilrt.bus.publisher import BusObserver, EstopRelay
+from hilrt.bus.estop_relay import EstopRelay
 from hilrt.bus.session import BusSession
+from hilrt.bus.telemetry import BusObserver
 from hilrt.runtime.estop import EStop
 
 __all__ = ["EstopRelay", "RuntimeLink"]

@@ -218,7 +218,7 @@ def _row(stem: str, frame: Any, obs: Any) -> dict[str, Any]:
 
 def _publisher(exp: ExperimentConfig) -> Any:
     from hilrt.bus import BusSession
-    from hilrt.bus.publisher import BallPublisher
+    from hilrt.bus.telemetry import BallPublisher
 
     try:
         bus = BusSession.open(exp.bus, role="camera")

@@ -394,8 +394,9 @@ class Episode:
         """Publish this episode's joint states / loop statistics on the bus (``telemetry``) and let an
         authenticated bus e-stop stop its runtime (always), if the bus is built and reachable."""
         try:
-            from hilrt.bus.publisher import BusObserver, EstopRelay
+            from hilrt.bus.estop_relay import EstopRelay
             from hilrt.bus.session import BusSession
+            from hilrt.bus.telemetry import BusObserver
         except ImportError:
             return
         try:

@@ -38,8 +38,9 @@ class FakeRun:
     ) -> None:
         import numpy as np
 
-        from hilrt.bus.publisher import BusObserver, RunPublisher
+        from hilrt.bus.run_publisher import RunPublisher
         from hilrt.bus.session import BusSession
+        from hilrt.bus.telemetry import BusObserver
 
         self.np = np
         self.bus = BusSession.open(cfg, role="runner")
