@@ -2,7 +2,7 @@
 # rewards from the Kinect ball tracker. Sequential rollouts; a person or the tracker confirms the ball is
 # back on its stand. Real robot: ball 200 g, hoop radius 0.16 m.
 name: robot_hoop
-description: Hoop task on the real robot (Dynamixel PRO, Kinect v2 tracker, seed ch. 5.4)
+description: Hoop task on the real robot (Dynamixel PRO, Kinect v2 tracker, seed §5.4)
 seed: 1
 generations: 36
 task:

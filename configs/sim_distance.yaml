@@ -1,6 +1,6 @@
-# The seed's §5.2: throw as far as possible in simulation, CMA-ES with σ0 = 0.85 for 130 iterations.
+# The seed's §5.3.1: throw as far as possible in simulation, CMA-ES with σ0 = 0.85 for 130 iterations.
 name: sim_distance
-description: Maximise the throw distance (simulation, CMA-ES, seed ch. 5.2)
+description: Maximise the throw distance (simulation, CMA-ES, seed §5.3.1)
 seed: 1
 generations: 130
 task:

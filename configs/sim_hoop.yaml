@@ -1,7 +1,7 @@
-# The seed's §5.3: throw the ball into a hoop in simulation, CMA-ES with σ0 = 1.0 for 48 iterations.
+# The seed's §5.3.2: throw the ball into a hoop in simulation, CMA-ES with σ0 = 1.0 for 48 iterations.
 # Run: hilrt run configs/sim_hoop.yaml        Check: hilrt validate configs/sim_hoop.yaml
 name: sim_hoop
-description: Throw the ball into the hoop (simulation, CMA-ES, seed ch. 5.3)
+description: Throw the ball into the hoop (simulation, CMA-ES, seed §5.3.2)
 seed: 1
 generations: 48
 stop:

@@ -55,7 +55,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": MEAN_STOP,
+        "sets": [*MEAN_STOP, "policy.codec=mirrored", "optimizer.groups=joint"],
     },
     "hoop_power": {
         "label": "floor: sim hoop, PoWER-style reward-weighted averaging (mirrored 54)",
@@ -155,6 +155,8 @@ def replay_seed(name: str, run: Path, repeats: int, perturb_sets: list[str] = ()
         old = json.loads(path.read_text())
         if old.get("key") == key:
             return old
+    if not cfg.perturb.active:
+        raise SystemExit(f"{run}: its config sets no perturb: amount; pass --perturb-set KEY=VALUE")
     policy = ThrowPolicy.from_config(cfg)
     x, _ = vector_from(policy, run=run, which="mean")
     t0 = time.perf_counter()
