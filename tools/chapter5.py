@@ -63,9 +63,10 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": [*MEAN_STOP, "optimizer={name: power}"],
     },
     "hoop_random": {
-        "label": "floor: sim hoop, random search σ 1 around the demonstration, 24 generations (360 rollouts)",
+        "label": "floor: sim hoop, random search σ 1 around the demonstration, 12 generations (192 rollouts)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer={name: random}", "generations=24", "stop.success_streak=1"],
+        # 12 generations: about the budget after which CMA-ES's mean has learnt (its median learned rollouts)
+        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1"],
     },
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
