@@ -223,7 +223,11 @@ def seed_record(run: Path) -> dict[str, Any]:
 
 def summarise(name: str, runs: Path) -> dict[str, Any]:
     seeds = sorted((p for p in (runs / name).glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
-    recs = [seed_record(p) for p in seeds if (p / "status.json").exists()]
+    def finished(p: Path) -> bool:
+        st = p / "status.json"
+        return st.exists() and json.loads(st.read_text()).get("status") == "finished"
+
+    recs = [seed_record(p) for p in seeds if finished(p)]  # a run still going (or interrupted) is left out
 
     def med(key: str, missing_as: float | None = None) -> float | None:
         vals = [r[key] for r in recs if r[key] is not None]
