@@ -33,7 +33,7 @@ import orjson
 import zenoh
 
 from hilrt.bus import codec, keys
-from hilrt.bus.auth import command_acl, tls_transport
+from hilrt.bus.auth import LOCAL_LINK, command_acl, local_estop_path, tls_transport
 from hilrt.config.schema import BusConfig
 
 log = logging.getLogger(__name__)
@@ -51,20 +51,25 @@ class BusError(RuntimeError):
     """The bus could not be opened or used (message says why and what to try)."""
 
 
+_EXIT_LOCK = threading.Lock()
+
+
 def _close_all() -> None:
-    with _OPEN_LOCK:
-        sessions = list(_OPEN)
-    for s in sessions:
-        s._refs = 1  # exiting: close shared sessions too
-        s.close(timeout=1.0)
+    with _EXIT_LOCK:  # the exit thread and atexit may both get here
+        with _OPEN_LOCK:
+            sessions = list(_OPEN)
+        for s in sessions:
+            s._refs = 1  # exiting: close shared sessions too
+            s.close(timeout=1.0)
 
 
 def _forget_after_fork() -> None:
     # Zenoh's threads do not survive fork(): a child must neither use nor close its parent's sessions.
-    global _SHARED
+    global _SHARED, _HOOKED
     with contextlib.suppress(Exception):
         _OPEN.clear()
     _SHARED = None
+    _HOOKED = False  # the exit thread did not survive the fork either
 
 
 if hasattr(os, "register_at_fork"):
@@ -76,13 +81,17 @@ def _install_exit_hook() -> None:
     if _HOOKED:
         return
     _HOOKED = True
-    # threading._register_atexit runs before the interpreter joins non-daemon threads (plain atexit runs
-    # after, too late for zenoh's callback threads); concurrent.futures relies on the same hook.
-    reg = getattr(threading, "_register_atexit", None)
-    if reg is not None:
-        with contextlib.suppress(RuntimeError):  # interpreter already shutting down
-            reg(_close_all)
+    # Sessions must close before the interpreter joins non-daemon threads (a thread blocked on a Zenoh callback
+    # or query would keep the process alive); plain atexit runs after that join, too late. The main thread
+    # finishes first, so a daemon thread waiting for it closes the sessions at the start of shutdown, beside
+    # the join. atexit stays as the fallback for exits that do not finish the main thread normally.
+    threading.Thread(target=_close_when_main_ends, name="hilrt-bus-exit", daemon=True).start()
     atexit.register(_close_all)
+
+
+def _close_when_main_ends() -> None:
+    threading.main_thread().join()
+    _close_all()
 
 
 def _client_endpoint(listen: str) -> str:
@@ -125,11 +134,17 @@ def zenoh_config_dict(
         if certs is not None:
             lst += list(cfg.tls_listen)
             d["transport"] = tls_transport(certs, "hub")
+        sock = local_estop_path(cfg)
+        if sock is not None:
+            lst.append(f"{LOCAL_LINK}/{sock}")
         d.update(mode=cfg.mode if cfg.mode != "client" else "peer", listen={"endpoints": lst})
         d["connect"] = {"endpoints": list(connect if connect is not None else cfg.connect)}
         d["access_control"] = command_acl(tls_commands=certs is not None)
     else:
-        if connect:
+        sock = local_estop_path(cfg, hub=False)
+        if identity == "local" and sock is not None:
+            eps = [f"{LOCAL_LINK}/{sock}"]
+        elif connect:
             eps = list(connect)
         elif cfg.connect:
             eps = list(cfg.connect)
@@ -145,6 +160,20 @@ def zenoh_config_dict(
             connect={"endpoints": eps, "timeout_ms": int(cfg.connect_timeout * 1000)},
         )
     return d
+
+
+def _clear_stale_socket(path: Path) -> None:
+    """Remove the socket file of a hub that is gone (nothing accepts on it), so this hub can listen there."""
+    if not path.exists():
+        return
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        probe.connect(str(path))
+    except OSError:
+        with contextlib.suppress(FileNotFoundError):  # another hub may have removed it meanwhile
+            path.unlink()
+    finally:
+        probe.close()
 
 
 class BusSession:
@@ -194,6 +223,9 @@ class BusSession:
         if is_hub and connect and listen == []:
             is_hub = False
         d = zenoh_config_dict(cfg, hub=is_hub, listen=listen, connect=connect, certs=certs, identity=identity)
+        sock = local_estop_path(cfg) if is_hub else None
+        if sock is not None:
+            _clear_stale_socket(sock)
         try:
             z = zenoh.open(zenoh.Config.from_json5(orjson.dumps(d).decode()))
         except zenoh.ZError as exc:
@@ -206,6 +238,8 @@ class BusSession:
             verb = "listen on" if is_hub else "connect to"
             raise BusError(f"cannot {verb} {', '.join(where)}: {str(exc).split(' at ')[0]}") from None
         eps = d["listen"]["endpoints"] if is_hub else d["connect"]["endpoints"]
+        if sock is not None and sock.exists():
+            os.chmod(sock, 0o600)  # the local e-stop: this user's processes only
         log.debug("bus: %s session (%s) on %s", role, "hub" if is_hub else "client", eps)
         return cls(z, cfg, role, is_hub, eps)
 

@@ -74,7 +74,7 @@ def scenes(quick: bool) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, l
     distances = [1.0, 2.0, 3.0, 4.0] if quick else [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
     offsets = [(0.0, 0.0), (0.3, 0.1)] if quick else [(0.0, 0.0), (0.3, 0.1), (-0.25, -0.15)]
     balls = [
-        (f"{d:.1f} m ({dx:+.2f}, {dz:+.2f})", [*eye, dx * d, d, dz * d])
+        (f"{d:.1f} m ({dx:+.2f}, {dz:+.2f})", eye + np.array([dx * d, d, dz * d]))
         for d in distances
         for dx, dz in offsets
     ]
@@ -155,7 +155,14 @@ def measure(quick: bool = False, repeat: int = 7, seed: int = 0) -> dict[str, An
         register_depth(cam, f.depth)
         reg.append(time.perf_counter() - a)
     ms, bare_ms = 1e3 * float(np.median(ours)), 1e3 * float(np.median(theirs))
+    goals = {
+        "fps_ge_60": 1e3 / ms >= 60.0,
+        "ratio_to_bare_ge_0.8": bare_ms / ms >= 0.8,
+        "error_le_10_mm": bool(errors) and max(errors) <= 0.01 and misses == 0,
+        "no_false_positives": not false_positives,
+    }
     return {
+        "goals": goals,
         "fps": round(1e3 / ms, 1),
         "ms_median": round(ms, 3),
         "ms_p90": round(1e3 * float(np.percentile(ours, 90)), 3),
@@ -218,4 +225,5 @@ def main(args: argparse.Namespace) -> int:
         f"false positives {out['false_positives']} of {out['frames']['no_ball']} frames without a ball"
     )
     print(f"whole-frame registration (not used by the tracker): {out['register_full_frame_ms_median']} ms")
+    print("goals: " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals"].items()))
     return 0
