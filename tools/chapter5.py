@@ -223,6 +223,7 @@ def seed_record(run: Path) -> dict[str, Any]:
 
 def summarise(name: str, runs: Path) -> dict[str, Any]:
     seeds = sorted((p for p in (runs / name).glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
+
     def finished(p: Path) -> bool:
         st = p / "status.json"
         return st.exists() and json.loads(st.read_text()).get("status") == "finished"
