@@ -6,7 +6,7 @@
 #   hilrt run configs/robot_hoop.yaml                        # the robot, with the operator at the terminal
 #   hilrt run configs/robot_hoop.yaml --set backend.twin=true --yes   # the digital twin, prompts answered
 name: robot_hoop
-description: Hoop task on the real robot (Dynamixel PRO, Kinect v2 tracker, seed ch. 5.4)
+description: Hoop task on the real robot (Dynamixel PRO, Kinect v2 tracker, seed §5.4)
 seed: 1
 generations: 36
 task:
