@@ -99,7 +99,8 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         run = RunPublisher(hub, "bot", "r1")
         run.on_command(run.control.handle)
 
-        plan = swing_plan(duration=8.0)
+        # Long enough that no host stall in the steps below reaches its end: only the e-stop can end it.
+        plan = swing_plan(duration=60.0)
         clock = WallClock()
         arms = {s: IdealArm(s, clock, q0=plan.start(s)) for s in SIDES}
         link = RuntimeLink(worker, "bot", decimation=5)
@@ -110,7 +111,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         seen: list[int] = []
         intruder.subscribe("hilrt/bot/arm/left/state", lambda k, m: seen.append(m["seq"]), kind="joint_state")
         task = asyncio.create_task(runtime.execute(plan))
-        assert await until(lambda: len(seen) > 10, timeout=5.0, poll=0.02), (
+        assert await until(lambda: len(seen) > 10, timeout=15.0, poll=0.02), (
             "telemetry reaches an unauthenticated monitor"
         )
 
@@ -130,7 +131,7 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         reasons = {why for _, why in link.listener.refused}
         assert reasons and all("wildcard" in why for why in reasons), reasons
         n = len(seen)
-        assert await until(lambda: len(seen) > n + 10, timeout=5.0, poll=0.02), (
+        assert await until(lambda: len(seen) > n + 10, timeout=15.0, poll=0.02), (
             "telemetry still flows after the refused commands"
         )
 
@@ -141,7 +142,9 @@ async def test_only_the_authenticated_estop_stops_the_arms(certs):
         assert rc == 0
         result = await asyncio.wait_for(task, 5.0)
         assert result.stop_reason == "estop"
-        assert result.duration < 7.0  # stopped well before the 8 s plan's end
+        # stopped well before the plan's end (not by running out of plan): time and waypoints both short of it
+        assert result.duration < plan.t[-1] - 10.0, result.duration
+        assert result.completed_waypoints < len(plan.t) - 1, (result.completed_waypoints, len(plan.t))
         assert "operator test" in (runtime.estop.reason or "")
         assert run.control.stop_requested == "estop" and run.control.history[-1].sender == "hilrt-monitor"
         assert set(result.final_action) == set(SIDES)

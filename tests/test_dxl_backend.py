@@ -21,8 +21,8 @@ CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
 pytestmark = pytest.mark.realtime
 
 
-def _backend(**runtime: object) -> tuple[DynamixelBackend, object]:
-    overrides = [f"runtime.{k}={v}" for k, v in runtime.items()]
+def _backend(*sets: str, **runtime: object) -> tuple[DynamixelBackend, object]:
+    overrides = [*sets, *(f"runtime.{k}={v}" for k, v in runtime.items())]
     cfg = load_config(CONFIG, overrides)
     backend = PluginManager.default().create(
         "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
@@ -32,8 +32,16 @@ def _backend(**runtime: object) -> tuple[DynamixelBackend, object]:
 
 
 def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixture) -> None:
-    # A shared 2-core host stalls for tens of ms now and then: a lenient watchdog and barrier, loose tolerances.
-    backend, cfg = _backend(watchdog_missed_deadlines=100, barrier_timeout=1.0)
+    # A shared 2-core host stalls the process for up to ~0.5 s now and then. This test checks that the runtime
+    # follows the plan on the emulated buses, not the watchdog, barrier or reply timeouts (the silent-bus test
+    # and the fault matrix check those): budgets a stall cannot exhaust, so only a real fault can stop it.
+    backend, cfg = _backend(
+        "backend.timeout=0.3",
+        "backend.retries=3",
+        watchdog_missed_deadlines=2500,
+        barrier_timeout=5.0,
+        goal_time_tolerance=5.0,
+    )
     plan = swing_plan(duration=1.0, amplitude=0.3)
     # Start away from the plan so prepare() has to move the arms there.
     for emu in backend.emulators.values():
@@ -48,7 +56,11 @@ def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixt
         assert result.ok, (result.stop_reason, result.faults)
         for side in SIDES:
             tr = result.trajectories[side]
-            assert tr.q.shape[0] > 150  # ~250 ticks in 1 s, fewer if the host stalls
+            a = result.timing["arms"][side]
+            # ~250 ticks in 1 s: every deadline of the execution is a tick or a counted overrun (a host stall
+            # skips deadlines, it does not lose them), and every tick but a stale one recorded its reading.
+            assert abs(a["ticks"] + a["overruns"] - result.duration * 250) <= 5 + 0.15 * result.duration * 250
+            assert tr.q.shape[0] == a["ticks"] - a["stale_reads"] and a["stale_reads"] <= 0.1 * a["ticks"]
             # Follows the planned path: every measured pose is near it (time may stretch at the barrier).
             s = np.linspace(plan.t[0], plan.t[-1], 2000)
             path = np.stack([np.interp(s, plan.t, plan.q[side][:, j]) for j in range(6)], axis=1)

@@ -85,7 +85,14 @@ CASES = [
 
 
 def _episode(spec: str) -> tuple[Episode, _Injector]:
-    cfg = load_config(CONFIG, ["runtime.watchdog_missed_deadlines=100", "runtime.barrier_timeout=1.0"])
+    # The injected fault is under test, not the watchdog or the barrier: a shared 2-core host stalls the
+    # process for 0.4 s now and then (100 missed deadlines), which must not end the rollout before the fault.
+    # The budgets stay finite, so a hung arm still ends the rollout within the bounded waits below. A stall
+    # can also outlast one reply timeout (seen: prepare's read "no valid reply from servo 2 after 2 attempts of
+    # 100 ms" at load 15, before any fault): 3 retries, which keep every case's outcome (a fault with p=1
+    # fails every attempt; 4 x 50 ms per tick still ends before late:3:300's reply).
+    sets = ["runtime.watchdog_missed_deadlines=2500", "runtime.barrier_timeout=5.0", "backend.retries=3"]
+    cfg = load_config(CONFIG, sets)
     episode = Episode.from_config(cfg, PluginManager.default(), Parts(policy=swing_policy))
     injector = _Injector(episode.backend.emulators["left"], spec)
     episode.observers = (injector,)
