@@ -31,7 +31,8 @@ def _twin(**options: object) -> DynamixelBackend:
 
 
 def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
-    backend = _twin()
+    # Generous bus timeouts: a host stall must not fail the pick's bus reads (the pick is under test).
+    backend = _twin(timeout=0.2, retries=2)
     assert backend.twin is not None
     ctl = backend.twin.control
     stand = np.asarray(ctl.call("status")["stand"])
@@ -43,8 +44,10 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
                 # The ball lies where the last throw left it (here: on the floor, 1.2 m ahead).
                 ctl.call("place_ball", xyz=[1.2, 0.3, 0.13])
                 await backend.reset()
+                t_hold = time.monotonic()
                 await asyncio.sleep(0.3)  # holding: the ball must stay in the cradles
-                out.append(ctl.call("truth", since=time.monotonic() - 0.1))
+                # every sample of the hold (a fixed 0.1 s window came back empty after a twin-process stall)
+                out.append(ctl.call("truth", since=t_hold))
             return out
 
         truths = asyncio.run(main())
@@ -52,6 +55,7 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
         backend.close()
     for truth in truths:
         xyz = np.asarray(truth["xyz"])
+        assert xyz.ndim == 2 and len(xyz) > 0, truth  # the twin sampled the ball during the hold
         # Lifted off the stand by the pick (not teleported there: place_ball puts it on the stand at rest),
         # held between the grippers.
         assert np.all(xyz[:, 2] > stand[2] + 0.06), (xyz[-1], stand)
