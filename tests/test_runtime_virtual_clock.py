@@ -200,3 +200,20 @@ def test_the_virtual_time_loop_reads_no_private_asyncio_attribute() -> None:
                 raise AssertionError(f"{path.name}:{node.lineno} reads {node.attr}")
             if isinstance(node, ast.Constant) and node.value in ("_ready", "_callback"):
                 raise AssertionError(f"{path.name}:{node.lineno} names {node.value}")
+
+
+def test_finished_clocks_leave_the_loops_idle_hooks():
+    # A worker makes a clock per rollout on one loop: a finished clock must not stay in (and be called on
+    # every idle round of) that loop for the rest of the run.
+    async def rollouts(n: int) -> int:
+        for _ in range(n):
+            clock = VirtualClock()
+            for k in range(1, 4):
+                await clock.sleep_until(0.004 * k)
+        return len(asyncio.get_running_loop().idle_hooks)
+
+    loop = VirtualTimeLoop()
+    try:
+        assert loop.run_until_complete(rollouts(6)) <= 1
+    finally:
+        loop.close()

@@ -67,6 +67,7 @@ class VirtualClock:
         self._seq = itertools.count()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._hooked = False  # bound to a VirtualTimeLoop: the loop calls _on_idle
+        self._registered = False  # our hook is in the loop's list (only while someone sleeps here)
         self._check_queued = False
         self._busy = 0
         self._idle = 0
@@ -91,6 +92,9 @@ class VirtualClock:
         if not self._hooked:
             self._idle = 0
             self._queue_check()
+        elif not self._registered:
+            self._registered = True
+            self._loop.add_idle_hook(self._on_idle)  # type: ignore[union-attr]
         await fut
 
     # -- extensions -----------------------------------------------------------------------------------------
@@ -125,18 +129,23 @@ class VirtualClock:
         if self._heap:
             raise RuntimeError("VirtualClock is in use by another event loop")
         old = self._loop
-        if isinstance(old, VirtualTimeLoop):
+        if isinstance(old, VirtualTimeLoop) and self._registered:
             old.remove_idle_hook(self._on_idle)
+        self._registered = False
         self._loop = loop
         self._check_queued = False
         self._hooked = isinstance(loop, VirtualTimeLoop)
-        if self._hooked:
-            loop.add_idle_hook(self._on_idle)  # type: ignore[attr-defined]
 
     def _on_idle(self) -> bool:
         """The loop has no ready work (VirtualTimeLoop): advance if anyone sleeps here; True if it woke someone."""
         self._drop_cancelled()
-        if self._busy or not self._heap:
+        if not self._heap:
+            # Nobody sleeps here: leave the loop's list, so a worker that makes a clock per rollout does not
+            # keep (and call on every idle round) one hook per finished rollout. sleep_until hooks us again.
+            self._registered = False
+            self._loop.remove_idle_hook(self._on_idle)  # type: ignore[union-attr]
+            return False
+        if self._busy:
             return False
         self._advance()
         return True

@@ -57,8 +57,14 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             self._hilrt_idle.hooks.append(hook)
 
     def remove_idle_hook(self, hook: IdleHook) -> None:
+        """Stop calling ``hook`` (no error if it is not there)."""
         if hook in self._hilrt_idle.hooks:
             self._hilrt_idle.hooks.remove(hook)
+
+    @property
+    def idle_hooks(self) -> tuple[IdleHook, ...]:
+        """The hooks called when the loop would block (diagnostics and tests)."""
+        return tuple(self._hilrt_idle.hooks)
 
 
 def new_event_loop() -> VirtualTimeLoop:
