@@ -10,6 +10,7 @@ skipped by the parser and the throw executes.
 from __future__ import annotations
 
 import asyncio
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -144,6 +145,49 @@ def test_line_noise_is_skipped_and_the_throw_executes() -> None:
         assert result.executed and result.failure is None, result.failure
         assert episode.backend.emulators["left"].noise_bytes > 1000
         assert episode.backend.buses["left"]._proto.parser.skipped > 1000  # the driver threw the noise away
+
+    try:
+        asyncio.run(main())
+    finally:
+        episode.close()
+
+
+class _Presser:
+    """An observer that presses ``space`` in the operator's terminal after ``after`` ticks of the left arm."""
+
+    def __init__(self, episode: Episode, after: int = 40) -> None:
+        self.episode, self.after, self.ticks = episode, after, 0
+
+    def on_joint_state(self, side: str, state: Any) -> None:
+        if side == "left":
+            self.ticks += 1
+            if self.ticks == self.after:
+                self.episode.backend.operator._key("space")  # what the terminal reader calls for a space
+
+
+def test_the_terminal_estop_key_fails_the_rollout_and_every_arm_holds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))  # the operator's reader gets a terminal with no keys
+    sets = ["runtime.watchdog_missed_deadlines=100", "runtime.barrier_timeout=1.0", "bus.enabled=false"]
+    episode = Episode.from_config(
+        load_config(CONFIG, sets), PluginManager.default(), Parts(policy=swing_policy)
+    )
+    assert episode.backend.operator is not None  # the terminal's one reader (started with the run on a robot)
+    presser = _Presser(episode)
+    episode.observers = (presser,)
+    task = RolloutTask(rollout_id=3, generation=0, x=np.zeros(1), seed=1)
+
+    async def main() -> None:
+        result = await asyncio.wait_for(episode.run(task), 20.0)
+        assert presser.ticks >= presser.after
+        assert result.failed and result.failure.startswith("estop: ") and "space" in result.failure
+        assert any(f.kind == "estop" for f in result.faults)
+        _record(result)
+        await asyncio.sleep(0.3)
+        _safe(episode)
+        again = await asyncio.wait_for(episode.run(task), 10.0)  # the e-stop latches: nothing moves
+        assert again.failed and again.failure.startswith("estop: ")
 
     try:
         asyncio.run(main())

@@ -216,7 +216,11 @@ class Episode:
         policy = parts.policy(cfg)
         reward = pm.create("reward", cfg.task.reward or cfg.task.kind, None, experiment=cfg)
         backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
-        return cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
+        episode = cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
+        # A backend with a terminal (the robot's operator) e-stops this episode's runtimes on its e-stop key.
+        if callable(on_key := getattr(backend, "on_estop_key", None)):
+            on_key(lambda: episode.estop.trigger("e-stop key (space) in the terminal"))
+        return episode
 
     async def run(self, task: RolloutTask) -> RolloutResult:
         """One rollout of ``task.x``; never raises for a rejected plan (that is a cost)."""

@@ -22,6 +22,7 @@ import contextlib
 import logging
 import subprocess
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -280,7 +281,9 @@ class DynamixelBackend:
             )
         self._warned_no_tracker = False
         self.prompts = options.prompts if options.prompts is not None else bool(real)
+        self.real_ports = bool(real)
         self._operator: Operator | None = None
+        self._estop_keys: list[Callable[[], object]] = []
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
@@ -371,7 +374,19 @@ class DynamixelBackend:
                 except Exception as exc:  # the bus is never required: the terminal still asks
                     log.warning("operator: prompts only in the terminal (bus: %s)", exc)
             self._operator = Operator(self.experiment.robot.name, yes=self.options.assume_yes, bus=bus)
+            for cb in self._estop_keys:
+                self._operator.on_key("space", cb)
         return self._operator
+
+    def on_estop_key(self, callback: Callable[[], object]) -> None:
+        """Call ``callback`` (the episode's ``estop.trigger``) when space is pressed in the terminal. On real
+        ports with a terminal the operator (the one keyboard reader) starts now, so the key works from the
+        first motion on, prompt or not."""
+        self._estop_keys.append(callback)
+        if self._operator is not None:
+            self._operator.on_key("space", callback)
+        elif self.real_ports and sys.stdin is not None and sys.stdin.isatty():
+            _ = self.operator
 
     async def ask(self, text: str, choices: dict[str, str] | None = None) -> str:
         """Ask the operator (without blocking the event loop); the answer's key."""
