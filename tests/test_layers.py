@@ -13,6 +13,7 @@ LAYER = {
     "hilrt.config": 1,
     "hilrt.plugins": 1,
     "hilrt.silence": 1,
+    "hilrt.dropped": 1,
     "hilrt.motion": 2,
     "hilrt.runtime": 3,
     "hilrt.bus": 4,

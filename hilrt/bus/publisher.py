@@ -7,7 +7,6 @@ blocking), so they are safe to call from a control task on the asyncio loop.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import threading
 import time
@@ -19,6 +18,7 @@ import numpy as np
 from hilrt.bus import codec, keys
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.session import BusSession
+from hilrt.dropped import DropLog, logged
 from hilrt.runtime.estop import EStop
 from hilrt.types import SIDES, BallObservation, BallTrail, Fault, JointState, RolloutResult
 
@@ -118,6 +118,7 @@ class BusObserver:
         self._tokens = [bus.token(robot, f"arm_{s}") for s in self._pubs] if tokens else []
         self.published = 0
         self.errors = 0
+        self._drops = DropLog(log)
         # Listen for e-stops from the start (no window before the first rollout); a latched e-stop is also
         # reported as a fault of the robot at once, whether or not a runtime was moving.
         self.relay = relay if relay is not None else EstopRelay(bus, robot)
@@ -151,15 +152,17 @@ class BusObserver:
         try:
             self._pubs[side].put(codec.joint_state(self.robot, side, state, seq))
             self.published += 1
-        except Exception:
+        except Exception as exc:  # telemetry never stops the control loop: counted, logged rate-limited
             self.errors += 1
+            self._drops.drop("bus: joint state not published", exc)
 
     def _put(self, key: str, msg: dict[str, Any]) -> None:
         try:
             self.bus.put(key, msg)
             self.published += 1
-        except Exception:
+        except Exception as exc:
             self.errors += 1
+            self._drops.drop(f"bus: {key} not published", exc)
 
     def on_stats(self, stats: dict[str, Any]) -> None:
         self._put(keys.loop_stats(self.robot), codec.loop_stats(self.robot, stats))
@@ -392,7 +395,7 @@ class RunPublisher:
                 # immediate feedback for the operator; the runner publishes paused/stopped when it gets there
                 applies, shown = acked[cmd.verb]
                 if state in applies:
-                    with contextlib.suppress(Exception):
+                    with logged(log, "bus: command acknowledgement not published"):
                         self.status(shown, message=f"{cmd.verb} from {cmd.sender or '?'}")
             return out
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import threading
 import time
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from hilrt.cli import CLIError
+from hilrt.dropped import DropLog
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -421,12 +423,16 @@ def _live(
 
     stop = threading.Event()
 
+    drops = DropLog(logging.getLogger("hilrt.monitor"))
+
     def refresher() -> None:
+        # A failed refresh (a hub that went away, a query timeout) is logged rate-limited and retried: the
+        # dashboard keeps its live subscriptions and picks up the hub again when it comes back.
         while not stop.wait(2.0):
             try:
                 watcher.refresh(timeout=0.5)
-            except Exception:
-                return
+            except Exception as exc:
+                drops.drop("monitor: refresh of run status failed", exc)
 
     watcher.refresh(timeout=0.5)
     th = threading.Thread(target=refresher, name="hilrt-monitor-refresh", daemon=True)
@@ -436,7 +442,7 @@ def _live(
         with Live(console=Console(), refresh_per_second=4, screen=False) as live:
             while keys is None or not keys.quit.is_set():
                 snap = watcher.state.snapshot(run_id=args.run_id, robot=args.robot)
-                footer = keys.footer() if keys else "read-only (commands need --certs)"
+                footer = keys.footer() if keys else "read-only (commands need --certs; e-stop: --send estop)"
                 live.update(Group(render(snap, endpoint), footer))
                 if (
                     deadline is not None

@@ -32,6 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.learn.perturb import draw
 from hilrt.plugins import NotBuiltError, PluginManager
 from hilrt.runtime import virtual_loop
@@ -420,10 +421,10 @@ class Episode:
 
     def close(self) -> None:
         for obs in self.observers:
-            with contextlib.suppress(Exception):
+            with logged(log, "episode: closing an observer"):
                 obs.close()
         if self._bus is not None:
-            with contextlib.suppress(Exception):
+            with logged(log, "episode: closing the bus session"):
                 self._bus.close()
             self._bus = None
         close = getattr(self.backend, "close", None)

@@ -18,7 +18,6 @@ pose to the plan's start, at ``prepare_speed`` rad/s for the joint that moves fu
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import subprocess
 import sys
@@ -29,6 +28,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
@@ -528,7 +528,7 @@ class DynamixelBackend:
             self._operator.close()
             self._operator = None
         if self._operator_bus is not None:
-            with contextlib.suppress(Exception):
+            with logged(log, "dynamixel: closing the operator's bus session"):
                 self._operator_bus.close()
             self._operator_bus = None
         self._close_arms()
@@ -558,7 +558,7 @@ class DynamixelBackend:
             emu.stop()
         self.emulators.clear()
         for proc in self.emulator_procs:
-            with contextlib.suppress(Exception):
+            with logged(log, "dynamixel: stopping an emulator process"):
                 proc.terminate()
                 proc.wait(timeout=5)
         self.emulator_procs.clear()

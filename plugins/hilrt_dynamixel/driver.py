@@ -23,13 +23,13 @@ of present position+velocity go out in one ``write`` and the six replies come ba
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import struct
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from hilrt.dropped import logged
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
 
@@ -177,8 +177,12 @@ class DynamixelBus:
         except Exception as exc:  # serial.SerialException, FileNotFoundError, PermissionError
             raise BusError(f"cannot open Dynamixel port {self.port}: {exc}") from exc
         # ASYNC_LOW_LATENCY: wanted on an FTDI adapter, refused by a pty; never fatal.
-        with contextlib.suppress(Exception):
+        try:
             transport.serial.set_low_latency_mode(True)  # type: ignore[attr-defined]
+        except (
+            Exception
+        ) as exc:  # expected on a pty; on an FTDI adapter set the latency timer to 1 ms instead
+            log.debug("%s: ASYNC_LOW_LATENCY refused (%s)", self.port, exc)
         proto.transport = transport  # connection_made may not have run yet
         self._proto = proto
         self._loop = loop
@@ -196,14 +200,14 @@ class DynamixelBus:
 
     def _drop(self) -> None:
         if self._proto is not None and self._proto.transport is not None:
-            with contextlib.suppress(Exception):
+            with logged(log, "dynamixel: dropping a port's transport", logging.DEBUG):
                 self._proto.transport.abort()  # the old loop may be closed already
         self._proto = None
         self._loop = None
 
     async def close(self) -> None:
         if self._proto is not None and self._loop is asyncio.get_running_loop():
-            with contextlib.suppress(Exception):
+            with logged(log, "dynamixel: closing the port", logging.DEBUG):
                 self._transport().close()
             await asyncio.sleep(0)  # let the transport's connection_lost run before the loop goes
             self._proto = None
