@@ -103,7 +103,12 @@ def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
 
 
 def test_emulators_in_their_own_processes() -> None:
-    cfg = load_config(CONFIG, ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"])
+    # Three processes on a shared 2-core host: an emulator can be descheduled for a few 100 ms; give its
+    # replies room (this test checks the process plumbing, the fault tests check the timeouts).
+    sets = ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"]
+    cfg = load_config(
+        CONFIG, [*sets, "backend.timeout=0.3", "backend.retries=3", "runtime.barrier_timeout=2.0"]
+    )
     backend = PluginManager.default().create(
         "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
     )
