@@ -73,7 +73,7 @@ def test_sigterm_ends_in_hold_with_records_intact(tmp_path: Path) -> None:
         run.send_signal(signal.SIGTERM)
         _, err = run.communicate(timeout=30)
         assert run.returncode == 130, err
-        assert "Traceback" not in err and "interrupted" in err
+        assert "Traceback" not in err and "interrupted" in err, err[-3000:]
         lines = rollouts[0].read_text().splitlines()
         assert len(lines) >= 2 and all(json.loads(x)["rollout_id"] >= 0 for x in lines)
         time.sleep(0.3)  # a held servo settles on its goal

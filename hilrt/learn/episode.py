@@ -391,7 +391,15 @@ class Episode:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""
         if loop is None:
             return virtual_loop.run(self.run(task))
-        return loop.run_until_complete(self.run(task))
+        fut = asyncio.ensure_future(self.run(task), loop=loop)
+        try:
+            return loop.run_until_complete(fut)
+        except BaseException:
+            # Ctrl-C/SIGTERM inside the rollout's task leaves the exception stored in it too: mark it
+            # retrieved, so it propagates from here only (not again as "Task exception was never retrieved").
+            if fut.done() and not fut.cancelled():
+                fut.exception()
+            raise
 
     _bus: Any = None
 
