@@ -111,7 +111,8 @@ def test_a_late_reply_is_discarded_not_taken_for_the_next() -> None:
             await bus.sync_read(ct.PRESENT_POSITION[0], 4, [1])
         while emu.replies == sent:  # the late reply (position 0) is written after the timeout...
             await asyncio.sleep(0.01)
-        await asyncio.sleep(0.05)  # ...and read into the driver while its loop is idle
+        while not bus._proto.packets:  # ...and read into the driver while its loop is idle
+            await asyncio.sleep(0.01)
         emu.reply_delay = 0.0
         with emu.lock:
             emu.servos[1].motion.q = float(emu.servos[1].model.pulse_to_rad(1234))  # torque off: it stays
