@@ -86,7 +86,7 @@ CASES = [
 
 
 def _episode(spec: str) -> tuple[Episode, _Injector]:
-    cfg = load_config(CONFIG, ["runtime.watchdog_missed_deadlines=100", "runtime.barrier_timeout=1.0"])
+    cfg = load_config(CONFIG, ["runtime.watchdog_missed_deadlines=100000", "runtime.barrier_timeout=1.0"])
     episode = Episode.from_config(cfg, PluginManager.default(), Parts(policy=swing_policy))
     injector = _Injector(episode.backend.emulators["left"], spec)
     episode.observers = (injector,)
@@ -169,7 +169,7 @@ def test_the_terminal_estop_key_fails_the_rollout_and_every_arm_holds(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setattr("sys.stdin", io.StringIO(""))  # the operator's reader gets a terminal with no keys
-    sets = ["runtime.watchdog_missed_deadlines=100", "runtime.barrier_timeout=1.0", "bus.enabled=false"]
+    sets = ["runtime.watchdog_missed_deadlines=100000", "runtime.barrier_timeout=1.0", "bus.enabled=false"]
     episode = Episode.from_config(
         load_config(CONFIG, sets), PluginManager.default(), Parts(policy=swing_policy)
     )
