@@ -55,7 +55,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": MEAN_STOP,
+        "sets": [*MEAN_STOP, "policy.codec=mirrored", "optimizer.groups=joint"],
     },
     "hoop_power": {
         "label": "floor: sim hoop, PoWER-style reward-weighted averaging (mirrored 54)",
@@ -63,9 +63,10 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": [*MEAN_STOP, "optimizer={name: power}"],
     },
     "hoop_random": {
-        "label": "floor: sim hoop, random search σ 1 around the demonstration, 24 generations (360 rollouts)",
+        "label": "floor: sim hoop, random search σ 1 around the demonstration, 12 generations (192 rollouts)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer={name: random}", "generations=24", "stop.success_streak=1"],
+        # 12 generations: about the budget after which CMA-ES's mean has learnt (its median learned rollouts)
+        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1"],
     },
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
@@ -155,6 +156,8 @@ def replay_seed(name: str, run: Path, repeats: int, perturb_sets: list[str] = ()
         old = json.loads(path.read_text())
         if old.get("key") == key:
             return old
+    if not cfg.perturb.active:
+        raise SystemExit(f"{run}: its config sets no perturb: amount; pass --perturb-set KEY=VALUE")
     policy = ThrowPolicy.from_config(cfg)
     x, _ = vector_from(policy, run=run, which="mean")
     t0 = time.perf_counter()
@@ -220,7 +223,12 @@ def seed_record(run: Path) -> dict[str, Any]:
 
 def summarise(name: str, runs: Path) -> dict[str, Any]:
     seeds = sorted((p for p in (runs / name).glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
-    recs = [seed_record(p) for p in seeds if (p / "status.json").exists()]
+
+    def finished(p: Path) -> bool:
+        st = p / "status.json"
+        return st.exists() and json.loads(st.read_text()).get("status") == "finished"
+
+    recs = [seed_record(p) for p in seeds if finished(p)]  # a run still going (or interrupted) is left out
 
     def med(key: str, missing_as: float | None = None) -> float | None:
         vals = [r[key] for r in recs if r[key] is not None]
