@@ -1,12 +1,16 @@
-# Hardware in the loop without hardware: the hoop task on the emulated Dynamixel PRO bus (servo emulator
-# on a pseudo-terminal), so the serial driver and the wall-clock runtime run exactly as on the robot.
-# There is no ball on the emulated bus and no tracker wired into the dynamixel backend yet, so every rollout
-# costs the no-release penalty: this experiment checks the driver, the 250 Hz loop, the barrier and the
-# learning loop on the wall clock (~0.8 s per rollout), it does not learn. Hence 3 generations.
+# The digital twin learns the hoop (docs/twin.md): the robot's software path byte for byte — dynamixel backend,
+# driver (pyserial-asyncio), two pseudo-terminals, the servo emulator in physics mode whose 12 servos are the
+# joints of the PyBullet robot, stepped on the wall clock — and the reward from a rendered Kinect-like RGB-D
+# camera through the capture task, the HSV tracker and the trail code. Each rollout: ball back on its stand,
+# the pick, the move to the start pose, the throw at 250 Hz, the flight watched by the camera (~12-15 s of wall
+# time on a 2-core host). Start it from a finished simulation run: `hilrt run configs/hil_hoop.yaml
+# --init-from runs/sim_hoop-…` (the run's final mean and step size); watch it with `hilrt monitor`.
 name: hil_hoop
-description: Hoop task on the emulated Dynamixel PRO bus (wall clock, pty; no ball, checks the loop)
+description: Hoop task on the digital twin (dynamixel driver on ptys, physics-mode emulator, rendered camera)
 seed: 1
 generations: 3
+stop:
+  success_streak: 1        # a hoop through the camera ends the run
 task:
   kind: hoop
   hoop: {center: [1.5, 0.0, 1.7], radius: 0.25}
@@ -18,13 +22,18 @@ policy:
 optimizer:
   name: cmaes
   sigma0: 1.0
+  popsize: 6               # sequential wall-clock rollouts: a small population
 evaluator:
-  name: inline
+  name: inline             # one robot: rollouts one after another
 backend:
   name: dynamixel
-  left: {emulate: true}   # a servo-bus emulator on a pty per arm (docs/dynamixel.md)
-  right: {emulate: true}
+  twin: true               # both buses are the physics-mode emulator (its own process)
   baud: 3000000
-  timeout: 0.05           # the emulator is a Python thread on a shared host (10 ms is the default for the robot)
+  timeout: 0.05            # the emulator is a Python process on a shared host (10 ms is the robot's default)
+sensors:
+  camera: {name: twin_rgbd, eye: [0.75, -3.0, 1.5], target: [0.75, 0.0, 1.5], color_scale: 0.15, depth_scale: 0.3}
+  tracker: {name: hsv}
 runtime:
   on_shutdown: hold
+  watchdog_missed_deadlines: 100   # a shared 2-core host stalls for tens of ms (the robot's PC would not)
+  barrier_timeout: 1.0

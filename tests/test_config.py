@@ -23,7 +23,7 @@ def test_shipped_configs_are_valid(path: Path) -> None:
 
 def test_the_five_experiments_of_chapter_5_are_shipped() -> None:
     names = {p.stem for p in CONFIGS}
-    assert {"sim_hoop", "sim_distance", "sim_hoop_groups", "hil_hoop", "robot_hoop"} <= names
+    assert {"sim_hoop", "sim_distance", "sim_hoop_groups", "hil_hoop", "hil_loop", "robot_hoop"} <= names
 
 
 def test_seed_values_in_main_configs() -> None:

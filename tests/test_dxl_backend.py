@@ -16,7 +16,7 @@ from hilrt.runtime.plans import swing_plan
 from hilrt.types import SIDES
 from hilrt_dynamixel.backend import DynamixelBackend
 
-CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = pytest.mark.realtime
 

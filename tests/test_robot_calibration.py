@@ -95,7 +95,7 @@ def test_connect_does_not_drop_a_holding_arm_to_write_eeprom() -> None:
 
 
 def _config(tmp_path: Path, configs_dir: Path, **left: object) -> Path:
-    cfg = yaml.safe_load((configs_dir / "hil_hoop.yaml").read_text())
+    cfg = yaml.safe_load((configs_dir / "hil_loop.yaml").read_text())
     cfg["demonstration"]["path"] = str((configs_dir / "../data/demo_throw.csv").resolve())
     cfg["backend"]["home"] = HOME
     cfg["backend"]["left"].update(left)

@@ -97,7 +97,7 @@ def test_backend_asks_before_the_first_motion(configs_dir) -> None:
     from hilrt.config import load_config
     from hilrt_dynamixel.backend import DynamixelBackend, DynamixelOptions, OperatorStop
 
-    cfg = load_config(configs_dir / "hil_hoop.yaml", ["bus.enabled=false"])
+    cfg = load_config(configs_dir / "hil_loop.yaml", ["bus.enabled=false"])
     opts = DynamixelOptions.model_validate({**cfg.backend.options, "prompts": True})
     backend = DynamixelBackend(opts, cfg)
     r, w = os.pipe()

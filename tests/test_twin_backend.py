@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ import pytest
 from hilrt.config import ExperimentConfig
 from hilrt.plugins import PluginManager
 from hilrt_dynamixel.backend import DynamixelBackend
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 pytestmark = [pytest.mark.physics, pytest.mark.realtime, pytest.mark.slow]
 
@@ -54,3 +57,53 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
         assert np.all(xyz[:, 2] > stand[2] + 0.06), (xyz[-1], stand)
         assert np.all(np.abs(xyz[:, :2] - stand[:2]) < 0.05)
         assert all(truth["contact"])
+
+
+def _episode(**camera: object):
+    from hilrt.config import load_config
+    from hilrt.learn.episode import Episode
+
+    cfg = load_config(CONFIGS / "hil_hoop.yaml", ["bus.enabled=false"])
+    if camera:
+        cfg.sensors.camera = cfg.sensors.camera.model_copy(update=camera)  # type: ignore[union-attr]
+    return Episode.from_config(cfg)
+
+
+def test_a_throw_through_the_twin_is_seen_by_the_camera_as_the_simulation_moved_it() -> None:
+    from hilrt.learn.episode import RolloutTask
+
+    ep = _episode()
+    try:
+        x0 = ep.policy.x0
+        result = ep.run_sync(RolloutTask(0, 0, x0, seed=1))
+        truth = ep.backend.twin.control.call("truth", since=ep.backend.throw_t0)
+    finally:
+        ep.close()
+    assert result.executed and result.failure is None, result.failure
+    trail = result.trail
+    t, xyz = np.asarray(truth["t"]), np.asarray(truth["xyz"])
+    assert trail is not None and len(trail.t) >= 5
+    # The camera trail, sample by sample, against the simulator's ball at the same instants (frames are
+    # stamped with their scene's time): within a few cm, where a trail of the ball's start position would be
+    # tens of cm off (the ball moved).
+    at = np.stack([np.interp(trail.t, t, xyz[:, k]) for k in range(3)], axis=1)
+    err = np.linalg.norm(trail.xyz - at, axis=1)
+    still = np.linalg.norm(at - at[0], axis=1)
+    assert still.max() > 0.3  # the ball moved: a frozen trail would not match
+    assert np.median(err) < 0.03 and np.median(err) < 0.2 * still.max(), (np.median(err), still.max())
+    assert result.cost < 10.0  # scored from the camera trail (1000: nothing seen)
+
+
+def test_a_rollout_whose_camera_misses_the_flight_is_a_failed_rollout() -> None:
+    from hilrt.learn.episode import RolloutTask
+
+    # The camera looks at the floor behind the robot: it never sees the ball.
+    ep = _episode(eye=(-2.0, -2.0, 1.0), target=(-3.0, -3.0, 0.0))
+    try:
+        result = ep.run_sync(RolloutTask(0, 0, ep.policy.x0, seed=1))
+        frames = ep.backend.camera.frames if ep.backend.camera is not None else 0
+    finally:
+        ep.close()
+    assert frames > 10  # the camera ran; it saw nothing
+    assert not result.executed and result.failure is not None and result.failure.startswith("no_flight")
+    assert result.cost >= ep.experiment.policy.invalid_penalty  # never cheaper than a rejected plan

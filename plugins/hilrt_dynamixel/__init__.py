@@ -45,3 +45,24 @@ def hilrt_benchmarks() -> list[BenchSpec]:
             "hilrt_dynamixel.bench",
         )
     ]
+
+
+def _make_twin_camera(options: Any, **context: Any) -> Any:
+    from hilrt_dynamixel.twin_camera import make_camera
+
+    return make_camera(options, **context)
+
+
+@hookimpl
+def hilrt_cameras() -> list[PluginSpec]:
+    from hilrt_dynamixel.twin_camera import TwinCameraOptions
+
+    return [
+        PluginSpec(
+            kind="camera",
+            name="twin_rgbd",
+            factory=_make_twin_camera,
+            config_model=TwinCameraOptions,
+            description="the digital twin's Kinect v2: its scene rendered live as a colour + depth camera pair",
+        )
+    ]

@@ -32,7 +32,7 @@ from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
 from hilrt.runtime import WallClock
-from hilrt.types import SIDES, BallTrail, WaypointPlan
+from hilrt.types import SIDES, BallTrail, Fault, Perturbation, WaypointPlan
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
 from hilrt_dynamixel.arm import DynamixelArm
@@ -40,6 +40,7 @@ from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
+from hilrt_dynamixel.flight import FlightCapture, flight_failure
 from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
@@ -171,6 +172,9 @@ class DynamixelOptions(BaseModel):
         None, description="twin: ball centre on its stand, robot frame, m (default: hilrt.motion.pick)"
     )
     gui: bool = Field(False, description="twin: open PyBullet's window on the twin (needs a display)")
+    flight_timeout: float = Field(
+        3.0, gt=0.0, le=30.0, description="s after the plan ends to watch the ball's flight with the camera"
+    )
     pick_speed: float = Field(
         1.5,
         gt=0.0,
@@ -226,15 +230,15 @@ class DynamixelBackend:
         self.clock = WallClock.from_config(experiment.runtime)
         self.period = 1.0 / experiment.runtime.rate_hz
         real = [] if options.twin else [side for side in SIDES if not getattr(options, side).emulate]
-        if real and not options.without_ball:
+        if real and not options.without_ball and experiment.sensors.camera is None:
             # Moving the real robot through a whole experiment whose rewards measure nothing would waste the
             # hardware and report a run that learnt from no data.
             raise NotBuiltError(
-                "the real-robot task needs the ball's trail from the camera tracker, and the dynamixel backend "
-                "does not feed a camera into the tracker yet (real ports: "
+                "the real-robot task needs the ball's trail from a camera (sensors.camera, sensors.tracker), and "
+                "none is configured (real ports: "
                 + ", ".join(f"{s} {getattr(options, s).port}" for s in real)
                 + "). To exercise the servos and the control loop without a ball, set backend.without_ball: true; "
-                "configs/hil_hoop.yaml runs the same experiment on emulated servos."
+                "configs/hil_loop.yaml runs the same experiment on emulated servos, configs/hil_hoop.yaml on the twin."
             )
         self.emulators: dict[str, ServoBusEmulator] = {}
         self.emulator_procs: list[subprocess.Popen[str]] = []
@@ -279,11 +283,86 @@ class DynamixelBackend:
                 write_limits=options.write_limits,
             )
         self._warned_no_tracker = False
+        self.camera: Any = None
+        self.tracker: Any = None
+        self._flight: FlightCapture | None = None
+        self._failure: Fault | None = None
+        self._perturbation: Perturbation | None = None
+        self._rng = np.random.default_rng(seed)
+        if experiment.sensors.camera is not None:
+            self._open_camera()
         self.prompts = options.prompts if options.prompts is not None else bool(real)
         self._operator: Operator | None = None
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._connected_loop: asyncio.AbstractEventLoop | None = None
+
+    def _open_camera(self) -> None:
+        """The configured camera (``sensors.camera``; ``twin_rgbd`` renders this backend's twin) and tracker
+        (``sensors.tracker``, default ``hsv``), through the plugin manager."""
+        from hilrt.plugins import PluginManager
+
+        pm = PluginManager.default()
+        cam = self.experiment.sensors.camera
+        trk = self.experiment.sensors.tracker
+        assert cam is not None
+        try:
+            self.camera = pm.create("camera", cam.name, cam.options, experiment=self.experiment, backend=self)
+            name, opts = (trk.name, trk.options) if trk is not None else ("hsv", {})
+            self.tracker = pm.create("tracker", name, opts, experiment=self.experiment)
+        except Exception:
+            self.close()
+            raise
+
+    # -- perturbations (the twin models what varies between real throws) ---------------------------------
+    def reseed(self, seed: int) -> None:
+        """Seed the next rollout's random draws (camera noise)."""
+        self._rng = np.random.default_rng(seed)
+
+    def perturb(self, perturbation: Perturbation | None) -> None:
+        """Vary the next rollout (None: as configured). On the twin: the ball's place in the cradles at the
+        start, the servos' position gain, bus latency (every reply of both buses that much later), the ball's
+        contact stiffness, damping and friction; on any camera: noise on every observed ball position."""
+        self._perturbation = perturbation
+        if self.twin is not None:
+            f = perturbation or Perturbation()
+            self.twin.control.call(
+                "perturb",
+                kp_scale=f.servo_gain,
+                reply_delay=f.latency,
+                contact=[f.contact_stiffness, f.contact_damping, f.friction],
+            )
+
+    def perturb_ignored(self, cfg: object) -> list[str]:
+        """The ``perturb:`` keys this backend does not model (real servos: everything but camera noise)."""
+        if self.twin is not None:
+            return []
+        keys = ("ball_offset", "servo_gain", "latency", "contact_stiffness", "contact_damping", "friction")
+        return [k for k in keys if getattr(cfg, k, 0.0)]
+
+    def rollout_failure(self) -> Fault | None:
+        """Why the last rollout gave no throw to score (the camera saw no flight), once; None otherwise."""
+        f, self._failure = self._failure, None
+        return f
+
+    async def _start_capture(self, plan: WaypointPlan) -> None:
+        from hilrt.motion.kinematics import hold_point
+
+        self._failure = None
+        self.throw_t0 = self.clock.now()
+        if self.camera is None:
+            self._flight = None
+            return
+        noise = self._perturbation.camera_noise if self._perturbation is not None else 0.0
+        fps = float(getattr(getattr(self.camera, "options", None), "fps", 30.0))
+        self._flight = FlightCapture(self.camera, self.tracker, self.clock, fps, noise=noise, rng=self._rng)
+        self._start_xyz = hold_point(
+            np.asarray(plan.start("left"), float),
+            np.asarray(plan.start("right"), float),
+            self.experiment.robot,
+        )
+        self._flight.start()
+        self.throw_t0 = self.clock.now()
 
     def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options
@@ -422,9 +501,12 @@ class DynamixelBackend:
                     o.prepare_timeout,
                 )
                 # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
-                self.twin.control.call("seat", max_offset=10.0)
+                off = self._perturbation.ball_offset if self._perturbation is not None else np.zeros(3)
+                self.twin.control.call("seat", max_offset=10.0, offset=np.asarray(off, float).tolist())
+                await self._hold_for(0.2)  # the squeeze settles (the simulation's settle_time)
             except RuntimeError as exc:
                 raise PrepareError(f"prepare: {exc}", "start_pose") from None
+            await self._start_capture(plan)
             return
         states = await asyncio.gather(*(a.exchange(None) for a in arms.values()))
         q0 = {s: st.position for s, st in zip(arms, states, strict=True)}
@@ -447,11 +529,19 @@ class DynamixelBackend:
                 raise PrepareError(f"prepare: {faults[0].message}", faults[0].kind)
             err = max(float(np.max(np.abs(st.position - q1[s]))) for s, st in zip(arms, states, strict=True))
             if a >= 1.0 and err <= self.options.prepare_tolerance:
+                await self._start_capture(plan)
                 return
             if clock.now() - t0 > duration + self.options.prepare_timeout:
                 for arm in arms.values():
                     await arm.hold()
                 raise PrepareError(f"prepare: start pose not reached (error {err:.3f} rad)", "start_pose")
+
+    async def _hold_for(self, seconds: float) -> None:
+        """Keep exchanging (goals = last targets) for ``seconds`` on the wall clock."""
+        t_end = self.clock.now() + seconds
+        while self.clock.now() < t_end:
+            await asyncio.gather(*(a.exchange(None) for a in self.arms.values()))
+            await asyncio.sleep(self.period)
 
     async def reset(self) -> None:
         """Twin only: the ball back on its stand (what a person does at the robot) and the pick: both arms
@@ -497,18 +587,38 @@ class DynamixelBackend:
             raise PrepareError(f"pick: {exc}", "pick") from None
 
     async def finish(self) -> BallTrail:
-        """There is no ball tracker on this backend yet: an empty trail, so rewards reflect no throw."""
-        if not self._warned_no_tracker:
-            log.warning(
-                "dynamixel backend: no ball tracker is configured; finish() returns an empty trail, "
-                "so rewards reflect no throw"
-            )
-            self._warned_no_tracker = True
+        """The arms hold; the camera follows the ball until it lands, leaves the view or ``flight_timeout``
+        passes; its observations become the trail (tracker → trail). A flight the camera did not see makes the
+        rollout a failed one (:meth:`rollout_failure`). Without a camera: an empty trail (logged once)."""
         for a in self.arms.values():
             await a.hold()
-        return BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+        flight, self._flight = self._flight, None
+        if flight is None:
+            if not self._warned_no_tracker:
+                log.warning(
+                    "dynamixel backend: no camera is configured (sensors.camera); finish() returns an empty "
+                    "trail, so rewards reflect no throw"
+                )
+                self._warned_no_tracker = True
+            return BallTrail(t=np.zeros(0), xyz=np.zeros((0, 3)))
+        try:
+            await flight.watch(
+                self.clock.now(),
+                self._start_xyz,
+                self.experiment.task.ball.radius,
+                self.options.flight_timeout,
+            )
+        finally:
+            self.capture_stats = await flight.stop()
+        self.observations = flight.observations
+        self._failure = flight_failure(flight.observations, self._start_xyz, self.throw_t0)
+        return flight.trail()
 
     def close(self) -> None:
+        if self.camera is not None:
+            with contextlib.suppress(Exception):
+                self.camera.close()
+            self.camera = None
         if self._operator is not None:
             self._operator.close()
             self._operator = None

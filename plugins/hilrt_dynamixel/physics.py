@@ -52,6 +52,8 @@ from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
 POSITION_P_GAIN_DEFAULT = 32
 """The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
 register; 0, the emulator's power-on value, also means ``servo_kp``)."""
+FF_SAMPLES = 4
+"""Goals the feed-forward rate is fitted over (4 at 250 Hz: 12 ms)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
 
@@ -152,22 +154,24 @@ class JointModel:
         self.twin = twin
         self.j = j
         self.info = info
-        self._goal_t: float | None = None
+        self._hist: deque[tuple[float, float]] = deque(maxlen=FF_SAMPLES)
 
     def command(self, t: float, cmd: ServoCommand) -> None:
         tw, j = self.twin, self.j
         if cmd.goal != tw.goal[j]:
-            dt = t - self._goal_t if self._goal_t is not None else 0.0
-            if 0.0 < dt <= FF_WINDOW:
-                # The rate of the goals: the profile the simulation's servos also follow. Goals leave the
-                # controller on its period; their arrival jitters by the bus and the host, so an interval near
-                # the period counts as the period (a jittering rate shakes the two cradles apart).
-                period = tw.control_period
-                dt = period if 0.5 * period <= dt <= 2.0 * period else dt
-                tw.ff[j] = (cmd.goal - tw.goal[j]) / dt
+            hist = self._hist
+            if hist and t - hist[-1][0] > FF_WINDOW:
+                hist.clear()  # a new motion after a hold
+            hist.append((t, cmd.goal))
+            if len(hist) >= 2 and tw.ff_mode == "rate":
+                # The goals' rate, a least-squares slope over the last few: their arrival jitters with the
+                # bus and the host, and a rate from two goals alone shakes the two cradles apart.
+                ts = np.array([h[0] for h in hist])
+                gs = np.array([h[1] for h in hist])
+                ts -= ts.mean()
+                tw.ff[j] = float(np.dot(ts, gs - gs.mean()) / max(np.dot(ts, ts), 1e-12))
             else:
                 tw.ff[j] = 0.0
-            self._goal_t = t
             tw.goal_t[j] = t
         tw.goal[j] = cmd.goal
         tw.torque[j] = cmd.torque
@@ -242,6 +246,7 @@ class PhysicsTwin:
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
         self.kp_scale = 1.0
+        self.ff_mode = str(os.environ.get("HILRT_TWIN_FF", "rate"))
         self.lock = threading.RLock()
         """Held while stepping and while the control channel changes the scene."""
         self.steps = 0
@@ -401,14 +406,17 @@ class PhysicsTwin:
             w.place_ball(at)
         return at.tolist()
 
-    def seat_ball(self, max_offset: float = 0.05) -> list[float] | None:
+    def seat_ball(
+        self, max_offset: float = 0.05, offset: Sequence[float] | None = None
+    ) -> list[float] | None:
         """Put the ball at the midpoint of the two grippers' hold points, at rest: where the simulation spawns it.
 
         Known limit of the twin (docs/twin.md): the rod cradles' sideways close leaves the ball ≈ 1 cm out of
         that seat toward their open side, and carrying it to a throw's start pose (cradles tilted further)
         lets it creep out and often drop (the simulation's own carry from the same pose holds it). The pick
         and the carry are real; this re-seat (after the lift, where a ball further than ``max_offset`` from the
-        seat means the pick failed and is not moved: returns None; and at the start pose, unconditionally),
+        seat means the pick failed and is not moved: returns None; and at the start pose, unconditionally, plus
+        ``offset``: the ``ball_offset`` perturbation),
         which no robot can do, stands in for a gripper that seats the ball.
         """
         import pybullet as p
@@ -420,7 +428,22 @@ class PhysicsTwin:
             )
         if np.linalg.norm(ball - mid) > max_offset:
             return None  # a dropped ball stays dropped: the pick failed
-        return self.place_ball(mid)
+        return self.place_ball(mid, offset)
+
+    def scale_contacts(self, stiffness: float, damping: float, friction: float) -> None:
+        """The ball's contact stiffness, damping and friction × these factors (1, 1, 1: as configured)."""
+        import pybullet as p
+
+        o = self.options
+        with self.lock:
+            p.changeDynamics(
+                self.world.ball,
+                -1,
+                contactStiffness=o.contact_stiffness * stiffness,
+                contactDamping=o.contact_damping * damping,
+                lateralFriction=o.ball_friction * friction,
+                physicsClientId=self.world.cid,
+            )
 
     def stand_collides(self, on: bool) -> None:
         """Stand collision on or off. The twin's stand collides only while the ball is picked from it: the
@@ -478,7 +501,7 @@ class PhysicsTwin:
         if op == "place_ball":
             return {"ok": True, "xyz": self.place_ball(msg.get("xyz"), msg.get("offset"))}
         if op == "seat":
-            xyz = self.seat_ball(float(msg.get("max_offset", 0.05)))
+            xyz = self.seat_ball(float(msg.get("max_offset", 0.05)), msg.get("offset"))
             if xyz is None:
                 return {"ok": False, "error": "the ball is not in the cradles (dropped)"}
             return {"ok": True, "xyz": xyz}
@@ -493,6 +516,8 @@ class PhysicsTwin:
             if "reply_delay" in msg:
                 for e in self.buses.values():
                     e.reply_delay = float(msg["reply_delay"])
+            if "contact" in msg:
+                self.scale_contacts(*[float(v) for v in msg["contact"]])
             return {"ok": True}
         return {"ok": False, "error": f"unknown op {op!r}"}
 
