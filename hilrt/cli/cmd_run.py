@@ -33,6 +33,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--resume", type=Path, metavar="DIR", help="continue an interrupted run from its directory"
     )
     p.add_argument("--workers", type=int, help="evaluator workers (default: the config's, else the cores)")
+    p.add_argument(
+        "--init-from",
+        type=Path,
+        metavar="RUN_DIR",
+        help="start the search from a finished run's final mean and step size (e.g. a sim run before the twin)",
+    )
     p.add_argument("--gui", action="store_true", help="watch rollouts in PyBullet's window (needs a display)")
     p.add_argument(
         "--yes",
@@ -190,7 +196,13 @@ def main(args: argparse.Namespace) -> int:
     progress = Progress(quiet=args.quiet)
     parts = getattr(args, "parts", None)  # injected by hilrt.cli.main(..., parts=); None: the real ones
     if args.resume is not None:
-        if args.config is not None or args.overrides or args.seed is not None or args.out is not None:
+        if (
+            args.config is not None
+            or args.overrides
+            or args.seed is not None
+            or args.out is not None
+            or getattr(args, "init_from", None) is not None
+        ):
             raise CLIError(
                 "--resume DIR continues a run with its own config.yaml and seed; "
                 "give no CONFIG, --set, --seed or --out with it (only --generations and --workers)"
@@ -214,6 +226,14 @@ def main(args: argparse.Namespace) -> int:
             raise CLIError("give an experiment file (e.g. hilrt run configs/sim_hoop.yaml) or --resume DIR")
         cfg, pm = load_experiment(args)
         cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
+        if getattr(args, "init_from", None) is not None:
+            from hilrt.config import ConfigError
+            from hilrt.learn.init_from import apply_init_from
+
+            try:
+                cfg = apply_init_from(cfg, args.init_from, pm)
+            except ConfigError as exc:
+                raise CLIError(str(exc)) from None
         if getattr(args, "yes", False):
             cfg = _with_yes(cfg, pm)
         if getattr(args, "dry_run", False):

@@ -289,6 +289,14 @@ class BusConfig(Section):
         return v
 
 
+class InitConfig(Section):
+    """Where the search starts, if not from the demonstration (``hilrt run --init-from RUN_DIR`` fills it)."""
+
+    run: Path | None = Field(None, description="the finished run the start was taken from (a record)")
+    x0: list[float] | None = Field(None, description="the optimiser's start (normalised space; its mean)")
+    sigma0: float | None = Field(None, gt=0.0, description="its step size (replaces the optimiser's sigma0)")
+
+
 class OutputConfig(Section):
     dir: Path = Field(Path("runs"), description="parent of the run directories; relative to the cwd")
     keep_joint_trajectories: bool = False
@@ -330,6 +338,7 @@ class ExperimentConfig(Section):
     failures: FailuresConfig = Field(default_factory=FailuresConfig)
     perturb: PerturbConfig = Field(default_factory=PerturbConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    init: InitConfig = Field(default_factory=InitConfig)
     bus: BusConfig = Field(default_factory=BusConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
 

@@ -76,6 +76,20 @@ def optimizer_mean(optimizer: Any, lower: np.ndarray, upper: np.ndarray) -> np.n
     return np.clip(m, lower, upper)
 
 
+def init_x0(cfg: ExperimentConfig, policy: Any) -> np.ndarray:
+    """The optimiser's start: ``cfg.init.x0`` (``--init-from``, clipped into the bounds) or the policy's x0."""
+    x0 = np.asarray(policy.x0, dtype=float)
+    if cfg.init.x0 is None:
+        return x0
+    x = np.asarray(cfg.init.x0, dtype=float)
+    if x.shape != x0.shape:
+        raise ConfigError(
+            f"init.x0 has {x.size} parameters, this experiment's policy has {x0.size} "
+            f"(init.run {cfg.init.run}: another codec or demonstration?)"
+        )
+    return np.clip(x, policy.lower, policy.upper)
+
+
 def told_costs(results: list[RolloutResult]) -> np.ndarray:
     """The costs told to the optimiser, shape (n,), in the order of ``results``.
 
@@ -232,7 +246,7 @@ class Runner:
             start()  # workers build their backends while this process fits the demonstration
         self.policy = self.parts.policy(cfg)
         context: dict[str, Any] = {
-            "x0": np.asarray(self.policy.x0, dtype=float),
+            "x0": init_x0(cfg, self.policy),
             "lower": np.asarray(self.policy.lower, dtype=float),
             "upper": np.asarray(self.policy.upper, dtype=float),
             # The finest structure the codec has (arm and joint); each optimiser coarsens it as configured.
