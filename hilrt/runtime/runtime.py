@@ -91,6 +91,7 @@ class Runtime:
         """The e-stop latch: ``runtime.estop.trigger(reason)`` from anywhere stops every arm; ``reset()``."""
         self._arbiter = StopArbiter(clock, self.observers.emit)
         self._sensors: list[SensorTask] = []
+        self._tol_cache: dict[int, Tolerances] = {}
         self._signals: list[int] = []
         self.last_result: ExecutionResult | None = None
         self.last_barrier: WaypointBarrier | None = None
@@ -167,10 +168,14 @@ class Runtime:
                 raise ValueError(f"{side}: plan contains non-finite values")
 
     def _tolerances(self, n_joints: int) -> Tolerances:
-        c = self.config
-        return Tolerances.build(
-            n_joints, c.path_tolerance, c.goal_tolerance, c.goal_time_tolerance, c.waypoint_tolerance
-        )
+        tol = self._tol_cache.get(n_joints)
+        if tol is None:  # the config does not change: built once per joint count
+            c = self.config
+            tol = Tolerances.build(
+                n_joints, c.path_tolerance, c.goal_tolerance, c.goal_time_tolerance, c.waypoint_tolerance
+            )
+            self._tol_cache[n_joints] = tol
+        return tol
 
     async def execute(self, plan: WaypointPlan) -> ExecutionResult:
         """Execute ``plan`` on all arms; returns when every arm holds again (see :class:`ExecutionResult`)."""
@@ -244,7 +249,7 @@ class Runtime:
         )
         for s in sides:
             arm = self.arms[s]
-            ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)))
+            ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)), arm.limits)
             ctrl.begin(t0)
             q_first = arm.limits.clip(q_start[s])  # the clamp's first q_prev: inside the position limits
             ex.tasks[s] = ControlTask(
@@ -318,10 +323,14 @@ class Runtime:
             names = tuple(self.arms[s].joint_names)
             n = len(names)
             trajectories[s] = Trajectory(
-                np.array(t.rec_t, dtype=float), np.vstack(t.rec_q) if t.rec_q else np.zeros((0, n)), names
+                np.array(t.rec_t, dtype=float),
+                np.array(t.rec_q, dtype=float) if t.rec_q else np.zeros((0, n)),
+                names,
             )
             commanded[s] = Trajectory(
-                np.array(t.cmd_t, dtype=float), np.vstack(t.cmd_q) if t.cmd_q else np.zeros((0, n)), names
+                np.array(t.cmd_t, dtype=float),
+                np.array(t.cmd_q, dtype=float) if t.cmd_q else np.zeros((0, n)),
+                names,
             )
         stop = ex.stop.request
         ok = stop is None and all(t.done for t in ex.tasks.values())
