@@ -19,6 +19,15 @@ demonstration:
   path: ../data/demo_throw.csv
 policy:
   codec: mirrored
+# What varies between real throws, for `hilrt evaluate --perturb` (and training with `train: true`): sim_hoop's
+# amounts (docs/results.md "Perturbations") plus 5 mm of camera noise; what each does on the twin: docs/twin.md.
+perturb:
+  train: false
+  ball_offset: 0.005
+  servo_gain: 0.1
+  latency: 0.008
+  contact: 0.1
+  camera_noise: 0.005
 optimizer:
   name: cmaes
   sigma0: 1.0

@@ -59,7 +59,7 @@ def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixt
             trail = await backend.finish()
             await backend.finish()
         assert trail.t.shape == (0,) and trail.xyz.shape == (0, 3)
-        assert sum("no ball tracker" in r.message for r in caplog.records) == 1
+        assert sum("no camera is configured" in r.message for r in caplog.records) == 1
 
     try:
         asyncio.run(main())

@@ -25,7 +25,7 @@ from hilrt.plugins import PluginManager
 from hilrt.runtime.plans import swing_plan
 from hilrt.types import WaypointPlan
 
-CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = pytest.mark.realtime
 

@@ -235,7 +235,7 @@ class DynamixelBackend:
             # hardware and report a run that learnt from no data.
             raise NotBuiltError(
                 "the real-robot task needs the ball's trail from a camera (sensors.camera, sensors.tracker), and "
-                "none is configured (real ports: "
+                "none is configured to feed the camera into the tracker (real ports: "
                 + ", ".join(f"{s} {getattr(options, s).port}" for s in real)
                 + "). To exercise the servos and the control loop without a ball, set backend.without_ball: true; "
                 "configs/hil_loop.yaml runs the same experiment on emulated servos, configs/hil_hoop.yaml on the twin."
