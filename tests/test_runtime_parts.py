@@ -154,6 +154,15 @@ def test_the_tick_guards_fast_path_is_the_full_clamp_and_path_check() -> None:
     assert fast > 200  # the fast path was taken, and agreed
     bad, *_ = guard.check(np.full(6, np.nan), np.zeros((2, 6)), 0.004, True, True)
     assert bad == 0  # a NaN reading is off the path
+    # Following a precomputed schedule: only the path is checked, the sample is written as it is.
+    qq = np.stack([np.full(6, 0.2), np.zeros(6)])
+    off = qq[0].copy()
+    off[4] += 0.31
+    assert guard.check(off, qq, 0.004, True, True, follows=True)[0] == 4
+    off[4] = np.nan
+    assert guard.check(off, qq, 0.004, True, True, follows=True)[0] == 4
+    bad, qc, _, clamped = guard.check(qq[0] + 0.29, qq, 0.004, True, True, follows=True)
+    assert bad is None and np.shares_memory(qc, qq) and not clamped
 
 
 def test_percentiles_are_numpys() -> None:
@@ -167,3 +176,31 @@ def test_percentiles_are_numpys() -> None:
             np.percentile(a, [0, 1, 50, 99, 100]),
             atol=1e-15,
         )
+
+
+def test_the_nominal_grid_gives_the_evaluated_samples_bit_for_bit() -> None:
+    """On a virtual clock the controller looks grid ticks up; the samples are those it would evaluate, to the
+    last bit (a simulated throw is chaotic enough that a last-bit change moves where the ball lands)."""
+    from hilrt.runtime import JointTrajectoryController, Tolerances, manipulator_h_limits
+
+    plan = swing_plan(duration=0.8, dt=0.013)  # waypoints off the 4 ms grid
+    tol, lim = Tolerances.build(6, 0.5, 0.05, 0.5), manipulator_h_limits()
+    looked_up = JointTrajectoryController(plan, "left", tol, lim)
+    evaluated = JointTrajectoryController(plan, "left", tol, lim)
+    t0, period = 3.7, 1 / 250
+    looked_up.begin(t0, period)
+    evaluated.begin(t0)
+    hits = 0
+    for n in range(int(plan.t[-1] / period) + 3):
+        t = t0 + n * period
+        for c in (looked_up, evaluated):  # nominal barrier: every waypoint released at its nominal end
+            while c.due(t, np.zeros(6)):
+                c.arrive()
+                c.release(c.segment_end())
+        a, b = looked_up.desired_stack(t), evaluated.desired_stack(t)
+        np.testing.assert_array_equal(a, b)
+        assert looked_up.inside_limits == evaluated.inside_limits
+        hits += looked_up.grid_index == n
+    assert (
+        hits >= int(plan.t[-1] / period) + 1
+    )  # every tick of the plan was a lookup (settling past it: evaluated)
