@@ -38,7 +38,8 @@ backend:
   name: dynamixel
   twin: true               # both buses are the physics-mode emulator (its own process)
   baud: 3000000
-  timeout: 0.05            # the emulator is a Python process on a shared host (10 ms is the robot's default)
+  timeout: 0.2             # the emulator is a Python process on a shared host (10 ms is the robot's default):
+  retries: 2               # under load 10-20 here, 50 ms was not always enough
 sensors:
   camera: {name: twin_rgbd, eye: [0.75, -3.0, 1.5], target: [0.75, 0.0, 1.5], color_scale: 0.15, depth_scale: 0.3}
   tracker: {name: hsv}

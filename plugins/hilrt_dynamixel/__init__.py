@@ -43,7 +43,12 @@ def hilrt_benchmarks() -> list[BenchSpec]:
             "serial",
             "per-tick bus transaction time on the emulator (vs the official SDK and raw pty I/O)",
             "hilrt_dynamixel.bench",
-        )
+        ),
+        lazy_benchmark(
+            "twin",
+            "the same parameter vectors through the simulator and the digital twin (cost, landing, camera vs truth)",
+            "hilrt_dynamixel.bench_twin",
+        ),
     ]
 
 

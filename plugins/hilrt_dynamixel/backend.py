@@ -348,6 +348,7 @@ class DynamixelBackend:
     async def _start_capture(self, plan: WaypointPlan) -> None:
         from hilrt.motion.kinematics import hold_point
 
+        await self._stop_capture()
         self._failure = None
         self.throw_t0 = self.clock.now()
         if self.camera is None:
@@ -363,6 +364,12 @@ class DynamixelBackend:
         )
         self._flight.start()
         self.throw_t0 = self.clock.now()
+
+    async def _stop_capture(self) -> None:
+        """End a capture an earlier rollout left running (its execution failed before ``finish``)."""
+        flight, self._flight = self._flight, None
+        if flight is not None:
+            await flight.stop()
 
     def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options
@@ -476,6 +483,7 @@ class DynamixelBackend:
                     f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
                 )
         await self.connect()
+        await self._stop_capture()
         await self._confirm_first_motion()
         arms = self.arms
         for a in arms.values():

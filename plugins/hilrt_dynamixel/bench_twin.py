@@ -1,0 +1,184 @@
+"""``hilrt bench twin``: the same parameter vectors through the pure simulator and through the digital twin.
+
+For each vector (the demonstration's x0, a sim run's best rollout and its final mean): one rollout on
+``pybullet`` (virtual clock; the simulator's truth trail) and ``--repeats`` rollouts on the twin
+(``configs/hil_hoop.yaml``: driver, ptys, physics-mode emulator, rendered camera, tracker, trail). Reported:
+cost and landing point side by side; the camera trail against the twin's own simulated ball (position error
+per sample, interpolated at each frame's time) and the release time (the truth's last contact with the robot)
+on both; the twin's wall time per rollout, its loop statistics (per-arm period / overruns / read latency,
+barrier skew) and physics slips; and the same loop statistics of one rollout on emulated servos without
+physics (``configs/hil_loop.yaml``). Also ``uptime``'s load, since every wall-clock figure here depends on it.
+
+    hilrt bench twin --run runs/sim_hoop-… [--repeats 2] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--run", type=Path, required=True, help="a finished sim_hoop run directory")
+    p.add_argument("--repeats", type=int, default=2, help="twin rollouts per vector (default 2)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of tables")
+
+
+def _release(t: np.ndarray, contact: np.ndarray) -> float | None:
+    if not contact.any():
+        return None
+    last = int(np.flatnonzero(contact)[-1])
+    return float(t[last + 1]) if last + 1 < len(t) else None
+
+
+def _arm_stats(timing: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for side, s in (timing.get("arms") or {}).items():
+        period = s.get("period") or {}
+        read = s.get("read") or s.get("read_latency") or {}
+        out[side] = {
+            "period_p50_ms": _ms(period.get("p50")),
+            "period_p99_ms": _ms(period.get("p99")),
+            "overruns": s.get("overruns"),
+            "ticks": s.get("ticks"),
+            "read_p50_ms": _ms(read.get("p50")),
+            "read_p99_ms": _ms(read.get("p99")),
+        }
+    skew = (timing.get("barrier") or {}).get("skew") or {}
+    out["barrier_skew_p50_ms"] = _ms(skew.get("p50"))
+    out["barrier_skew_max_ms"] = _ms(skew.get("max"))
+    return out
+
+
+def _ms(v: Any) -> float | None:
+    return None if v is None else round(1e3 * float(v), 3)
+
+
+def _vectors(policy: Any, run: Path) -> dict[str, np.ndarray]:
+    from hilrt.learn.replay import vector_from
+
+    return {
+        "demonstration x0": np.asarray(policy.x0, float),
+        "sim run's best": vector_from(policy, run=run, which="best")[0],
+        "sim run's final mean": vector_from(policy, run=run, which="mean")[0],
+    }
+
+
+def main(args: argparse.Namespace) -> int:
+    from hilrt.config import load_config
+    from hilrt.learn.episode import Episode, RolloutTask
+
+    load0 = os.getloadavg()
+    sim_cfg = load_config(CONFIGS / "sim_hoop.yaml", ["bus.enabled=false"])
+    twin_cfg = load_config(CONFIGS / "hil_hoop.yaml", ["bus.enabled=false"])
+    loop_cfg = load_config(CONFIGS / "hil_loop.yaml", ["bus.enabled=false"])
+    sim = Episode.from_config(sim_cfg)
+    vectors = _vectors(sim.policy, args.run)
+    rows: list[dict[str, Any]] = []
+    try:
+        for name, x in vectors.items():
+            r = sim.run_sync(RolloutTask(0, 0, x, seed=1))
+            tr = r.trail
+            rows.append(
+                {
+                    "vector": name,
+                    "where": "sim",
+                    "cost": r.cost,
+                    "success": r.success,
+                    "landing": None
+                    if tr is None or tr.landing_point is None
+                    else tr.landing_point[:2].tolist(),
+                    "release_time": None if tr is None else tr.release_time,
+                }
+            )
+    finally:
+        sim.close()
+    twin = Episode.from_config(twin_cfg)
+    try:
+        for name, x in vectors.items():
+            for k in range(args.repeats):
+                w0 = time.perf_counter()
+                r = twin.run_sync(RolloutTask(k, 0, x, seed=1 + k))
+                wall = time.perf_counter() - w0
+                b = twin.backend
+                row: dict[str, Any] = {
+                    "vector": name,
+                    "where": "twin",
+                    "cost": r.cost,
+                    "success": r.success,
+                    "executed": r.executed,
+                    "failure": r.failure,
+                    "wall_s": round(wall, 2),
+                }
+                if r.executed and r.trail is not None and len(r.trail.t):
+                    truth = b.twin.control.call("truth", since=b.throw_t0)
+                    t, xyz = np.asarray(truth["t"]), np.asarray(truth["xyz"])
+                    c = np.asarray(truth["contact"], bool)
+                    at = np.stack([np.interp(r.trail.t, t, xyz[:, j]) for j in range(3)], axis=1)
+                    err = np.linalg.norm(r.trail.xyz - at, axis=1)
+                    rel = _release(t, c)
+                    row.update(
+                        landing=None if r.trail.landing_point is None else r.trail.landing_point[:2].tolist(),
+                        release_time=None if rel is None else rel - b.throw_t0,
+                        camera_samples=len(err),
+                        camera_err_median_mm=round(1e3 * float(np.median(err)), 1),
+                        camera_err_p90_mm=round(1e3 * float(np.percentile(err, 90)), 1),
+                        camera_frames=getattr(b.camera, "frames", None),
+                        camera_dropped=getattr(b.camera, "dropped", None),
+                    )
+                st = b.twin.control.call("status")
+                row["physics_slips_total"] = st["slips"]
+                row["loop"] = _arm_stats(r.timing)
+                rows.append(row)
+    finally:
+        twin.close()
+    loop = Episode.from_config(loop_cfg)
+    try:
+        w0 = time.perf_counter()
+        r = loop.run_sync(RolloutTask(0, 0, vectors["demonstration x0"], seed=1))
+        rows.append(
+            {
+                "vector": "demonstration x0",
+                "where": "emulated servos, no physics (hil_loop)",
+                "cost": r.cost,
+                "executed": r.executed,
+                "wall_s": round(time.perf_counter() - w0, 2),
+                "loop": _arm_stats(r.timing),
+            }
+        )
+    finally:
+        loop.close()
+    out = {"load_before": load0, "load_after": os.getloadavg(), "run": str(args.run), "rows": rows}
+    if args.json:
+        print(json.dumps(out, default=float))
+        return 0
+    print(f"load {load0[0]:.1f} → {out['load_after'][0]:.1f} (1-min average, 2 cores)")
+    print(
+        "| vector | where | cost | success | landing x, y | release s | camera err median / p90 mm | wall s |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        land = r.get("landing")
+        print(
+            f"| {r['vector']} | {r['where']} | {r['cost']:.3f} | {r.get('success')} | "
+            f"{'—' if not land else f'{land[0]:.2f}, {land[1]:.2f}'} | "
+            f"{'—' if r.get('release_time') is None else round(r['release_time'], 3)} | "
+            f"{r.get('camera_err_median_mm', '—')} / {r.get('camera_err_p90_mm', '—')} | {r.get('wall_s', '—')} |"
+            + (f" failed: {r['failure']}" if r.get("failure") else "")
+        )
+    print("\nloop statistics (per rollout):")
+    for r in rows:
+        if "loop" in r:
+            print(f"- {r['vector']} / {r['where']}: {json.dumps(r['loop'])}")
+    return 0
+
+
+__all__ = ["add_arguments", "main"]
