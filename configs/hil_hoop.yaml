@@ -40,6 +40,7 @@ backend:
   baud: 3000000
   timeout: 0.2             # the emulator is a Python process on a shared host (10 ms is the robot's default):
   retries: 2               # under load 10-20 here, 50 ms was not always enough
+  assume_yes: true         # the twin's operator prompts (docs/robot.md) answered: its pick is automatic
 sensors:
   camera: {name: twin_rgbd, eye: [0.75, -3.0, 1.5], target: [0.75, 0.0, 1.5], color_scale: 0.15, depth_scale: 0.3}
   tracker: {name: hsv}

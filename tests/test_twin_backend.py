@@ -68,7 +68,8 @@ def _episode(**camera: object):
 
     # Generous bus timeouts: eight builds share this host's two cores (the robot's PC would not).
     cfg = load_config(
-        CONFIGS / "hil_hoop.yaml", ["bus.enabled=false", "backend.timeout=0.2", "backend.retries=2"]
+        CONFIGS / "hil_hoop.yaml",
+        ["bus.enabled=false", "backend.timeout=0.2", "backend.retries=2", "backend.assume_yes=true"],
     )
     if camera:
         cfg.sensors.camera = cfg.sensors.camera.model_copy(update=camera)  # type: ignore[union-attr]
