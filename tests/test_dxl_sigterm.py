@@ -17,7 +17,7 @@ import pytest
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel.driver import DynamixelBus
 
-CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 

@@ -127,7 +127,7 @@ def test_first_throw_at_reduced_speed_once(configs_dir) -> None:
     from hilrt.runtime.plans import swing_plan
     from hilrt_dynamixel.backend import DynamixelBackend, DynamixelOptions
 
-    cfg = load_config(configs_dir / "hil_hoop.yaml", ["bus.enabled=false"])
+    cfg = load_config(configs_dir / "hil_loop.yaml", ["bus.enabled=false"])
     opts = DynamixelOptions.model_validate({**cfg.backend.options, "first_throw_speed": 0.5})
     backend = DynamixelBackend(opts, cfg)
     plan = swing_plan(duration=0.8)
