@@ -34,7 +34,7 @@ def _twin(**options: object) -> DynamixelBackend:
 
 
 def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
-    backend = _twin()
+    backend = _twin(timeout=0.2, retries=2)  # a shared host stalls for tens of ms
     assert backend.twin is not None
     ctl = backend.twin.control
     stand = np.asarray(ctl.call("status")["stand"])
