@@ -22,9 +22,9 @@ def test_shipped_configs_are_valid(path: Path) -> None:
 
 
 SIMULATED = ("sim_hoop", "sim_distance", "sim_hoop_groups")
-"""The experiments of chapter 5 that run here. hil_hoop (an emulated bus with no ball: it checks the loop and
-does not learn) and robot_hoop (needs the robot and its tracker) are shipped configs, validated above, not
-experiments a test can run."""
+"""The experiments of chapter 5 that run here. hil_loop (emulated buses, no ball: it checks the loop), hil_hoop
+(the digital twin: tests/test_twin_backend.py throws through it) and robot_hoop (needs the robot) are shipped
+configs, validated above, not experiments this test runs."""
 
 
 @pytest.mark.physics
