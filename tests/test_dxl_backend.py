@@ -16,7 +16,7 @@ from hilrt.runtime.plans import swing_plan
 from hilrt.types import SIDES
 from hilrt_dynamixel.backend import DynamixelBackend
 
-CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_hoop.yaml"
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = pytest.mark.realtime
 
@@ -71,7 +71,7 @@ def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixt
             trail = await backend.finish()
             await backend.finish()
         assert trail.t.shape == (0,) and trail.xyz.shape == (0, 3)
-        assert sum("no ball tracker" in r.message for r in caplog.records) == 1
+        assert sum("no camera is configured" in r.message for r in caplog.records) == 1
 
     try:
         asyncio.run(main())
@@ -115,7 +115,12 @@ def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
 
 
 def test_emulators_in_their_own_processes() -> None:
-    cfg = load_config(CONFIG, ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"])
+    # Three processes on a shared 2-core host: an emulator can be descheduled for a few 100 ms; give its
+    # replies room (this test checks the process plumbing, the fault tests check the timeouts).
+    sets = ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"]
+    cfg = load_config(
+        CONFIG, [*sets, "backend.timeout=0.3", "backend.retries=3", "runtime.barrier_timeout=2.0"]
+    )
     backend = PluginManager.default().create(
         "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
     )

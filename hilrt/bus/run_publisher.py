@@ -5,7 +5,6 @@ queryables) and the commands it accepted (:class:`RunControl`). ``hilrt run`` op
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import threading
 import time
@@ -15,6 +14,7 @@ from typing import Any
 from hilrt.bus import codec, keys
 from hilrt.bus.commands import Command, CommandListener
 from hilrt.bus.session import BusSession
+from hilrt.dropped import logged
 from hilrt.types import RolloutResult
 
 log = logging.getLogger(__name__)
@@ -206,7 +206,7 @@ class RunPublisher:
                 # immediate feedback for the operator; the runner publishes paused/stopped when it gets there
                 applies, shown = acked[cmd.verb]
                 if state in applies:
-                    with contextlib.suppress(Exception):
+                    with logged(log, "bus: command acknowledgement not published"):
                         self.status(shown, message=f"{cmd.verb} from {cmd.sender or '?'}")
             return out
 

@@ -32,6 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.learn.perturb import draw
 from hilrt.learn.sources import Digest, check_sources, source_digest, top_packages
 from hilrt.plugins import NotBuiltError, PluginManager
@@ -217,7 +218,11 @@ class Episode:
         policy = parts.policy(cfg)
         reward = pm.create("reward", cfg.task.reward or cfg.task.kind, None, experiment=cfg)
         backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
-        return cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
+        episode = cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
+        # A backend with a terminal (the robot's operator) e-stops this episode's runtimes on its e-stop key.
+        if callable(on_key := getattr(backend, "on_estop_key", None)):
+            on_key(lambda: episode.estop.trigger("e-stop key (space) in the terminal"))
+        return episode
 
     async def run(self, task: RolloutTask) -> RolloutResult:
         """One rollout of ``task.x``; never raises for a rejected plan (that is a cost)."""
@@ -387,7 +392,15 @@ class Episode:
         """:meth:`run` on ``loop`` (a fresh loop when None)."""
         if loop is None:
             return virtual_loop.run(self.run(task))
-        return loop.run_until_complete(self.run(task))
+        fut = asyncio.ensure_future(self.run(task), loop=loop)
+        try:
+            return loop.run_until_complete(fut)
+        except BaseException:
+            # Ctrl-C/SIGTERM inside the rollout's task leaves the exception stored in it too: mark it
+            # retrieved, so it propagates from here only (not again as "Task exception was never retrieved").
+            if fut.done() and not fut.cancelled():
+                fut.exception()
+            raise
 
     _bus: Any = None
 
@@ -418,10 +431,10 @@ class Episode:
 
     def close(self) -> None:
         for obs in self.observers:
-            with contextlib.suppress(Exception):
+            with logged(log, "episode: closing an observer"):
                 obs.close()
         if self._bus is not None:
-            with contextlib.suppress(Exception):
+            with logged(log, "episode: closing the bus session"):
                 self._bus.close()
             self._bus = None
         close = getattr(self.backend, "close", None)

@@ -43,5 +43,31 @@ def hilrt_benchmarks() -> list[BenchSpec]:
             "serial",
             "per-tick bus transaction time on the emulator (vs the official SDK and raw pty I/O)",
             "hilrt_dynamixel.bench",
+        ),
+        lazy_benchmark(
+            "twin",
+            "the same parameter vectors through the simulator and the digital twin (cost, landing, camera vs truth)",
+            "hilrt_dynamixel.bench_twin",
+        ),
+    ]
+
+
+def _make_twin_camera(options: Any, **context: Any) -> Any:
+    from hilrt_dynamixel.twin_camera import make_camera
+
+    return make_camera(options, **context)
+
+
+@hookimpl
+def hilrt_cameras() -> list[PluginSpec]:
+    from hilrt_dynamixel.twin_camera import TwinCameraOptions
+
+    return [
+        PluginSpec(
+            kind="camera",
+            name="twin_rgbd",
+            factory=_make_twin_camera,
+            config_model=TwinCameraOptions,
+            description="the digital twin's Kinect v2: its scene rendered live as a colour + depth camera pair",
         )
     ]
