@@ -29,10 +29,10 @@ import numpy as np
 
 from hilrt.config.schema import ExperimentConfig, PolicyConfig, RobotConfig
 from hilrt.motion import robot_model as rm
-from hilrt.motion.codec import OFFSET_PREFIX, Layout, SliceSpec, build_layout, check_scale_keys
 from hilrt.motion.demonstration import Demonstration, load_demonstration
 from hilrt.motion.dmp import DMP, Operator, rollout_batch
 from hilrt.motion.fitting import JointFit, fit_joint, onset_index, smooth
+from hilrt.motion.layout import OFFSET_PREFIX, Layout, SliceSpec, build_layout, check_scale_keys
 
 # The normalisation's constants live in hilrt.motion.scaling; re-exported for callers of this module.
 from hilrt.motion.scaling import (

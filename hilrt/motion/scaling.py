@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hilrt.motion import robot_model as rm
-from hilrt.motion.codec import resolve_scale
+from hilrt.motion.layout import resolve_scale
 from hilrt.motion.validation import hold_points, release_index
 
 if TYPE_CHECKING:
