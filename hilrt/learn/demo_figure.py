@@ -11,7 +11,7 @@ from hilrt.types import SIDES
 
 def fig_demo_fit(fit: DemoFit, out: Path, title: str = "") -> Path:
     """One panel per throwing joint: both arms recorded (solid) and the DMP (dashed); errors in the legend."""
-    from hilrt.learn.report import _plt
+    from hilrt.learn.figures import _plt
 
     plt = _plt()
     n = len(fit.joints)
