@@ -236,3 +236,11 @@ def test_cli_track_publishes_the_observations_on_the_bus(tmp_path, capsys):
     assert len(got) == 5
     assert [m["t"] for m in got] == [r["t"] for r in rows]
     assert got[0]["xyz"] == pytest.approx(rows[0]["ball"]["world"], abs=1e-4) and got[0]["source"] == "camera"
+
+
+def test_a_camera_closes_on_leaving_a_with_block(tmp_path):
+    path = save_frames(tmp_path / "one.npz", [disk_frame(0.0, 50, 50)])
+    with pytest.raises(RuntimeError), ReplayCamera(ReplayOptions(path=path)) as cam:
+        assert len(cam) == 1
+        raise RuntimeError("a fault inside the block")
+    assert len(cam) == 0  # closed on the error path too

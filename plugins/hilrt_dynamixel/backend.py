@@ -35,6 +35,7 @@ from hilrt.learn.operator import Operator
 from hilrt.motion import robot_model as rm
 from hilrt.plugins import NotBuiltError
 from hilrt.runtime import WallClock
+from hilrt.runtime.closing import Closes
 from hilrt.types import SIDES, BallTrail, Fault, Perturbation, WaypointPlan
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel import protocol as pr
@@ -241,7 +242,7 @@ class DynamixelOptions(BaseModel):
         return v
 
 
-class DynamixelBackend:
+class DynamixelBackend(Closes):
     """The dual-arm robot on two Dynamixel buses (see the module docstring).
 
     Attributes:

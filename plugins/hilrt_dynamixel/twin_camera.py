@@ -31,6 +31,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from hilrt.config import ExperimentConfig
+from hilrt.runtime.closing import Closes
 from hilrt.runtime.rgbd import DepthLens, Lens, RGBDCamera, Rigid
 from hilrt.runtime.sensors import Frame, Intrinsics
 
@@ -176,7 +177,7 @@ def renderer_main(argv: list[str] | None = None) -> int:
 
 
 # ------------------------------------------------------------------------------------------ the camera
-class TwinCamera:
+class TwinCamera(Closes):
     """The :class:`~hilrt.runtime.sensors.Camera` of the twin (see the module docstring).
 
     Attributes:

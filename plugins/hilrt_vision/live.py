@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from hilrt.runtime.closing import Closes
 from hilrt.runtime.rgbd import DepthLens, Lens, RGBDCamera, Rigid
 from hilrt.runtime.sensors import Frame
 
@@ -41,7 +42,7 @@ def _pose(p: PoseOption | None) -> Rigid:
     return Rigid(r, np.asarray(p.t, dtype=float))
 
 
-class LiveCamera:
+class LiveCamera(Closes):
     """A capture thread and an awaitable :meth:`read` (subclasses implement :meth:`_open`, :meth:`_grab`,
     :meth:`_close`)."""
 

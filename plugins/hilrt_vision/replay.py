@@ -13,6 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from hilrt.runtime.closing import Closes
 from hilrt.runtime.recording import (  # noqa: F401  (the recording API, re-exported for the plugin's users)
     FrameRecorder,
     intrinsics_array,
@@ -40,7 +41,7 @@ class ReplayOptions(BaseModel):
     pace: bool = Field(False, description="wait between frames as long as they were apart when recorded")
 
 
-class ReplayCamera:
+class ReplayCamera(Closes):
     """The :class:`~hilrt.runtime.sensors.Camera` ``replay``: the frames of a recording, in order."""
 
     def __init__(self, options: ReplayOptions) -> None:
