@@ -19,13 +19,9 @@ from hilrt.types import Fault, JointCommand, JointLimits, JointState
 
 
 def manipulator_h_limits() -> JointLimits:
-    """The Manipulator-H joint limits (shared/specs/manipulator-h.md) as :class:`JointLimits`."""
-    return JointLimits(
-        lower=robot_model.LOWER.copy(),
-        upper=robot_model.UPPER.copy(),
-        velocity=robot_model.VELOCITY.copy(),
-        effort=robot_model.EFFORT.copy(),
-    )
+    """The Manipulator-H joint limits as :class:`JointLimits` (from their one place,
+    :func:`hilrt.motion.robot_model.joint_limits`)."""
+    return robot_model.joint_limits()
 
 
 def first_order_step(
