@@ -167,43 +167,60 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-c", _SCRIPT, *args]
 
 
-def _write_cfg(tmp_path: Path, sleep_s: float = 0.0) -> Path:
+def _write_cfg(tmp_path: Path, sleep_s: float = 0.0, generations: int = 6) -> Path:
     p = tmp_path / "fake.yaml"
     p.write_text(
-        "name: fake\nseed: 5\ngenerations: 6\ntask: {reward: fake}\noptimizer: {name: fake, popsize: 4}\n"
+        f"name: fake\nseed: 5\ngenerations: {generations}\ntask: {{reward: fake}}\n"
+        "optimizer: {name: fake, popsize: 4}\n"
         f"evaluator: {{name: inline}}\nbackend: {{name: fake, sleep_s: {sleep_s}}}\nbus: {{enabled: false}}\n"
     )
     return p
 
 
+# A run the tests interrupt is given more generations than it can finish before they act (hours at sleep_s), so
+# a test process descheduled under load cannot see it end on its own first; its resume sets the real length.
+ENDLESS = 100_000
+
+
+def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen[str] | subprocess.Popen[bytes]) -> None:
+    """Until ``path`` has ``n`` complete lines (60 s at most), while ``proc`` still runs."""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.exists() and path.read_text().count("\n") >= n:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path.name}: fewer than {n} lines after 60 s (exit code {proc.poll()})")
+
+
 def test_resume_after_kill_9_matches_an_uninterrupted_run(tmp_path: Path, pm: PluginManager) -> None:
-    # The reference runs here, without the fake's sleep (wall time only: the results are the same).
-    (tmp_path / "ref_cfg").mkdir()
-    ref_cfg = prepare_config(load_config(_write_cfg(tmp_path / "ref_cfg", sleep_s=0.0)))
-    Runner.start(ref_cfg, out=tmp_path / "ref", manager=pm, parts=PARTS).run()
-    cfg = _write_cfg(tmp_path, sleep_s=0.1)
+    cfg = _write_cfg(tmp_path, sleep_s=0.1, generations=ENDLESS)
     proc = subprocess.Popen(
         _cli("run", str(cfg), "--out", str(tmp_path / "kill"), "-q"), stderr=subprocess.PIPE
     )
-    gens = tmp_path / "kill" / "generations.jsonl"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if gens.exists() and len(gens.read_text().splitlines()) >= 2:
-            break
-        time.sleep(0.01)
-    time.sleep(0.15)  # into the third generation
+    # into the third generation: two generations (8 rollouts) written, and a rollout of the third
+    _wait_for_lines(tmp_path / "kill" / "rollouts.jsonl", 9, proc)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     assert not (tmp_path / "kill" / "status.json").read_text().count("finished")
+    done = len(RunDir.open(tmp_path / "kill").generations())
+    assert done >= 2
+    n = max(6, done + 2)  # a few generations after the kill (more if the test was descheduled meanwhile)
     res = subprocess.run(
-        _cli("run", "--resume", str(tmp_path / "kill"), "-q"), capture_output=True, text=True, timeout=120
+        _cli("run", "--resume", str(tmp_path / "kill"), "--generations", str(n), "-q"),
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert res.returncode == 0, res.stderr
+    # The reference: the same run uninterrupted, without the fake's sleep (wall time only: same results).
+    (tmp_path / "ref_cfg").mkdir()
+    ref_cfg = prepare_config(load_config(_write_cfg(tmp_path / "ref_cfg", sleep_s=0.0, generations=n)))
+    Runner.start(ref_cfg, out=tmp_path / "ref", manager=pm, parts=PARTS).run()
     a, b = RunDir.open(tmp_path / "ref"), RunDir.open(tmp_path / "kill")
     ga, gb = a.generations(), b.generations()
-    assert [g["generation"] for g in gb] == list(range(6))
+    assert [g["generation"] for g in gb] == list(range(n))
     assert [g["cost_best"] for g in ga] == [g["cost_best"] for g in gb]
-    assert sorted(r["rollout_id"] for r in b.rollouts()) == list(range(24))
+    assert sorted(r["rollout_id"] for r in b.rollouts()) == list(range(4 * n))
     assert json.loads(a.best_path.read_text())["cost"] == json.loads(b.best_path.read_text())["cost"]
 
 
@@ -272,23 +289,27 @@ def test_resume_with_a_real_optimiser(tmp_path: Path, pm: PluginManager, optimiz
 
 
 def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
-    cfg = _write_cfg(tmp_path, sleep_s=0.05)
+    cfg = _write_cfg(tmp_path, sleep_s=0.05, generations=ENDLESS)
     text = cfg.read_text().replace("evaluator: {name: inline}", "evaluator: {name: process, workers: 2}")
     cfg.write_text(text)
     out = tmp_path / "int"
     proc = subprocess.Popen(_cli("run", str(cfg), "--out", str(out)), stderr=subprocess.PIPE, text=True)
-    gens = out / "generations.jsonl"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (gens.exists() and gens.read_text().count("\n") >= 1):
-        time.sleep(0.01)
+    _wait_for_lines(out / "generations.jsonl", 1, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert f"hilrt run --resume {out}" in err and "Traceback" not in err
     assert json.loads((out / "status.json").read_text())["status"] == "interrupted"
-    res = subprocess.run(_cli("run", "--resume", str(out), "-q"), capture_output=True, text=True, timeout=120)
+    done = len(RunDir.open(out).generations())
+    assert done >= 1
+    res = subprocess.run(
+        _cli("run", "--resume", str(out), "--generations", str(done + 2), "-q"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
-    assert len(RunDir.open(out).generations()) == 6
+    assert [g["generation"] for g in RunDir.open(out).generations()] == list(range(done + 2))
 
 
 def test_a_run_directory_in_use_is_refused(tmp_path: Path, pm: PluginManager) -> None:

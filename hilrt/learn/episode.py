@@ -38,6 +38,7 @@ from hilrt.learn.sources import Digest, check_sources, source_digest, top_packag
 from hilrt.plugins import NotBuiltError, PluginManager
 from hilrt.runtime import virtual_loop
 from hilrt.runtime.estop import EStop
+from hilrt.runtime.interrupts import interrupts_between_callbacks
 from hilrt.types import BallTrail, Fault, Perturbation, RolloutResult, Trajectory, WaypointPlan
 
 log = logging.getLogger("hilrt.learn")
@@ -394,7 +395,8 @@ class Episode:
             return virtual_loop.run(self.run(task))
         fut = asyncio.ensure_future(self.run(task), loop=loop)
         try:
-            return loop.run_until_complete(fut)
+            with interrupts_between_callbacks(loop):  # a Ctrl-C/SIGTERM never breaks a transport mid-write
+                return loop.run_until_complete(fut)
         except BaseException:
             # Ctrl-C/SIGTERM inside the rollout's task leaves the exception stored in it too: mark it
             # retrieved, so it propagates from here only (not again as "Task exception was never retrieved").
