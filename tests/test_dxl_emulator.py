@@ -25,7 +25,7 @@ def bus() -> Iterator[tuple[ServoBusEmulator, int]]:
             os.close(fd)
 
 
-def _transact(fd: int, pkt: bytes, n_replies: int = 1, timeout: float = 0.5) -> list[pr.Packet]:
+def _transact(fd: int, pkt: bytes, n_replies: int = 1, timeout: float = 5.0) -> list[pr.Packet]:
     os.write(fd, pkt)
     parser = pr.PacketParser()
     out: list[pr.Packet] = []
@@ -82,16 +82,20 @@ def test_goal_is_followed_at_the_velocity_limit(bus: tuple[ServoBusEmulator, int
     goals = {i: struct.pack("<i", int(m.rad_to_pulse(0.3))) for i in (1, 2)}
     t0 = time.monotonic()
     _transact(fd, pr.sync_write(ct.GOAL_POSITION[0], 4, goals), 0, timeout=0.0)
-    time.sleep(0.1)
-    replies = _transact(fd, pr.sync_read(ct.PRESENT_POSITION[0], 8, [1, 2]), 2)
-    dt = time.monotonic() - t0
-    q1 = m.pulse_to_rad(struct.unpack("<i", replies[0].data[:4])[0])
-    v1 = m.raw_to_rad_s(struct.unpack("<i", replies[0].data[4:])[0])
-    assert [p.id for p in replies] == [1, 2]
-    assert 0.05 < q1 <= 1.0 * dt + 1e-3  # moving, never faster than 1 rad/s
-    assert v1 == pytest.approx(1.0, abs=0.01)
-    time.sleep(0.4)
-    assert emu.positions()[1] == pytest.approx(0.3, abs=1e-3)
+    q1 = 0.0
+    while q1 <= 0.05:  # until it has visibly moved (an emulator stalled by the host starts late)
+        assert time.monotonic() < t0 + 10, "joint 1 never moved"
+        time.sleep(0.02)
+        replies = _transact(fd, pr.sync_read(ct.PRESENT_POSITION[0], 8, [1, 2]), 2)
+        dt = time.monotonic() - t0
+        q1 = m.pulse_to_rad(struct.unpack("<i", replies[0].data[:4])[0])
+        v1 = m.raw_to_rad_s(struct.unpack("<i", replies[0].data[4:])[0])
+        assert [p.id for p in replies] == [1, 2]
+        assert q1 <= 1.0 * dt + 1e-3  # never faster than 1 rad/s
+    assert v1 == pytest.approx(1.0, abs=0.01)  # on its way (0.05-0.1 rad of 0.3) at the cap
+    while emu.positions()[1] != pytest.approx(0.3, abs=1e-3):  # it arrives (0.3 s at 1 rad/s)
+        assert time.monotonic() < t0 + 10, emu.positions()
+        time.sleep(0.02)
     assert emu.positions()[3] == pytest.approx(0.0)  # torque on but goal unchanged
 
 

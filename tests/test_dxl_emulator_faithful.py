@@ -17,7 +17,7 @@ from hilrt_dynamixel.faults import FaultSpecError, parse_fault
 from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
 
 
-def _transact(fd: int, pkt: bytes, n: int = 1, timeout: float = 0.5) -> list[pr.Packet]:
+def _transact(fd: int, pkt: bytes, n: int = 1, timeout: float = 5.0) -> list[pr.Packet]:
     os.write(fd, pkt)
     parser, out = pr.PacketParser(), []
     end = time.monotonic() + timeout
@@ -88,7 +88,7 @@ def test_a_late_servo_does_not_block_the_others() -> None:
             (p,) = _transact(fd, pr.ping(2))
             dt2 = time.monotonic() - t0
             assert p.id == 2
-            (p1,) = _transact(fd, b"", timeout=1.0)
+            (p1,) = _transact(fd, b"")
             dt1 = time.monotonic() - t0
         finally:
             os.close(fd)

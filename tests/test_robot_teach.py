@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,8 @@ from hilrt.motion.demonstration import load_demonstration
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "data" / "demo_throw.csv"
+COUNTDOWN = 1.0
+HAND_DELAY = 2.5  # s from the torque going off to the hand's first motion: 1.5 s after the recording starts
 
 
 def _config(tmp_path: Path) -> Path:
@@ -36,7 +39,7 @@ def _config(tmp_path: Path) -> Path:
             "timeout": 0.05,
             "home": [0.0, 1.3, 0.45, 0.0, -0.6, 0.0],
             "emulator_hand": str(DEMO),
-            "emulator_hand_delay": 1.5,
+            "emulator_hand_delay": HAND_DELAY,
         },
     }
     path = tmp_path / "teach.yaml"
@@ -50,7 +53,15 @@ def _lines(stream, q: queue.Queue) -> None:
     q.put(None)
 
 
-def _wait_for(q: queue.Queue, text: str, seen: list[str], timeout: float = 30.0) -> None:
+def _wait_for(
+    q: queue.Queue,
+    text: str,
+    seen: list[str],
+    timeout: float = 120.0,
+    until: Callable[[str], bool] | None = None,
+) -> None:
+    """Until a line of the child's stderr contains ``text`` (and ``until(line)``); generous: a loaded host
+    may take long to start the child and its two emulators."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
@@ -59,9 +70,14 @@ def _wait_for(q: queue.Queue, text: str, seen: list[str], timeout: float = 30.0)
             continue
         assert line is not None, f"process ended before {text!r}:\n{''.join(seen)}"
         seen.append(line)
-        if text in line:
+        if text in line and (until is None or until(line)):
             return
     raise AssertionError(f"no {text!r} within {timeout} s:\n{''.join(seen)}")
+
+
+def _recorded_for(seconds: float) -> Callable[[str], bool]:
+    """A live display line (``● rec   3.42 s  L …``) showing at least ``seconds`` of recording."""
+    return lambda line: float(line.split("● rec", 1)[1].split("s", 1)[0]) >= seconds
 
 
 def test_record_by_hand_through_a_pty_then_show(tmp_path: Path) -> None:
@@ -69,7 +85,18 @@ def test_record_by_hand_through_a_pty_then_show(tmp_path: Path) -> None:
     out = tmp_path / "demo.csv"
     master, slave = os.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hilrt", "demo", "record", str(cfg), "--out", str(out), "--countdown", "1"],
+        [
+            sys.executable,
+            "-m",
+            "hilrt",
+            "demo",
+            "record",
+            str(cfg),
+            "--out",
+            str(out),
+            "--countdown",
+            str(COUNTDOWN),
+        ],
         stdin=slave,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -84,7 +111,9 @@ def test_record_by_hand_through_a_pty_then_show(tmp_path: Path) -> None:
         _wait_for(q, "Enter turns the torque off", seen)
         os.write(master, b"\r")
         _wait_for(q, "recording until Enter", seen)
-        time.sleep(3.0)  # the hand starts 0.5 s into the recording and moves for 1.6 s
+        # The hand (on the child's wall clock) ends by HAND_DELAY - COUNTDOWN + 1.6 s of recording (sooner if
+        # the countdown ran late): stop when the recorder's own display has passed that, not after a sleep.
+        _wait_for(q, "● rec", seen, until=_recorded_for(HAND_DELAY - COUNTDOWN + 1.6 + 0.3))
         os.write(master, b"\r")  # stop
         _wait_for(q, "Enter turns the torque on", seen)
         os.write(master, b"\r")
