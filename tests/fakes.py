@@ -17,6 +17,7 @@ class FaultyBackendOptions(FakeBackendOptions):
     hang_once: Path | None = None  # hang in prepare if this file does not exist yet; create it
     raise_once: Path | None = None  # raise in prepare if this file does not exist yet; create it
     broken: bool = False  # every prepare raises (a backend that cannot run at all)
+    broken_close: bool = False  # close() raises (a driver that fails to release its device)
 
 
 def _first_time(path: Path | None) -> bool:
@@ -44,6 +45,11 @@ class FaultyBackend(FakeBackend):
         if self.options.broken:
             raise RuntimeError("fake backend cannot reach its hardware")
         await super().prepare(plan)
+
+    def close(self) -> None:
+        if self.options.broken_close:
+            raise RuntimeError("fake backend failed to close")
+        super().close()
 
 
 @hookimpl

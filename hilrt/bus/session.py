@@ -66,8 +66,7 @@ def _close_all() -> None:
 def _forget_after_fork() -> None:
     # Zenoh's threads do not survive fork(): a child must neither use nor close its parent's sessions.
     global _SHARED, _HOOKED
-    with contextlib.suppress(Exception):
-        _OPEN.clear()
+    _OPEN.clear()
     _SHARED = None
     _HOOKED = False  # the exit thread did not survive the fork either
 
@@ -286,7 +285,7 @@ class BusSession:
 
         def _do() -> None:
             for e in reversed(entities):
-                with contextlib.suppress(Exception):  # already gone with a dead peer
+                with contextlib.suppress(zenoh.ZError):  # already undeclared (Zenoh: "Undeclared …")
                     e.undeclare()
             try:
                 self.zenoh.close()
@@ -324,7 +323,7 @@ class BusSession:
         with self._lock:
             if entity in self._entities:
                 self._entities.remove(entity)
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(zenoh.ZError):  # already undeclared (Zenoh: "Undeclared …")
             entity.undeclare()
 
     # -- publishing ------------------------------------------------------------------------------------

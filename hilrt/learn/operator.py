@@ -242,12 +242,13 @@ class Operator:
             import termios
 
             fd, old = self._old_tty
-            with contextlib.suppress(Exception):
+            try:
                 termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            except (termios.error, OSError) as exc:  # the terminal went away (closed, hung up) first
+                log.warning("operator: could not restore the terminal's mode (%s); `reset` restores it", exc)
             self._old_tty = None
         if self._listener is not None:
-            with contextlib.suppress(Exception):
-                self._listener.close()
+            self._listener.close()  # BusSession.forget: never raises (an entity already gone is fine)
             self._listener = None
 
 

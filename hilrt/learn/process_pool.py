@@ -20,6 +20,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.learn.episode import EpisodeSpec, Parts, RolloutTask
 from hilrt.learn.evaluator import (
     Batch,
@@ -28,6 +29,7 @@ from hilrt.learn.evaluator import (
     OnResult,
     default_workers,
     describe,
+    log,
 )
 from hilrt.plugins import PluginManager
 from hilrt.runtime import virtual_loop
@@ -64,7 +66,9 @@ def _worker_main(conn: Connection, spec: EpisodeSpec, name: str) -> None:
             except Exception as exc:
                 conn.send(("error", task.rollout_id, describe(exc)))
     finally:
-        with contextlib.suppress(Exception):
+        # The worker is ending (its pipe closed or it was told to stop): a backend that fails to close must not
+        # turn that into a crash report, but it is a bug worth seeing, so it is logged.
+        with logged(log, f"{name}: closing the episode"):
             episode.close()
         loop.close()
 
@@ -123,7 +127,7 @@ class ProcessEvaluator:
         return _Worker(name, proc, parent)
 
     def _kill(self, w: _Worker) -> None:
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(OSError):  # the pipe of a worker that is gone; the process is killed next
             w.conn.close()
         if w.process.is_alive():
             w.process.kill()
@@ -247,7 +251,7 @@ class ProcessEvaluator:
 
     def close(self) -> None:
         for w in self._pool:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(OSError):  # a dead worker's pipe is broken; it is killed below anyway
                 w.conn.send(None)
         for w in self._pool:
             w.process.join(timeout=2)
@@ -255,7 +259,8 @@ class ProcessEvaluator:
         self._pool.clear()
 
     def __del__(self) -> None:
-        with contextlib.suppress(Exception):
+        # A pool nobody closed, collected (perhaps at interpreter exit): kill its workers, never raise here.
+        with logged(log, "process pool: closing at garbage collection"):
             self.close()
 
 

@@ -8,7 +8,6 @@ process pool's: one rollout per actor at a time, a dead actor (crash) or a rollo
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 from pydantic import Field
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.learn.episode import EpisodeSpec, Parts, RolloutTask
 from hilrt.learn.evaluator import (
     Batch,
@@ -23,6 +23,7 @@ from hilrt.learn.evaluator import (
     EvaluatorOptions,
     OnResult,
     default_workers,
+    log,
 )
 from hilrt.plugins import PluginManager
 from hilrt.runtime import virtual_loop
@@ -130,7 +131,8 @@ class RayEvaluator:
         running: dict[Any, tuple[int, RolloutTask, float]] = {}  # ref -> (actor index, task, deadline)
 
         def replace(i: int) -> None:
-            with contextlib.suppress(Exception):
+            # the actor is dead or hung: killing it may fail (Ray's errors vary by version), a new one replaces it
+            with logged(log, "ray: killing a worker"):
                 ray.kill(self._actors[i], no_restart=True)
             self._actors[i] = self._new_actor()
 
@@ -170,12 +172,12 @@ class RayEvaluator:
         return [results[t.rollout_id] for t in tasks]
 
     def close(self) -> None:
-        for a in self._actors:
-            with contextlib.suppress(Exception):
+        for a in self._actors:  # closing goes on whatever one actor's kill says (logged)
+            with logged(log, "ray: killing a worker"):
                 self.ray.kill(a, no_restart=True)
         self._actors.clear()
         if self._owns_ray:
-            with contextlib.suppress(Exception):
+            with logged(log, "ray: shutdown"):
                 self.ray.shutdown()
             self._owns_ray = False
         self._actor_cls = None

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import mmap
 import os
 import socket
@@ -43,11 +44,14 @@ from typing import Any
 import numpy as np
 
 from hilrt.config import ExperimentConfig
+from hilrt.dropped import logged
 from hilrt.motion import robot_model as rm
 from hilrt.types import SIDES
 from hilrt_dynamixel import control_table as ct
 from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
+
+log = logging.getLogger("hilrt.dynamixel")
 
 POSITION_P_GAIN_DEFAULT = 32
 """The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
@@ -98,9 +102,11 @@ class SceneState:
         raise RuntimeError(f"scene state {self.path}: writer never finished a write")
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
+        # Called on every way out (finally, __exit__): it must not raise. The map and its file are closed
+        # once each (closing twice is a no-op); an error here would be a bug, so it is logged, not raised.
+        with logged(log, "twin scene state: close"):
             self._m.close()
-        with contextlib.suppress(Exception):
+        with logged(log, "twin scene state: close"):
             self._f.close()
 
 
@@ -565,9 +571,11 @@ class TwinControl:
         return reply
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
+        # The twin may be gone already (it ended, or crashed): flushing our end of its socket then fails with
+        # a broken pipe, which is what closing expects; nothing else is dropped.
+        with contextlib.suppress(OSError):
             self._f.close()
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(OSError):
             self._sock.close()
 
 

@@ -65,12 +65,15 @@ class TwinProcess:
         self.control = TwinControl(self.paths["control"])
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.control.close()
+        control = getattr(self, "control", None)  # None: the process never said where its control socket is
+        if control is not None:
+            control.close()
         if self.proc.poll() is None:
-            with contextlib.suppress(Exception):
-                assert self.proc.stdin is not None
-                self.proc.stdin.close()  # the twin ends when its stdin closes
+            assert self.proc.stdin is not None
+            # The twin ends when its stdin closes. It may have died meanwhile (a broken pipe) or not end within
+            # 5 s (TimeoutExpired): then it is terminated below.
+            with contextlib.suppress(OSError, subprocess.TimeoutExpired):
+                self.proc.stdin.close()
                 self.proc.wait(timeout=5)
         if self.proc.poll() is None:
             self.proc.terminate()

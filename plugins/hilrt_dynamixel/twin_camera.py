@@ -255,15 +255,17 @@ class TwinCamera(Closes):
 
     def close(self) -> None:
         if self.proc.poll() is None:
-            with contextlib.suppress(Exception):
-                assert self.proc.stdin is not None
+            assert self.proc.stdin is not None
+            # The renderer ends when its stdin closes. It may have died meanwhile (a broken pipe) or not end
+            # within 5 s (TimeoutExpired): then it is terminated below.
+            with contextlib.suppress(OSError, subprocess.TimeoutExpired):
                 self.proc.stdin.close()
                 self.proc.wait(timeout=5)
         if self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(timeout=5)
-        with contextlib.suppress(Exception):
-            assert self.proc.stdout is not None
+        assert self.proc.stdout is not None
+        with contextlib.suppress(OSError):  # a pipe of a process that is gone: nothing left to read
             self.proc.stdout.close()
         with contextlib.suppress(FileNotFoundError):
             os.unlink(self._cfg_path)

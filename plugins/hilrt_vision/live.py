@@ -13,6 +13,7 @@ options; its pose from ``world_from_color`` (``hilrt vision calibrate --write`` 
 from __future__ import annotations
 
 import asyncio
+import logging
 import threading
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from hilrt.dropped import logged
 from hilrt.runtime.closing import Closes
 from hilrt.runtime.rgbd import DepthLens, Lens, RGBDCamera, Rigid
 from hilrt.runtime.sensors import Frame
@@ -345,11 +347,11 @@ class KinectV2Camera(LiveCamera):
         return Frame.of(self.model, t, color, depth, depth_t)
 
     def _close(self) -> None:
-        try:
+        # An unplugged device fails to stop (libfreenect2's errors have no common type): closing goes on, and
+        # the failure is logged rather than raised, since close runs on every way out.
+        with logged(logging.getLogger("hilrt.vision"), "kinect_v2: close"):
             self._device.stop()
             self._device.close()
-        except Exception:  # already gone (unplugged): nothing left to release
-            pass
 
 
 def make_opencv_camera(options: OpenCVOptions, **_: Any) -> OpenCVCamera:
