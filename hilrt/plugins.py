@@ -33,6 +33,8 @@ from typing import Any, Literal
 import pluggy
 from pydantic import BaseModel, ConfigDict
 
+from hilrt import sources
+
 PROJECT = "hilrt"
 ENTRY_POINT_GROUP = "hilrt"
 
@@ -244,6 +246,9 @@ class PluginManager:
         self._pm.register(plugin, name=name)
         module = getattr(plugin, "__name__", type(plugin).__module__)
         self._origin[id(plugin)] = (name, module, version)
+        # Its package's source files as just imported: what this process runs, for the workers to check
+        # (hilrt.learn.sources); once per package and process.
+        sources.remember([module])
         self._cache = None
 
     def _collect(self) -> dict[Kind, dict[str, PluginInfo]]:

@@ -21,6 +21,14 @@ def configs_dir() -> Path:
     return CONFIGS
 
 
+@pytest.fixture
+def pm():
+    """A plugin manager of the test's own with the installed plugins and the fakes (tests.learn_helpers)."""
+    from tests.learn_helpers import fake_manager
+
+    return fake_manager()
+
+
 def pytest_asyncio_loop_factories(config: pytest.Config, item: pytest.Item) -> dict[str, object]:
     """Async tests run on hilrt's VirtualTimeLoop (what the learning workers use: exact virtual time).
 

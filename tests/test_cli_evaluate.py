@@ -7,26 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from hilrt.cli import main as cli_main
-from tests.learn_helpers import PARTS, fake_manager
-
-_PM = fake_manager()
-
-
-def main(argv: list[str]) -> int:
-    """`hilrt ARGV` with the fake policy, runtime and plugins injected."""
-    return cli_main(argv, manager=_PM, parts=PARTS)
+from tests.learn_helpers import fake_cli as main
+from tests.learn_helpers import fake_config_file
 
 
 @pytest.fixture
 def cfg_file(tmp_path: Path) -> Path:
-    p = tmp_path / "fake.yaml"
-    p.write_text(
-        "name: fake\nseed: 2\ngenerations: 10\ntask: {reward: fake}\noptimizer: {name: fake, popsize: 6}\n"
-        "evaluator: {name: inline}\nbackend: {name: fake, noise: 0.0}\nbus: {enabled: false}\n"
-        f"output: {{dir: {tmp_path / 'runs'}}}\n"
-    )
-    return p
+    return fake_config_file(tmp_path, seed=2, generations=10, backend="{name: fake, noise: 0.0}")
 
 
 @pytest.fixture

@@ -8,24 +8,13 @@ from pathlib import Path
 import pytest
 
 from hilrt.cli import main as cli_main
-from tests.learn_helpers import PARTS, fake_manager
-
-_PM = fake_manager()
-
-
-def main(argv: list[str]) -> int:
-    """`hilrt ARGV` with the fake policy, runtime and plugins injected."""
-    return cli_main(argv, manager=_PM, parts=PARTS)
+from tests.learn_helpers import fake_cli as main
+from tests.learn_helpers import fake_config_file
 
 
 @pytest.fixture
 def cfg_file(tmp_path: Path) -> Path:
-    p = tmp_path / "fake.yaml"
-    p.write_text(
-        "name: fake\nseed: 2\ngenerations: 48\ntask: {reward: fake}\noptimizer: {name: fake, popsize: 6}\n"
-        f"evaluator: {{name: process}}\nbackend: {{name: fake}}\nbus: {{enabled: false}}\noutput: {{dir: {tmp_path / 'runs'}}}\n"
-    )
-    return p
+    return fake_config_file(tmp_path, seed=2, generations=48, evaluator="{name: process}")
 
 
 def test_run_writes_a_run_directory(cfg_file: Path, tmp_path: Path, capsys) -> None:

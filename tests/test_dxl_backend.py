@@ -115,12 +115,12 @@ def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
 
 
 def test_emulators_in_their_own_processes() -> None:
-    # Three processes on a shared 2-core host: an emulator can be descheduled for a few 100 ms; give its
-    # replies room (this test checks the process plumbing, the fault tests check the timeouts).
-    sets = ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=100"]
-    cfg = load_config(
-        CONFIG, [*sets, "backend.timeout=0.3", "backend.retries=3", "runtime.barrier_timeout=2.0"]
-    )
+    # Three processes on a shared 2-core host: an emulator (or this process) can be descheduled for 0.5 s and
+    # more; give its replies and the loop room (this test checks the process plumbing; the silent-bus test and
+    # the fault matrix check the timeouts and the watchdog): budgets a stall cannot exhaust.
+    sets = ["backend.emulator_process=true", "runtime.watchdog_missed_deadlines=2500"]
+    sets += ["runtime.barrier_timeout=5.0", "runtime.goal_time_tolerance=5.0"]
+    cfg = load_config(CONFIG, [*sets, "backend.timeout=0.3", "backend.retries=3"])
     backend = PluginManager.default().create(
         "backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed
     )

@@ -14,6 +14,7 @@ LAYER = {
     "hilrt.plugins": 1,
     "hilrt.silence": 1,
     "hilrt.dropped": 1,
+    "hilrt.sources": 1,
     "hilrt.motion": 2,
     "hilrt.runtime": 3,
     "hilrt.bus": 4,

@@ -14,12 +14,7 @@ from hilrt.config import ExperimentConfig, PluginSection
 from hilrt.learn.episode import make_tasks
 from hilrt.learn.evaluator import EvaluatorError
 from hilrt.plugins import PluginManager
-from tests.learn_helpers import PARTS, fake_manager
-
-
-@pytest.fixture
-def pm() -> PluginManager:
-    return fake_manager()
+from tests.learn_helpers import PARTS
 
 
 def cfg_with(**backend: object) -> ExperimentConfig:

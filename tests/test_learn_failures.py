@@ -8,34 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hilrt.config import ExperimentConfig, PluginSection
 from hilrt.learn.rundir import RunDir
-from hilrt.learn.runner import RolloutsFailed, Runner, mean_rollout_id, prepare_config, told_costs
+from hilrt.learn.runner import RolloutsFailed, mean_rollout_id, told_costs
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
-from tests.learn_helpers import PARTS, fake_manager
-
-
-@pytest.fixture
-def pm() -> PluginManager:
-    return fake_manager()
-
-
-def fake_cfg(tmp_path: Path, generations: int = 4, **backend: object) -> ExperimentConfig:
-    cfg = ExperimentConfig(name="fake", seed=3, generations=generations)
-    cfg.task.reward = "fake"
-    cfg.optimizer = PluginSection(name="fake", popsize=6)
-    cfg.evaluator = PluginSection(name="inline")
-    cfg.backend = PluginSection(name="fake", **backend)
-    cfg.bus.enabled = False
-    cfg.output.dir = tmp_path
-    return cfg
-
-
-def run(cfg: ExperimentConfig, pm: PluginManager, out: Path) -> Runner:
-    runner = Runner.start(prepare_config(cfg), out=out, manager=pm, parts=PARTS)
-    runner.run()
-    return runner
+from tests.learn_helpers import fake_cfg, run
 
 
 def _r(i: int, cost: float, executed: bool = True, failure: str | None = None) -> RolloutResult:

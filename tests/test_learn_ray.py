@@ -8,18 +8,12 @@ from pathlib import Path
 import pytest
 
 from hilrt.plugins import PluginManager
-from tests.learn_helpers import fake_manager
 
 ray = pytest.importorskip("ray", reason="the ray extra is not installed: pip install -e '.[ray]'")
 
 from test_learn_evaluators import cfg_with, evaluate, tasks  # noqa: E402
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def pm() -> PluginManager:
-    return fake_manager()
 
 
 @pytest.fixture(scope="module")

@@ -18,31 +18,7 @@ from hilrt.learn.episode import rollout_seed
 from hilrt.learn.rundir import RunDir
 from hilrt.learn.runner import Runner, prepare_config
 from hilrt.plugins import PluginManager
-from tests.learn_helpers import PARTS, fake_manager
-
-
-@pytest.fixture
-def pm() -> PluginManager:
-    return fake_manager()
-
-
-def fake_cfg(
-    tmp_path: Path, generations: int = 4, evaluator: str = "inline", **backend: object
-) -> ExperimentConfig:
-    cfg = ExperimentConfig(name="fake", seed=3, generations=generations)
-    cfg.task.reward = "fake"
-    cfg.optimizer = PluginSection(name="fake", popsize=6)
-    cfg.evaluator = PluginSection(name=evaluator)
-    cfg.backend = PluginSection(name="faulty", **backend)
-    cfg.bus.enabled = False
-    cfg.output.dir = tmp_path
-    return cfg
-
-
-def run(cfg: ExperimentConfig, pm: PluginManager, out: Path) -> Runner:
-    runner = Runner.start(prepare_config(cfg), out=out, manager=pm, parts=PARTS)
-    runner.run()
-    return runner
+from tests.learn_helpers import PARTS, fake_cfg, fake_config_file, run
 
 
 def test_run_writes_the_run_directory(tmp_path: Path, pm: PluginManager) -> None:
@@ -168,13 +144,9 @@ def _cli(*args: str) -> list[str]:
 
 
 def _write_cfg(tmp_path: Path, sleep_s: float = 0.0, generations: int = 6) -> Path:
-    p = tmp_path / "fake.yaml"
-    p.write_text(
-        f"name: fake\nseed: 5\ngenerations: {generations}\ntask: {{reward: fake}}\n"
-        "optimizer: {name: fake, popsize: 4}\n"
-        f"evaluator: {{name: inline}}\nbackend: {{name: fake, sleep_s: {sleep_s}}}\nbus: {{enabled: false}}\n"
+    return fake_config_file(
+        tmp_path, seed=5, generations=generations, popsize=4, backend=f"{{name: fake, sleep_s: {sleep_s}}}"
     )
-    return p
 
 
 # A run the tests interrupt is given more generations than it can finish before they act (hours at sleep_s), so
@@ -289,9 +261,14 @@ def test_resume_with_a_real_optimiser(tmp_path: Path, pm: PluginManager, optimiz
 
 
 def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
-    cfg = _write_cfg(tmp_path, sleep_s=0.05, generations=ENDLESS)
-    text = cfg.read_text().replace("evaluator: {name: inline}", "evaluator: {name: process, workers: 2}")
-    cfg.write_text(text)
+    cfg = fake_config_file(
+        tmp_path,
+        seed=5,
+        generations=ENDLESS,
+        popsize=4,
+        evaluator="{name: process, workers: 2}",
+        backend="{name: fake, sleep_s: 0.05}",
+    )
     out = tmp_path / "int"
     proc = subprocess.Popen(_cli("run", str(cfg), "--out", str(out)), stderr=subprocess.PIPE, text=True)
     _wait_for_lines(out / "generations.jsonl", 1, proc)

@@ -75,6 +75,24 @@ def test_a_worker_started_after_an_edit_refuses_to_run(probe) -> None:
         ev.close()
 
 
+def test_the_digest_is_of_the_files_as_imported_not_as_they_are_later(probe) -> None:
+    """An edit between the plugins' import and the evaluator's creation (a demonstration fit takes seconds) is
+    caught: the spec carries the files as this process imported them, which the edited disk no longer matches
+    (a digest taken when the evaluator is made would match the edit and let the workers run other code)."""
+    pkg, module = probe
+    cfg, pm = _setup(
+        module
+    )  # registering the plugin hashes its package, as loading it from an entry point does
+    imported = dict(source_digest([PROBE]))
+    (pkg / "__init__.py").write_text(
+        (pkg / "__init__.py").read_text() + "SCALE = 2.0  # edited after the import\n"
+    )
+    spec = EpisodeSpec.for_run(cfg, pm, fakes.PARTS)
+    assert dict(spec.sources)[f"{PROBE}/__init__.py"] == imported[f"{PROBE}/__init__.py"]
+    with pytest.raises(SourcesChanged, match=f"{PROBE}/__init__.py"):
+        spec.check_sources("process-1")
+
+
 def _bench_args(**kw: object):
     import argparse
 

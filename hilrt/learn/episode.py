@@ -34,7 +34,7 @@ import numpy as np
 from hilrt.config import ExperimentConfig
 from hilrt.dropped import logged
 from hilrt.learn.perturb import draw
-from hilrt.learn.sources import Digest, check_sources, source_digest, top_packages
+from hilrt.learn.sources import Digest, check_sources, loaded_digest, top_packages
 from hilrt.plugins import NotBuiltError, PluginManager
 from hilrt.runtime import virtual_loop
 from hilrt.runtime.estop import EStop
@@ -476,7 +476,8 @@ class EpisodeSpec:
         )
         parts = parts or Parts()
         used = (*modules, *(getattr(f, "__module__", "") or "" for f in (parts.policy, parts.runtime)))
-        return cls(cfg, parts, modules, source_digest(top_packages(used)))
+        # the files as this process imported them (digest taken at plugin load), not as they are by now
+        return cls(cfg, parts, modules, loaded_digest(top_packages(used)))
 
     def check_sources(self, worker: str) -> None:
         """Raise :class:`~hilrt.learn.sources.SourcesChanged` if the source files on disk are not the ones
