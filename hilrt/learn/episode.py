@@ -220,8 +220,11 @@ class Episode:
         backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
         episode = cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
         # A backend with a terminal (the robot's operator) e-stops this episode's runtimes on its e-stop key.
+        # A backend that moves the arms itself (a robot's pick, its move to the start pose) obeys the same latch.
+        if callable(use := getattr(backend, "use_estop", None)):
+            use(episode.estop)
         if callable(on_key := getattr(backend, "on_estop_key", None)):
-            on_key(lambda: episode.estop.trigger("e-stop key (space) in the terminal"))
+            on_key(lambda: episode.estop.trigger("e-stop key (space or e) in the terminal"))
         return episode
 
     async def run(self, task: RolloutTask) -> RolloutResult:

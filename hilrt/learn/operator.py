@@ -11,6 +11,8 @@ this rollout; space e-stops") and blocks until one of the choices is answered:
   (``hilrt/<robot>/cmd/answer`` with ``prompt_id`` and ``answer``; only from authenticated sessions, like every
   command: docs/bus.md) answers it; ``hilrt monitor --certs DIR --answer KEY`` sends one;
 - with ``yes=True`` (``hilrt run --yes``: the twin and the tests) every prompt is answered ``enter`` at once.
+  ``yes`` only answers prompts: when stdin is a terminal its keys are still read, so the keys registered with
+  :meth:`on_key` (the e-stop on space and ``e``) work with ``--yes`` too (a pipe is not read with ``yes``).
 
 The first answer wins; the prompt is re-published with state ``answered``, the answer and who gave it.
 
@@ -49,6 +51,14 @@ class Answer:
     by: str
 
 
+def _isatty(stream: IO[str]) -> bool:
+    """``stream`` is a terminal (False for pseudo-files without a descriptor, e.g. pytest's captured stdin)."""
+    try:
+        return os.isatty(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
 class OperatorTimeout(TimeoutError):
     """No answer within the prompt's timeout."""
 
@@ -78,7 +88,9 @@ class Operator:
         self.yes = yes
         self.bus = bus
         self.out = stdout if stdout is not None else sys.stderr
-        self._in = (stdin if stdin is not None else sys.stdin) if terminal and not yes else None
+        src = (stdin if stdin is not None else sys.stdin) if terminal else None
+        # --yes answers the prompts, it does not take the keyboard away: a terminal keeps its e-stop keys.
+        self._in = src if src is not None and (not yes or _isatty(src)) else None
         self._answers: queue.Queue[tuple[str, str, str]] = queue.Queue()  # (prompt_id, key, by)
         self._key_callbacks: dict[str, list[Callable[[], Any]]] = {}
         self._current: str | None = None
@@ -106,10 +118,7 @@ class Operator:
 
     def _start_reader(self) -> None:
         assert self._in is not None
-        tty_fd = None
-        with contextlib.suppress(AttributeError, OSError, ValueError):
-            if os.isatty(self._in.fileno()):
-                tty_fd = self._in.fileno()
+        tty_fd = self._in.fileno() if _isatty(self._in) else None
         if tty_fd is not None:
             import termios
             import tty

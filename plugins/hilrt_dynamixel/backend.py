@@ -22,7 +22,7 @@ import logging
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -47,11 +47,14 @@ from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.flight import FlightCapture, flight_failure
 from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
+from hilrt_dynamixel.estop_guard import MotionStopped, guarded
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
 from hilrt_dynamixel.trial import trial_swing
 from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
+ESTOP_KEYS = ("space", "e")
+"""Terminal keys that e-stop the robot (the operator's prompts say "space e-stops")."""
 
 
 class PrepareError(RuntimeError):
@@ -334,6 +337,7 @@ class DynamixelBackend(Closes):
         self.real_ports = bool(real)
         self._operator: Operator | None = None
         self._estop_keys: list[Callable[[], object]] = []
+        self._estop: Any = None
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._trial_done = False
@@ -540,17 +544,29 @@ class DynamixelBackend(Closes):
                     log.warning("operator: prompts only in the terminal (bus: %s)", exc)
             self._operator = Operator(self.experiment.robot.name, yes=self.options.assume_yes, bus=bus)
             for cb in self._estop_keys:
-                self._operator.on_key("space", cb)
+                for key in ESTOP_KEYS:
+                    self._operator.on_key(key, cb)
         return self._operator
 
+    def use_estop(self, latch: object) -> None:
+        """The episode's e-stop latch (:class:`hilrt.runtime.EStop`): the backend's own motions (pick, start
+        pose, trial swing) obey it like the runtime does (:mod:`hilrt_dynamixel.estop_guard`)."""
+        self._estop = latch
+
+    def _motion_arms(self) -> Mapping[str, Any]:
+        """The arms for the backend's own motions: refusing to move once the e-stop is latched."""
+        return guarded(self.arms, self._estop, self.experiment.runtime.on_estop)
+
     def on_estop_key(self, callback: Callable[[], object]) -> None:
-        """Call ``callback`` (the episode's ``estop.trigger``) when space is pressed in the terminal. On real
-        ports with a terminal the operator (the one keyboard reader) starts now, so the key works from the
-        first motion on, prompt or not."""
+        """Call ``callback`` (the episode's ``estop.trigger``) when space or ``e`` is pressed in the terminal.
+        Whenever stdin is a terminal (real ports, the twin, emulated buses; with ``--yes`` too: it answers
+        prompts, it does not take the keys away) the operator, the one keyboard reader, starts now, so the key
+        works from the first motion on, prompt or not."""
         self._estop_keys.append(callback)
         if self._operator is not None:
-            self._operator.on_key("space", callback)
-        elif self.real_ports and sys.stdin is not None and sys.stdin.isatty():
+            for key in ESTOP_KEYS:
+                self._operator.on_key(key, callback)
+        elif sys.stdin is not None and sys.stdin.isatty():
             _ = self.operator
 
     async def ask(self, text: str, choices: dict[str, str] | None = None) -> str:
@@ -591,7 +607,7 @@ class DynamixelBackend(Closes):
             self.twin.control.call("stand", collide=False)
         try:
             await move_through(
-                self.arms,
+                self._motion_arms(),
                 self.clock,
                 [start],
                 o.prepare_speed,
@@ -599,7 +615,7 @@ class DynamixelBackend(Closes):
                 o.prepare_tolerance,
                 o.prepare_timeout,
             )
-            took = await trial_swing(self.arms, self.clock, plan, speed, self.period)
+            took = await trial_swing(self._motion_arms(), self.clock, plan, speed, self.period)
         except RuntimeError as exc:
             raise PrepareError(f"trial swing: {exc}", "trial_swing") from None
         self._trial_done = True
@@ -613,10 +629,12 @@ class DynamixelBackend(Closes):
                 raise ValueError(
                     f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
                 )
+        if self._estop is not None and self._estop.triggered:  # nothing moves while the e-stop is latched
+            raise MotionStopped(f"e-stop latched: {self._estop.reason}")
         await self.connect()
         await self._stop_capture()
         await self._confirm_first_motion()
-        arms = self.arms
+        arms = self._motion_arms()
         for a in arms.values():
             a.check_hardware()  # a servo in hardware error is not retried (a failed rollout, kind hardware_error)
         for a in arms.values():
@@ -722,7 +740,7 @@ class DynamixelBackend(Closes):
     async def _move(self, poses: list, speed: float) -> None:
         o = self.options
         await move_through(
-            self.arms,
+            self._motion_arms(),
             self.clock,
             [{"left": p.left, "right": p.right} for p in poses],
             speed,
