@@ -177,7 +177,7 @@ def test_a_latched_estop_stops_the_backends_own_motion() -> None:
         latch = EStop()
         g = guarded(arms, latch, on_estop)
 
-        async def motion() -> None:
+        async def motion(g: dict = g, latch: EStop = latch) -> None:
             await g["left"].exchange([0.0])
             latch.trigger("test")
             await g["left"].exchange(None)

@@ -44,10 +44,10 @@ from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.cycle import PickError, PickFailed, PickResult, ball_held, check_stand, pick_with_retries
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.estop_guard import MotionStopped, guarded
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.flight import FlightCapture, flight_failure
 from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
-from hilrt_dynamixel.estop_guard import MotionStopped, guarded
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
 from hilrt_dynamixel.trial import trial_swing
 from hilrt_dynamixel.twin import TwinProcess, move_through
