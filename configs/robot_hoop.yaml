@@ -17,6 +17,16 @@ demonstration:
   path: ../data/demo_throw.csv   # replace with your own: hilrt demo record configs/robot_hoop.yaml --out ...
 policy:
   codec: mirrored
+# What varies between throws, for `hilrt evaluate --perturb` and training with `--set perturb.train=true`
+# (on the twin: the ball's place in the cradles, servo gains, bus latency, contact, camera noise: docs/twin.md;
+# real servos model only camera_noise). hil_hoop's amounts.
+perturb:
+  train: false
+  ball_offset: 0.005
+  servo_gain: 0.1
+  latency: 0.008
+  contact: 0.1
+  camera_noise: 0.005
 optimizer:
   name: cmaes
   sigma0: 1.0
@@ -40,6 +50,9 @@ backend:
   first_throw_speed: 0.5        # a trial swing of the first plan at half speed, without the ball
   prepare_speed: 0.5            # rad/s: the move to the start pose
 sensors:
+  # The Kinect v2 (docs/vision.md: `hilrt vision calibrate` gives camera_json and its pose in the robot frame).
+  # On the twin (backend.twin: true) the twin's rendered Kinect (twin_rgbd) stands in for it.
+  camera: {name: kinect_v2}
   tracker:
     name: hsv
 runtime:

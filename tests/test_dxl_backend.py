@@ -144,7 +144,8 @@ def test_emulators_in_their_own_processes() -> None:
 def test_real_ports_without_ball_tracking_refuse_to_start() -> None:
     from hilrt.plugins import NotBuiltError
 
-    cfg = load_config(Path(__file__).parent.parent / "configs" / "robot_hoop.yaml")
+    # robot_hoop without its camera (sensors.camera: the Kinect): real ports, no ball tracking
+    cfg = load_config(Path(__file__).parent.parent / "configs" / "robot_hoop.yaml", ["sensors.camera=null"])
     pm = PluginManager.default()
     with pytest.raises(NotBuiltError, match="camera into the tracker"):
         pm.create("backend", "dynamixel", cfg.backend.options, experiment=cfg, seed=0)

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from hilrt.cli import main as cli
@@ -139,3 +140,45 @@ def test_trim_keeps_the_motion_and_a_margin() -> None:
     q["left"][:, 1] = np.clip(t - 1.0, 0, 1)  # moves from 1 s to 2 s
     keep = trim_still(t, q, 0.25)
     assert abs(t[keep][0] - 0.75) < 0.02 and abs(t[keep][-1] - 2.25) < 0.02
+
+
+@pytest.mark.physics
+@pytest.mark.realtime
+@pytest.mark.slow
+def test_record_by_hand_on_the_physics_twin_then_show(tmp_path: Path, capsys) -> None:
+    """The twin's limp joints moved along the shipped demonstration by the physics (PhysicsTwin.hand), read
+    through the real driver by `hilrt demo record`: the file loads, reproduces the source's start, extreme and
+    end angles and its timing, and fits."""
+    out = tmp_path / "twin_demo.csv"
+    argv = ["demo", "record", str(ROOT / "configs" / "robot_hoop.yaml"), "--out", str(out), "--yes",
+            "--duration", "4.5", "--countdown", "1", "--set", "backend.twin=true", "--set", "bus.enabled=false",
+            "--set", f"backend.emulator_hand={DEMO}", "--set", "backend.emulator_hand_delay=2.5",
+            "--set", "backend.timeout=0.1"]  # fmt: skip
+    assert cli(argv) == 0
+    rec, ref = load_demonstration(out), load_demonstration(DEMO)
+    for name in ("left_joint2", "left_joint3", "right_joint2", "right_joint3"):
+        r, d = rec.column(name), ref.column(name)
+        assert abs(r[0] - d[0]) < 0.02 and abs(r[-1] - d[-1]) < 0.02, name
+        assert abs(r.max() - d.max()) < 0.02 and abs(r.min() - d.min()) < 0.02, name
+    moving = lambda demo: np.ptp(demo.t[np.abs(np.gradient(demo.column("left_joint3"), demo.t)) > 0.2])  # noqa: E731
+    assert abs(moving(rec) - moving(ref)) < 0.1
+    capsys.readouterr()
+    assert cli(["demo", "show", str(out), "--out", str(tmp_path / "fit.png"), "--json"]) == 0
+    errors = {e["joint"]: e["rms"] for e in json.loads(capsys.readouterr().out)["errors"]}
+    assert max(errors.values()) < 0.03, errors
+
+
+def test_hand_playback_holds_then_moves_then_holds() -> None:
+    from hilrt_dynamixel.hand import HandPlayback
+
+    t = np.array([0.0, 1.0, 2.0])
+    q = np.array([[0.0] * 12, [1.0] * 12, [3.0] * 12])
+    hand = HandPlayback(t, q, delay=0.5)
+    assert hand(10.0) is None  # nobody moves the arms before start()
+    hand.start(10.0)
+    q0, v0 = hand(10.2)  # the delay: held at the first sample
+    assert np.all(q0 == 0.0) and np.all(v0 == 0.0)
+    qm, vm = hand(12.0)  # 1.5 s into the motion: halfway from 1 to 3, at 2 rad/s
+    assert np.allclose(qm, 2.0) and np.allclose(vm, 2.0)
+    qe, ve = hand(20.0)
+    assert np.all(qe == 3.0) and np.all(ve == 0.0)

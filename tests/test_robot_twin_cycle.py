@@ -43,3 +43,9 @@ def test_robot_hoop_yes_runs_rollouts_through_the_cycle(
     recs = [json.loads(line) for line in (out / "rollouts.jsonl").read_text().splitlines()]
     executed = [r for r in recs if r.get("executed", True) and r.get("valid", True)]
     assert len(executed) >= 2, recs  # picked, held, thrown
+    assert "put the ball on the stand" in err and "is the ball held" not in err  # the twin checks the hold
+    # the camera reward: robot_hoop's Kinect is the twin's rendered camera, whose trail the reward scores
+    assert "no camera is configured" not in err
+    for r in executed:
+        # the camera saw the ball fly (an empty trail scores no throw distance and the empty-trail cost)
+        assert r["reward_parts"]["throw_distance"] > 0.3 and r["cost"] < 100, r

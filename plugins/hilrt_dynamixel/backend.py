@@ -47,7 +47,7 @@ from hilrt_dynamixel.emulator import ServoBusEmulator
 from hilrt_dynamixel.estop_guard import MotionStopped, guarded
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.flight import FlightCapture, flight_failure
-from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
+from hilrt_dynamixel.hand import HandGuided, HandPlayback, HandTrajectory, load_hand_trajectory
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
 from hilrt_dynamixel.trial import trial_swing
 from hilrt_dynamixel.twin import TwinProcess, move_through
@@ -286,6 +286,8 @@ class DynamixelBackend(Closes):
         self.twin: TwinProcess | None = None
         if options.twin:
             self.twin = TwinProcess(experiment, gui=options.gui, return_delay=250, baud=options.baud)
+            if options.emulator_hand is not None:
+                self._set_twin_hand(options.emulator_hand, options.emulator_hand_delay)
         for side in SIDES:
             so: SideOptions = getattr(options, side)
             if self.twin is not None:
@@ -346,7 +348,8 @@ class DynamixelBackend(Closes):
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
     def _open_camera(self) -> None:
-        """The configured camera (``sensors.camera``; ``twin_rgbd`` renders this backend's twin) and tracker
+        """The configured camera (``sensors.camera``; ``twin_rgbd`` renders this backend's twin; on the twin any
+        other camera, e.g. the robot's ``kinect_v2``, is replaced by ``twin_rgbd``) and tracker
         (``sensors.tracker``, default ``hsv``), through the plugin manager."""
         from hilrt.plugins import PluginManager
 
@@ -354,8 +357,13 @@ class DynamixelBackend(Closes):
         cam = self.experiment.sensors.camera
         trk = self.experiment.sensors.tracker
         assert cam is not None
+        name, options = cam.name, cam.options
+        if self.twin is not None and name != "twin_rgbd":
+            # The twin stands in for the robot and its Kinect: the robot's camera is the twin's rendered one.
+            log.info("twin: sensors.camera %r is the twin's rendered camera (twin_rgbd, default pose)", name)
+            name, options = "twin_rgbd", {}
         try:
-            self.camera = pm.create("camera", cam.name, cam.options, experiment=self.experiment, backend=self)
+            self.camera = pm.create("camera", name, options, experiment=self.experiment, backend=self)
             name, opts = (trk.name, trk.options) if trk is not None else ("hsv", {})
             self.tracker = pm.create("tracker", name, opts, experiment=self.experiment)
         except Exception:
@@ -439,10 +447,26 @@ class DynamixelBackend(Closes):
 
         return make
 
+    def _set_twin_hand(self, path: Path, delay: float) -> None:
+        """The twin's limp joints will be moved along a demonstration file (:class:`HandPlayback`), from
+        :meth:`limp` on: the physics moves the arms, the servos report the simulated joints."""
+        try:
+            hand = HandPlayback.from_demonstration(path, delay)
+            self.twin.control.call(  # type: ignore[union-attr]
+                "hand", t=hand.t.tolist(), q=hand.q.tolist(), delay=hand.delay
+            )
+        except Exception:
+            self.close()
+            raise
+
     async def limp(self) -> None:
-        """Torque off on both arms (a person holds them: kinesthetic teaching); on the emulator with
-        ``emulator_hand`` the hand starts moving them."""
+        """Torque off on both arms (a person holds them: kinesthetic teaching); with ``emulator_hand`` the hand
+        starts moving them (the plain emulator's :class:`HandGuided` servos, or the twin's physics)."""
         await self.connect()
+        if self.twin is not None and self.options.emulator_hand is not None:
+            # What people do before teaching: the ball off and the stand out of the arms' way.
+            self.twin.control.call("place_ball", xyz=[0.0, 1.5, 0.13])
+            self.twin.control.call("stand", collide=False)
         for a in self.arms.values():
             await a.disable()
         await asyncio.sleep(0.05)  # the broadcast torque-off has no reply: let it land before the hand starts
@@ -450,6 +474,8 @@ class DynamixelBackend(Closes):
         for models in self.hands.values():
             for m in models:
                 m.start(t)
+        if self.twin is not None and self.options.emulator_hand is not None:
+            self.twin.control.call("hand", start=t)  # CLOCK_MONOTONIC is the same in the twin's process
 
     def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options

@@ -13,6 +13,10 @@ the torque off; ``delay`` s later the motion starts), so a recorder that counts 
 :func:`load_hand_trajectory` reads a demonstration file (:mod:`hilrt.motion.demonstration`, model frame) and
 gives each side's servo-frame angles with the emulated robot's calibration (identity: the emulated servos are
 mounted as the model says).
+
+The physics twin's joints are moved by :class:`HandPlayback` instead (both arms, 12 joints): the twin drives a
+limp joint toward the hand's position with a force of the joint's size (people moving an arm against its own
+weight and the others' contact), so the recorded motion is the simulated arm's, not the file's.
 """
 
 from __future__ import annotations
@@ -77,6 +81,47 @@ class HandGuided:
         return self.inner.sample(t)
 
 
+@dataclass
+class HandPlayback:
+    """Both arms' hand motion for the physics twin (:class:`hilrt_dynamixel.physics.PhysicsTwin`'s ``hand``):
+    ``t`` shape (n,) s from the motion's start, ``q`` shape (n, m) rad (the twin's m = 12 joints, left 1..6 then
+    right 1..6). Called with a wall time it gives where the hands hold the joints and how fast they move them:
+    nothing until :meth:`start`; then ``delay`` s at the first sample (the arm is carried there), the motion,
+    and the last sample after it (people hold the arms where the motion ended)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    delay: float = 1.0
+    t0: float | None = None
+
+    def start(self, t: float) -> None:
+        """The people start: the playback's clock is 0 at wall time ``t`` (``time.monotonic()``)."""
+        self.t0 = t
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(q (m,), qd (m,)) at wall time ``t``, or None before :meth:`start`."""
+        if self.t0 is None:
+            return None
+        u = t - self.t0 - self.delay
+        ts = self.t
+        if u <= ts[0]:
+            return self.q[0].copy(), np.zeros(self.q.shape[1])
+        if u >= ts[-1]:
+            return self.q[-1].copy(), np.zeros(self.q.shape[1])
+        k = int(np.clip(np.searchsorted(ts, u), 1, ts.size - 1))
+        a = (u - ts[k - 1]) / (ts[k] - ts[k - 1])
+        v = (self.q[k] - self.q[k - 1]) / (ts[k] - ts[k - 1])
+        return self.q[k - 1] + a * (self.q[k] - self.q[k - 1]), v
+
+    @classmethod
+    def from_demonstration(cls, path: str | Path, delay: float = 1.0) -> HandPlayback:
+        """A demonstration file's motion (model frame; the twin's joints are the model's), both arms."""
+        from hilrt.motion.demonstration import load_demonstration
+
+        demo = load_demonstration(path)
+        return cls(np.asarray(demo.t, float), np.hstack([demo.q["left"], demo.q["right"]]), delay)
+
+
 def load_hand_trajectory(path: str | Path, delay: float = 1.0) -> dict[str, list[HandTrajectory]]:
     """side -> per joint (1..6) :class:`HandTrajectory` from a demonstration file (model frame, identity
     calibration)."""
@@ -89,4 +134,4 @@ def load_hand_trajectory(path: str | Path, delay: float = 1.0) -> dict[str, list
     }
 
 
-__all__ = ["HandGuided", "HandTrajectory", "load_hand_trajectory"]
+__all__ = ["HandGuided", "HandPlayback", "HandTrajectory", "load_hand_trajectory"]

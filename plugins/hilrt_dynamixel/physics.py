@@ -36,7 +36,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,8 @@ FF_SAMPLES = 4
 """Goals the feed-forward rate is fitted over (4 at 250 Hz: 12 ms)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
+HAND_KP = 50.0
+"""/s: how firmly the people's hands (``PhysicsTwin.hand``) pull a limp joint onto the hand trajectory."""
 
 
 # ------------------------------------------------------------------------------------------ the scene state
@@ -245,7 +247,11 @@ class PhysicsTwin:
         self.kp = np.full(n, self.servo_kp)
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
+        self.v_joint = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self.kp_scale = 1.0
+        self.hand: Callable[[float], tuple[np.ndarray, np.ndarray] | None] | None = None
+        """People moving the limp joints (kinesthetic teaching; :class:`hilrt_dynamixel.hand.HandPlayback`):
+        wall time -> (q (12,), qd (12,)) or None. Only joints with Torque Enable 0 follow it (robot's hook)."""
         self.ff_mode = str(os.environ.get("HILRT_TWIN_FF", "rate"))
         self.lock = threading.RLock()
         """Held while stepping and while the control channel changes the scene."""
@@ -370,6 +376,12 @@ class PhysicsTwin:
             v = np.clip(ff + self.kp * self.kp_scale * (self.goal - q), -self.v_max, self.v_max)
             self.brake &= ~self.torque
             forces = np.where(self.torque | self.brake, self.effort, 0.0)
+            if self.hand is not None and (held := self.hand(t)) is not None:
+                # People move the limp joints toward where the hand trajectory is, as strong as the joint.
+                limp = ~self.torque
+                hv = np.clip(held[1] + HAND_KP * (held[0] - q), -self.v_joint, self.v_joint)
+                v = np.where(limp, hv, v)
+                forces = np.where(limp, self.effort, forces)
             p.setJointMotorControlArray(
                 w.robot,
                 w.all_joints,
@@ -456,6 +468,30 @@ class PhysicsTwin:
                 self.stand_body, -1, int(on), int(on), physicsClientId=self.world.cid
             )
 
+    def set_hand(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """The ``hand`` control op: ``{"t": [n], "q": [[12] × n], "delay": s}`` sets the people's motion (not
+        started), ``{"start": wall_t}`` starts it, ``{"clear": true}`` lets go. Returns ``{"hand": state}``."""
+        from hilrt_dynamixel.hand import HandPlayback
+
+        with self.lock:
+            if msg.get("clear"):
+                self.hand = None
+            if "q" in msg:
+                t, q = np.asarray(msg["t"], float), np.asarray(msg["q"], float)
+                if t.ndim != 1 or q.shape != (t.size, 12) or t.size < 2 or np.any(np.diff(t) <= 0):
+                    raise ValueError(
+                        f"hand: t (n,) increasing and q (n, 12) expected, got {t.shape} {q.shape}"
+                    )
+                self.hand = HandPlayback(t, q, float(msg.get("delay", 1.0)))
+            if "start" in msg:
+                if not hasattr(self.hand, "start"):
+                    raise ValueError("hand: no hand motion set to start")
+                self.hand.start(float(msg["start"]))  # type: ignore[union-attr]
+            state = (
+                "none" if self.hand is None else ("set" if getattr(self.hand, "t0", 1) is None else "moving")
+            )
+        return {"hand": state}
+
     def truth(self, since: float = 0.0) -> dict[str, list[Any]]:
         """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot."""
         with self.lock:
@@ -510,6 +546,8 @@ class PhysicsTwin:
             return {"ok": True}
         if op == "truth":
             return {"ok": True, **self.truth(float(msg.get("since", 0.0)))}
+        if op == "hand":
+            return {"ok": True, **self.set_hand(msg)}
         if op == "perturb":
             if "kp_scale" in msg:
                 self.kp_scale = float(msg["kp_scale"])
