@@ -22,7 +22,6 @@ One keyboard reader: the operator owns the terminal while it runs. Other parts r
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import logging
 import os
