@@ -80,7 +80,9 @@ def test_runtime_follows_the_plan_on_emulated_arms(caplog: pytest.LogCaptureFixt
 
 
 def test_a_silent_bus_ends_in_hold_then_torque_off() -> None:
-    backend, cfg = _backend(watchdog_missed_deadlines=100, watchdog_disable_after=0.05)
+    # Only the silent bus may end this swing: a watchdog and barrier budget no host stall exhausts (at 100 missed
+    # deadlines a 0.4 s stall under load fired the watchdog before the bus timeout was declared).
+    backend, cfg = _backend(watchdog_missed_deadlines=2500, watchdog_disable_after=0.05, barrier_timeout=5.0)
     plan = swing_plan(duration=1.5, amplitude=0.5)
 
     async def main() -> None:
