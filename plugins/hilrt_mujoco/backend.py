@@ -8,10 +8,13 @@ One episode, exactly as with ``pybullet`` (docs/simulation.md)::
 
 The servos are the shared :class:`~hilrt.runtime.sim_arm.SimArm` and :func:`~hilrt.runtime.sim_arm.servo_velocity`
 (velocity ``clip(ff + kp·error, ±π rad/s)``, sent to MuJoCo's velocity actuators once per control tick), the
-trail the shared :class:`~hilrt.runtime.ball_trail.TrailRecorder`, the model :func:`hilrt_mujoco.model.build_model`.
+trail the shared :class:`~hilrt.runtime.ball_trail.TrailRecorder`, the models :mod:`hilrt_mujoco.model`.
+Once the released ball is clear of the resting robot it flies in a model without the robot (``flight_world``).
 """
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
@@ -24,7 +27,7 @@ from hilrt.runtime.sim_arm import SimArm, servo_velocity
 from hilrt.runtime.virtual_clock import VirtualClock
 from hilrt.types import SIDES, BallTrail, WaypointPlan
 from hilrt_mujoco.bare import BareReplay
-from hilrt_mujoco.model import build_model
+from hilrt_mujoco.model import build_flight_model, build_model
 from hilrt_mujoco.options import MuJoCoOptions
 
 
@@ -55,10 +58,13 @@ class Scene:
         ball = m.joint(m.body("ball").jntadr[0])
         self.ball_q = int(ball.qposadr[0])
         self.ball_v = int(ball.dofadr[0])
+        self.ball_qsl = slice(self.ball_q, self.ball_q + 7)
+        self.ball_vsl = slice(self.ball_v, self.ball_v + 6)
         self.ball_geom = m.geom("ball").id
         ball_body = m.body("ball").id
         self.robot_geom = (m.geom_bodyid > 0) & (m.geom_bodyid != ball_body)
         """Per geom: part of the robot."""
+        self.robot_ids = np.flatnonzero(self.robot_geom)
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
         # Contiguous addresses (MuJoCo lays the arms' joints and actuators out in order): plain slices.
         self.qsl = _as_slice(self.qadr)
@@ -86,6 +92,35 @@ class Scene:
         g = d.contact.geom[: d.ncon]
         return bool(self.robot_geom[g].any())
 
+    def robot_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding spheres of the robot's geoms now: centres (n, 3), radii (n,) (margins included)."""
+        m, d = self.model, self.data
+        ids = self.robot_ids
+        return d.geom_xpos[ids].copy(), m.geom_rbound[ids] + m.geom_margin[ids]
+
+
+class FlightScene:
+    """The scene without the robot (:func:`~hilrt_mujoco.model.build_flight_model`): the ball's qpos (7,)
+    and qvel (6,) come first."""
+
+    def __init__(self, experiment: ExperimentConfig, options: MuJoCoOptions) -> None:
+        self.model = build_flight_model(experiment, options)
+        self.data = mujoco.MjData(self.model)
+
+    def take(self, scene: Scene) -> None:
+        """The ball as it is in ``scene`` now (position, orientation, velocities)."""
+        d, s = self.data, scene.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:] = s.qpos[scene.ball_qsl]
+        d.qvel[:] = s.qvel[scene.ball_vsl]
+
+    def give(self, scene: Scene) -> None:
+        """The ball back into ``scene``, as it is here now."""
+        d, s = self.data, scene.data
+        s.qpos[scene.ball_qsl] = d.qpos
+        s.qvel[scene.ball_vsl] = d.qvel
+        mujoco.mj_forward(scene.model, s)
+
 
 class MuJoCoBackend:
     """The simulated dual-arm robot, ball and hoop in MuJoCo (see the module docstring).
@@ -106,6 +141,10 @@ class MuJoCoBackend:
         self.substeps = _ratio(self.hz, experiment.runtime.rate_hz, "physics_hz / runtime.rate_hz")
         self.trail_every = _ratio(self.hz, options.trail_hz, "physics_hz / trail_hz")
         self.scene = Scene(experiment, options)
+        self.flight = FlightScene(experiment, options) if options.flight_world else None
+        self._flying = False
+        self._robot_box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._ball_r = float(experiment.task.ball.radius)
         self.q = np.zeros(12)
         self.qd = np.zeros(12)
         self.tau = np.zeros(12)
@@ -122,11 +161,13 @@ class MuJoCoBackend:
         self._rng = np.random.default_rng(seed)
         self.steps = 0
         self.stepped_total = 0
+        self.flight_steps = 0
         self._prepared = False
         self._rec = TrailRecorder(experiment.task.ball.radius)
         self.spawn_point = np.zeros(3)
-        self.motor_log: list[tuple[list[float], int]] | None = None
-        """Set to a list to record every tick's servo velocities and step count (``hilrt bench sim``)."""
+        self.motor_log: list[tuple[list[float] | None, int]] | None = None
+        """Set to a list to record every tick's servo velocities (``None``: a flight-model tick) and step
+        count (``hilrt bench sim``)."""
         self._read_joints()
 
     # -- the Backend protocol ------------------------------------------------------------------------------
@@ -151,6 +192,7 @@ class MuJoCoBackend:
         spawn = 0.5 * (self.hold_point("left", q0) + self.hold_point("right", q0))
         if self.options.spawn_noise > 0:
             spawn = spawn + self._rng.normal(0.0, self.options.spawn_noise, 3)
+        self._flying = False
         self.scene.reset(q0, spawn)
         self.spawn_point = spawn
         self.target[:] = q0
@@ -170,6 +212,7 @@ class MuJoCoBackend:
         """Instead of :meth:`prepare`: the ball free at ``xyz`` with ``velocity``, the arms holding ``q``."""
         q = q or {s: np.zeros(6) for s in SIDES}
         q12 = np.concatenate([q["left"], q["right"]])
+        self._flying = False
         self.scene.reset(
             q12, np.asarray(xyz, dtype=float), None if velocity is None else np.asarray(velocity)
         )
@@ -188,7 +231,12 @@ class MuJoCoBackend:
         self._prepared = True
 
     async def finish(self) -> BallTrail:
-        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out."""
+        """Keep the arms where they are and step until the ball lands, rests, leaves the scene or time runs out.
+
+        With ``flight_world`` the ball flies in a model without the robot (:class:`FlightScene`) once it has
+        left the robot, the arms rest and it is clear of every robot geom; it comes back before it can be
+        within reach again (:meth:`_update_flight`). A resting arm that holds does not move, so the flight is
+        the same as beside the arms (tested), at a fraction of the cost."""
         if not self._prepared:
             raise RuntimeError("finish() before prepare()")
         o, rec = self.options, self._rec
@@ -196,21 +244,59 @@ class MuJoCoBackend:
         t_end = self.steps / self.hz
         rest_needed = max(1, round(o.rest_time * self.hz / self.substeps))
         rest = 0
+        extent, rest2 = o.scene_extent, o.rest_speed**2
+        flight = self.flight is not None
         while rec.landing is None:
             t = self.steps / self.hz
             released = not rec.contact[-1]
             if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
                 break
             x, y, z = rec.xyz[-1]
-            if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
+            if abs(x) > extent or abs(y) > extent or z < -1.0:
                 break
             vx, vy, vz = rec.vel[-1]
-            rest = rest + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
+            rest = rest + 1 if vx * vx + vy * vy + vz * vz < rest2 else 0
             if released and rest >= rest_needed:
                 break
+            if flight and released:
+                self._update_flight()
             self._tick(self.substeps, record=True)
+        if self._flying:  # the ball back in the robot's model, where it ended
+            self.flight.give(self.scene)
+            self._flying = False
         self._prepared = False
         return rec.trail()
+
+    def _update_flight(self) -> None:
+        """Hand the released ball to the flight model once it is out of the robot's reach; take it back before
+        it is not.
+
+        Out of reach: the arms at rest (a resting arm that holds does not move: from then on the robot is not
+        stepped) and no robot geom's bounding sphere within twice ``reach`` of the ball's surface, where
+        ``reach`` is 1 cm plus the distance the ball covers in two control ticks. It comes back as soon as a
+        bounding sphere is within ``reach`` (checked only inside the box around them)."""
+        v = self._rec.vel[-1]
+        reach = 0.01 + 2.0 * self.substeps / self.hz * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        p = self._rec.xyz[-1]
+        if not self._flying:
+            if float(np.abs(self.qd).max()) > self.options.rest_joint_speed:
+                return
+            centres, radii = self.scene.robot_spheres()
+            gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
+            if float(gap.min()) <= 2.0 * reach:
+                return
+            lo = (centres - radii[:, None]).min(0) - self._ball_r
+            hi = (centres + radii[:, None]).max(0) + self._ball_r
+            self._robot_box = (lo, hi, centres, radii)
+            self.flight.take(self.scene)
+            self._flying = True
+            return
+        lo, hi, centres, radii = self._robot_box
+        if all(lo[i] - reach < p[i] < hi[i] + reach for i in range(3)):
+            gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
+            if float(gap.min()) <= reach:
+                self.flight.give(self.scene)
+                self._flying = False
 
     def close(self) -> None:
         """Nothing to disconnect (MuJoCo's model and data are plain objects); for ``with`` and symmetry."""
@@ -222,7 +308,7 @@ class MuJoCoBackend:
         self.close()
 
     def bare_baseline(self) -> BareReplay:
-        """The same model stepped by plain ``mujoco`` calls, to replay :attr:`motor_log` (``hilrt bench sim``)."""
+        """The same models stepped by plain ``mujoco`` calls, to replay :attr:`motor_log` (``hilrt bench sim``)."""
         return BareReplay(self.experiment, self.options)
 
     @property
@@ -238,7 +324,14 @@ class MuJoCoBackend:
             n -= k
 
     def _tick(self, n: int, record: bool) -> None:
-        """One servo update, then ``n`` physics steps."""
+        """One servo update, then ``n`` physics steps (of the flight model, without servos, while the ball
+        flies there)."""
+        if self._flying:
+            if self.motor_log is not None:
+                self.motor_log.append((None, n))
+            self._steps(self.flight.model, self.flight.data, n, record)
+            self.flight_steps += n
+            return
         sc = self.scene
         m, d = sc.model, sc.data
         v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
@@ -251,14 +344,28 @@ class MuJoCoBackend:
             limit = np.where(self.torque, sc.effort, 0.0)
             m.actuator_forcerange[sc.act, 1] = limit
             m.actuator_forcerange[sc.act, 0] = -limit
+        self._steps(m, d, n, record)
+        d = sc.data
+        self.q[:] = d.qpos[sc.qsl]
+        self.qd[:] = d.qvel[sc.dsl]
+        self.tau[:] = d.actuator_force[sc.asl]
+
+    def _steps(self, m: mujoco.MjModel, d: mujoco.MjData, n: int, record: bool) -> None:
         every = self.trail_every
-        for _ in range(n):
-            mujoco.mj_step(m, d)
-            self.steps += 1
-            if record and self.steps % every == 0:
-                self._record()
+        if not record:
+            mujoco.mj_step(m, d, n)
+            self.steps += n
+        elif n == every and self.steps % every == 0:  # the usual tick: one call, one trail sample at its end
+            mujoco.mj_step(m, d, n)
+            self.steps += n
+            self._record()
+        else:
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+                self.steps += 1
+                if self.steps % every == 0:
+                    self._record()
         self.stepped_total += n
-        self._read_joints()
 
     def _read_joints(self) -> None:
         sc = self.scene
@@ -268,11 +375,15 @@ class MuJoCoBackend:
         self.tau[:] = d.actuator_force[sc.asl]
 
     def _record(self) -> None:
+        t = self.steps / self.hz
+        if self._flying:
+            d = self.flight.data
+            self._rec.record(t, d.qpos[0:3].tolist(), d.qvel[0:3].tolist(), False)
+            return
         sc = self.scene
         d = sc.data
-        xyz = tuple(d.qpos[sc.ball_q : sc.ball_q + 3])
-        vel = tuple(d.qvel[sc.ball_v : sc.ball_v + 3])
-        self._rec.record(self.steps / self.hz, xyz, vel, sc.touching())
+        q, v = sc.ball_q, sc.ball_v
+        self._rec.record(t, d.qpos[q : q + 3].tolist(), d.qvel[v : v + 3].tolist(), sc.touching())
 
 
 def make_backend(options: MuJoCoOptions, *, experiment: ExperimentConfig, seed: int = 0) -> MuJoCoBackend:

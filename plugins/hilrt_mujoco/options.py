@@ -18,13 +18,44 @@ class MuJoCoOptions(SimOptions):
 
     ball_friction: float = Field(1.0, ge=0.0, description="ball sliding friction")
     rod_friction: float = Field(1.0, ge=0.0, description="gripper rods' sliding friction")
-    servo_kv: float = Field(
-        400.0,
+    servo_response: float = Field(
+        1.0,
         gt=0.0,
-        description="velocity servo gain, N·m·s/rad (torque = kv·(v_cmd − v), within the joint's effort): "
-        "stiff enough to track like a position-mode Dynamixel, implicit so it is stable",
+        le=4.0,
+        description="each joint's velocity-servo gain as a multiple of M_jj/h (its inertia over the time step): "
+        "near 1 the clipped torque is the torque one step needs, so the servo acts like Bullet's velocity motor "
+        "within its torque limit (one gain for all joints made the wrists chatter)",
     )
-    solver_iterations: int = Field(50, ge=1, le=1000, description="MuJoCo solver iterations per step")
+    rod_margin: float = Field(
+        0.0,
+        ge=0.0,
+        le=0.01,
+        description="contact margin of the gripper rods, m. Bullet's URDF cylinders are convex hulls with a 1 mm "
+        "margin, but 1 mm here held the ball too firmly (6 of 22 reference throws kept it): 0",
+    )
+    solver_iterations: int = Field(
+        50, ge=1, le=1000, description="MuJoCo solver iterations per step (at most)"
+    )
+    impratio: float = Field(
+        10.0,
+        gt=0.0,
+        description="MuJoCo's friction-to-normal impedance ratio: friction this much stiffer than the contact "
+        "spring (the held ball creeps a few mm/s at 10, <1 mm/s at 100; 10 matched PyBullet's throws best)",
+    )
     noslip_iterations: int = Field(
-        5, ge=0, le=1000, description="MuJoCo noslip iterations (hard friction: the held ball does not creep)"
+        0,
+        ge=0,
+        le=1000,
+        description="MuJoCo noslip iterations (hard friction; not needed with the soft contacts)",
+    )
+    flight_world: bool = Field(
+        True,
+        description="once the released ball is clear of the resting robot, step it in a model without the robot "
+        "(same floor, hoop and contacts: the same flight, far cheaper steps); it comes back before it can reach "
+        "the robot again",
+    )
+    rest_joint_speed: float = Field(
+        0.01,
+        gt=0.0,
+        description="the arms are at rest (flight_world may take the ball) below this joint speed, rad/s",
     )
