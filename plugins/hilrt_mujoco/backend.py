@@ -143,7 +143,10 @@ class MuJoCoBackend:
         self.scene = Scene(experiment, options)
         self.flight = FlightScene(experiment, options) if options.flight_world else None
         self._flying = False
-        self._robot_box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._robot_box: tuple[float, ...] = ()
+        self._robot_spheres: tuple[np.ndarray, np.ndarray] | None = None
+        self._next_check = 0
+        """The step from which the next hand-over check may run (a check that fails tells how far off it is)."""
         self._ball_r = float(experiment.task.ball.radius)
         self.q = np.zeros(12)
         self.qd = np.zeros(12)
@@ -225,6 +228,7 @@ class MuJoCoBackend:
 
     def _start_throw(self) -> None:
         self.steps = 0
+        self._next_check = 0
         self._rec = TrailRecorder(self.experiment.task.ball.radius)
         self.clock = VirtualClock(0.0, on_advance=self._on_advance)
         self._record()
@@ -272,31 +276,64 @@ class MuJoCoBackend:
         it is not.
 
         Out of reach: the arms at rest (a resting arm that holds does not move: from then on the robot is not
-        stepped) and no robot geom's bounding sphere within twice ``reach`` of the ball's surface, where
-        ``reach`` is 1 cm plus the distance the ball covers in two control ticks. It comes back as soon as a
-        bounding sphere is within ``reach`` (checked only inside the box around them)."""
+        stepped) and no robot geom within twice ``reach`` of the ball, where ``reach`` is 1 cm plus the
+        distance the ball covers in two control ticks. It comes back as soon as a robot geom is within
+        ``reach``. Distances are exact (``mj_geomDistance``) for the geoms whose bounding spheres are that
+        close, and checked only inside the box around those spheres."""
         v = self._rec.vel[-1]
-        reach = 0.01 + 2.0 * self.substeps / self.hz * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        tick = self.substeps / self.hz
+        reach = 0.01 + 2.0 * tick * speed
         p = self._rec.xyz[-1]
+        sc = self.scene
         if not self._flying:
-            if float(np.abs(self.qd).max()) > self.options.rest_joint_speed:
+            if self.steps < self._next_check or float(np.abs(self.qd).max()) > self.options.rest_joint_speed:
                 return
-            centres, radii = self.scene.robot_spheres()
-            gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
-            if float(gap.min()) <= 2.0 * reach:
+            centres, radii = sc.robot_spheres()
+            gap = self._nearest(p, centres, radii, 2.0 * reach)
+            if gap <= 2.0 * reach:
+                # Not before the ball can have covered the missing distance (at its speed + 1 m/s): a later
+                # hand-over changes nothing but the cost.
+                ticks = int((2.0 * reach - gap) / ((speed + 1.0) * tick))
+                self._next_check = self.steps + ticks * self.substeps
                 return
             lo = (centres - radii[:, None]).min(0) - self._ball_r
             hi = (centres + radii[:, None]).max(0) + self._ball_r
-            self._robot_box = (lo, hi, centres, radii)
-            self.flight.take(self.scene)
+            self._robot_box = (*lo.tolist(), *hi.tolist())
+            self._robot_spheres = (centres, radii)
+            self.flight.take(sc)
             self._flying = True
+            self._next_check = 0
             return
-        lo, hi, centres, radii = self._robot_box
-        if all(lo[i] - reach < p[i] < hi[i] + reach for i in range(3)):
-            gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
-            if float(gap.min()) <= reach:
-                self.flight.give(self.scene)
+        if self.steps < self._next_check:
+            return
+        x0, y0, z0, x1, y1, z1 = self._robot_box
+        x, y, z = p
+        if x0 - reach < x < x1 + reach and y0 - reach < y < y1 + reach and z0 - reach < z < z1 + reach:
+            gap = self._nearest(p, *self._robot_spheres, reach)
+            if gap <= reach:
+                self.flight.give(sc)
                 self._flying = False
+                return
+            # The robot rests: the ball cannot close the distance beyond reach sooner than at its speed
+            # + 1 m/s (gravity adds 0.04 m/s a tick; at most 20 ticks ahead).
+            ticks = min(20, int((gap - reach) / ((speed + 1.0) * tick)))
+            self._next_check = self.steps + ticks * self.substeps
+
+    def _nearest(self, p: list[float], centres: np.ndarray, radii: np.ndarray, within: float) -> float:
+        """Distance from the ball at ``p`` to the nearest robot geom, exact if it is less than ``within``
+        (else some value above ``within``); the robot as it is in the scene's data now."""
+        gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
+        close = np.flatnonzero(gap <= within)
+        if not len(close):
+            return float(gap.min())
+        sc = self.scene
+        m, d, ball = sc.model, sc.data, sc.ball_geom
+        d.geom_xpos[ball] = p  # a sphere: its centre is all mj_geomDistance needs (every step recomputes it)
+        ids = sc.robot_ids[close]
+        return min(
+            mujoco.mj_geomDistance(m, d, ball, int(g), within + 0.01, None) - m.geom_margin[g] for g in ids
+        )
 
     def close(self) -> None:
         """Nothing to disconnect (MuJoCo's model and data are plain objects); for ``with`` and symmetry."""
@@ -325,40 +362,31 @@ class MuJoCoBackend:
 
     def _tick(self, n: int, record: bool) -> None:
         """One servo update, then ``n`` physics steps (of the flight model, without servos, while the ball
-        flies there)."""
+        flies there), and a trail sample where one falls due."""
         if self._flying:
             if self.motor_log is not None:
                 self.motor_log.append((None, n))
-            self._steps(self.flight.model, self.flight.data, n, record)
+            m, d = self.flight.model, self.flight.data
             self.flight_steps += n
-            return
-        sc = self.scene
-        m, d = sc.model, sc.data
-        v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
-        if self.motor_log is not None:
-            self.motor_log.append((v.tolist(), n))
-        d.ctrl[sc.asl] = v
-        key = self.torque.tobytes()
-        if key != self._torque_key:  # a disabled (limp) joint: no torque from its servo
-            self._torque_key = key
-            limit = np.where(self.torque, sc.effort, 0.0)
-            m.actuator_forcerange[sc.act, 1] = limit
-            m.actuator_forcerange[sc.act, 0] = -limit
-        self._steps(m, d, n, record)
-        d = sc.data
-        self.q[:] = d.qpos[sc.qsl]
-        self.qd[:] = d.qvel[sc.dsl]
-        self.tau[:] = d.actuator_force[sc.asl]
-
-    def _steps(self, m: mujoco.MjModel, d: mujoco.MjData, n: int, record: bool) -> None:
+        else:
+            sc = self.scene
+            m, d = sc.model, sc.data
+            v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
+            if self.motor_log is not None:
+                self.motor_log.append((v.tolist(), n))
+            d.ctrl[sc.asl] = v
+            key = self.torque.tobytes()
+            if key != self._torque_key:  # a disabled (limp) joint: no torque from its servo
+                self._torque_key = key
+                limit = np.where(self.torque, sc.effort, 0.0)
+                m.actuator_forcerange[sc.act, 1] = limit
+                m.actuator_forcerange[sc.act, 0] = -limit
         every = self.trail_every
-        if not record:
-            mujoco.mj_step(m, d, n)
+        if not record or (n == every and self.steps % every == 0):
+            mujoco.mj_step(m, d, n)  # the usual tick: one call, its trail sample at the end
             self.steps += n
-        elif n == every and self.steps % every == 0:  # the usual tick: one call, one trail sample at its end
-            mujoco.mj_step(m, d, n)
-            self.steps += n
-            self._record()
+            if record:
+                self._record()
         else:
             for _ in range(n):
                 mujoco.mj_step(m, d)
@@ -366,6 +394,11 @@ class MuJoCoBackend:
                 if self.steps % every == 0:
                     self._record()
         self.stepped_total += n
+        if not self._flying:
+            sc = self.scene
+            self.q[:] = d.qpos[sc.qsl]
+            self.qd[:] = d.qvel[sc.dsl]
+            self.tau[:] = d.actuator_force[sc.asl]
 
     def _read_joints(self) -> None:
         sc = self.scene
