@@ -30,6 +30,9 @@ from hilrt_mujoco.bare import BareReplay
 from hilrt_mujoco.model import build_flight_model, build_model
 from hilrt_mujoco.options import MuJoCoOptions
 
+FLIGHT_HORIZON = 0.3
+"""In flight, robot geoms nearer than this (bounding sphere) get their exact distance to the ball, m."""
+
 
 def _ratio(a: float, b: float, what: str) -> int:
     n = round(a / b)
@@ -143,10 +146,11 @@ class MuJoCoBackend:
         self.scene = Scene(experiment, options)
         self.flight = FlightScene(experiment, options) if options.flight_world else None
         self._flying = False
-        self._robot_box: tuple[float, ...] = ()
         self._robot_spheres: tuple[np.ndarray, np.ndarray] | None = None
         self._next_check = 0
         """The step from which the next hand-over check may run (a check that fails tells how far off it is)."""
+        self._clear = 0.0
+        """While flying: how far the ball may still travel before it can be within reach of the robot, m."""
         self._ball_r = float(experiment.task.ball.radius)
         self.q = np.zeros(12)
         self.qd = np.zeros(12)
@@ -278,11 +282,16 @@ class MuJoCoBackend:
         Out of reach: the arms at rest (a resting arm that holds does not move: from then on the robot is not
         stepped) and no robot geom within twice ``reach`` of the ball, where ``reach`` is 1 cm plus the
         distance the ball covers in two control ticks. It comes back as soon as a robot geom is within
-        ``reach``. Distances are exact (``mj_geomDistance``) for the geoms whose bounding spheres are that
-        close, and checked only inside the box around those spheres."""
+        ``reach``. Distances are exact (``mj_geomDistance``) for the geoms whose bounding spheres are close;
+        in flight the next check waits until the ball can have covered the distance it was clear by (its path
+        length bounded by (speed + g·tick)·tick per tick: the robot rests)."""
         v = self._rec.vel[-1]
         speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
         tick = self.substeps / self.hz
+        if self._flying:
+            self._clear -= (speed + 9.81 * tick) * tick
+            if self._clear > 0.0:
+                return
         reach = 0.01 + 2.0 * tick * speed
         p = self._rec.xyz[-1]
         sc = self.scene
@@ -297,32 +306,22 @@ class MuJoCoBackend:
                 ticks = int((2.0 * reach - gap) / ((speed + 1.0) * tick))
                 self._next_check = self.steps + ticks * self.substeps
                 return
-            lo = (centres - radii[:, None]).min(0) - self._ball_r
-            hi = (centres + radii[:, None]).max(0) + self._ball_r
-            self._robot_box = (*lo.tolist(), *hi.tolist())
             self._robot_spheres = (centres, radii)
             self.flight.take(sc)
             self._flying = True
-            self._next_check = 0
+            self._clear = gap - reach
             return
-        if self.steps < self._next_check:
-            return
-        x0, y0, z0, x1, y1, z1 = self._robot_box
-        x, y, z = p
-        if x0 - reach < x < x1 + reach and y0 - reach < y < y1 + reach and z0 - reach < z < z1 + reach:
-            gap = self._nearest(p, *self._robot_spheres, reach)
-            if gap <= reach:
-                self.flight.give(sc)
-                self._flying = False
-                return
-            # The robot rests: the ball cannot close the distance beyond reach sooner than at its speed
-            # + 1 m/s (gravity adds 0.04 m/s a tick; at most 20 ticks ahead).
-            ticks = min(20, int((gap - reach) / ((speed + 1.0) * tick)))
-            self._next_check = self.steps + ticks * self.substeps
+        assert self._robot_spheres is not None
+        gap = self._nearest(p, *self._robot_spheres, FLIGHT_HORIZON)
+        if gap <= reach:
+            self.flight.give(sc)
+            self._flying = False
+        else:
+            self._clear = gap - reach
 
     def _nearest(self, p: list[float], centres: np.ndarray, radii: np.ndarray, within: float) -> float:
-        """Distance from the ball at ``p`` to the nearest robot geom, exact if it is less than ``within``
-        (else some value above ``within``); the robot as it is in the scene's data now."""
+        """A lower bound of the distance from the ball at ``p`` to the nearest robot geom, exact if it is less
+        than ``within``; the robot as it is in the scene's data now."""
         gap = np.sqrt(((centres - np.asarray(p)) ** 2).sum(1)) - radii - self._ball_r
         close = np.flatnonzero(gap <= within)
         if not len(close):
