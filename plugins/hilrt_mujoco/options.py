@@ -37,10 +37,10 @@ class MuJoCoOptions(SimOptions):
         50, ge=1, le=1000, description="MuJoCo solver iterations per step (at most)"
     )
     impratio: float = Field(
-        10.0,
+        100.0,
         gt=0.0,
         description="MuJoCo's friction-to-normal impedance ratio: friction this much stiffer than the contact "
-        "spring (the held ball creeps a few mm/s at 10, <1 mm/s at 100; 10 matched PyBullet's throws best)",
+        "spring, nearly hard as Bullet's anchored friction (the held ball creeps 0.5 mm/s at 100, 6 mm/s at 10)",
     )
     noslip_iterations: int = Field(
         0,
