@@ -8,9 +8,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hilrt.config import ExperimentConfig, PluginSection
-from hilrt.learn.rundir import RunDir
-from hilrt.learn.runner import RolloutsFailed, Runner, mean_rollout_id, prepare_config, told_costs
+from hilrt.config import ConfigError, ExperimentConfig, PluginSection
+from hilrt.config.schema import RobustStopConfig
+from hilrt.learn.episode import rollout_seed
+from hilrt.learn.replay import EVAL_STREAM
+from hilrt.learn.rundir import RunDir, read_jsonl
+from hilrt.learn.runner import (
+    CHECK_CHUNK,
+    RolloutsFailed,
+    Runner,
+    mean_rollout_id,
+    prepare_config,
+    told_costs,
+)
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
 from tests.learn_helpers import PARTS, fake_manager
@@ -157,3 +167,78 @@ def test_stop_on_mean_success_streak(tmp_path: Path, pm: PluginManager) -> None:
         and policy["cost"] == gens[-1]["mean_cost"]
     )
     assert len(RunDir.open(tmp_path / "s").means()) == len(gens)  # no extra final rollout
+
+
+def _robust_cfg(tmp_path: Path, offset: float, generations: int = 40) -> ExperimentConfig:
+    cfg = fake_cfg(tmp_path, generations=generations)
+    cfg.perturb.ball_offset = offset  # the fake lands off by the ball offset: a perturbed replay can miss
+    cfg.stop.robust = RobustStopConfig(replays=4, hits=4, streak=1)
+    return cfg
+
+
+def test_robust_stop_replays_a_hitting_mean_perturbed_and_keeps_it(tmp_path: Path, pm: PluginManager) -> None:
+    cfg = _robust_cfg(tmp_path, offset=0.02)
+    r = run(cfg, pm, tmp_path / "r")
+    rd = RunDir.open(tmp_path / "r")
+    gens, checks = rd.generations(), list(read_jsonl(rd.checks_path))
+    assert rd.status()["reason"] == "robust"
+    # replays only of means that hit nominally, 4 each, perturbed, with seeds of their own stream
+    checked = [g["generation"] for g in gens if g["mean_perturbed_hits"] is not None]
+    assert checked == [g["generation"] for g in gens if g["mean_success"]]
+    assert sorted(c["generation"] for c in checks) == sorted(g for g in checked for _ in range(4))
+    assert all(c["perturbation"] is not None for c in checks)
+    assert all(m["perturbation"] is None for m in rd.means())  # the mean itself runs nominal
+    eval_seeds = {rollout_seed(cfg.seed, i, EVAL_STREAM) for i in range(20)}
+    assert not eval_seeds & {c["seed"] for c in checks}  # never the replays that later measure the policy
+    last = gens[-1]
+    assert last["mean_perturbed_hits"] == 4 and r.counters.robust["generation"] == last["generation"]
+    assert rd.policy()["x"] == last["x_mean_policy"] and rd.policy()["robust"] == r.counters.robust
+    # a stricter world: the same nominal hits, but the perturbed replays miss, so the rule does not stop there
+    strict_cfg = _robust_cfg(tmp_path, offset=0.5, generations=last["generation"] + 1)
+    strict_cfg.stop.robust = RobustStopConfig(replays=10, hits=9)
+    strict = run(strict_cfg, pm, tmp_path / "s")
+    srd = RunDir.open(tmp_path / "s")
+    assert srd.status()["reason"] == "generations" and strict.counters.robust is None
+    # 9 of 10 out of reach after the first chunk's misses: the other 5 replays are never run
+    ran = [g["mean_perturbed_replays"] for g in srd.generations() if g["mean_perturbed_hits"] is not None]
+    assert ran and set(ran) == {CHECK_CHUNK} and strict.counters.checks == CHECK_CHUNK * len(ran)
+    assert [g["mean_success"] for g in srd.generations()] == [g["mean_success"] for g in gens]
+    # the replays are never told: the samples are those of a run without the rule
+    plain = fake_cfg(tmp_path, generations=last["generation"] + 1)
+    run(plain, pm, tmp_path / "p")
+    assert [x["x"] for x in RunDir.open(tmp_path / "p").rollouts()] == [x["x"] for x in rd.rollouts()]
+
+
+def test_robust_stop_needs_a_perturbation(tmp_path: Path, pm: PluginManager) -> None:
+    cfg = _robust_cfg(tmp_path, offset=0.0)
+    with pytest.raises(ConfigError, match=r"stop\.robust"):
+        run(cfg, pm, tmp_path / "x")
+
+
+def test_train_after_learned_shares_one_perturbation_per_generation(
+    tmp_path: Path, pm: PluginManager
+) -> None:
+    cfg = fake_cfg(tmp_path, generations=14)
+    cfg.perturb.ball_offset = 0.01
+    cfg.perturb.train = "after_learned"
+    cfg.perturb.common = True
+    r = run(cfg, pm, tmp_path / "t")
+    rd = RunDir.open(tmp_path / "t")
+    learned = r.counters.learned["generation"]
+    assert 0 < learned < 13
+    by_gen: dict[int, list] = {}
+    for roll in rd.rollouts():
+        by_gen.setdefault(roll["generation"], []).append(roll["perturbation"])
+    for g, ps in by_gen.items():
+        if g <= learned:  # nominal until the generation after the first whose mean hit
+            assert all(p is None for p in ps)
+        else:
+            assert all(p == ps[0] for p in ps) and ps[0] is not None  # common random numbers
+    worlds = [json.dumps(by_gen[g][0]) for g in range(learned + 1, 14)]
+    assert len(set(worlds)) == len(worlds)  # a new world each generation
+    assert all(m["perturbation"] is None for m in rd.means())
+    # without common, each rollout draws its own
+    cfg.perturb.common = False
+    run(cfg, pm, tmp_path / "u")
+    ps = [x["perturbation"] for x in RunDir.open(tmp_path / "u").rollouts() if x["generation"] == learned + 1]
+    assert len({json.dumps(p) for p in ps}) == len(ps)

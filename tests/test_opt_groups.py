@@ -334,3 +334,35 @@ def test_rank_weights_ignore_the_non_elite_costs():
     ess_c, _ = update("reward", 0.0)
     ess_d, _ = update("reward", 1e9)
     assert ess_d > ess_c + 1.0  # the baseline: flattened towards equal weights (ESS → 10)
+
+
+def test_rejected_rollouts_never_become_elites():
+    # One batch: 15 of 20 plans rejected (they sit at x0 > 1; the runner tells them their penalty, above every
+    # throw); the 5 throws at x0 < 0. K = 10, so ranked by told cost alone ("all") the elites include 5 rejected
+    # plans and the mean moves towards them; with the runner's executed mask only the throws are elites.
+    def mean_after(pool: str) -> tuple[np.ndarray, int]:
+        opt = make("groups", {"elite_pool": pool, "init_tau": 1.0}, seed=2, x0=np.array([-1.0, 0.0]))
+        x = opt.ask()
+        ok = np.zeros(len(x), dtype=bool)
+        ok[:5] = True
+        x[:5, 0] = -1.0 - np.abs(x[:5, 0])  # the throws
+        x[5:, 0] = 1.0 + np.abs(x[5:, 0])  # the rejected plans
+        c = np.where(ok, x[:, 1] ** 2, 100.0 + x[:, 0])
+        opt.tell(x, c, executed=ok)
+        return opt.mean, opt.diagnostics()["elites"]
+
+    m_exec, k_exec = mean_after("executed")
+    m_all, k_all = mean_after("all")
+    assert k_exec == 5 and k_all == 10
+    assert m_exec[0] < -1.0  # among the throws (each at x0 < -1)
+    assert m_all[0] > m_exec[0] + 0.5  # the baseline: pulled towards the rejected plans
+
+
+def test_a_batch_without_a_throw_leaves_the_distribution():
+    opt = make("groups", seed=3)
+    x = opt.ask()
+    m, w, tau = opt.M.copy(), opt.W.copy(), opt.tau.copy()
+    opt.tell(x, np.full(len(x), 100.0), executed=np.zeros(len(x), dtype=bool))
+    assert np.array_equal(opt.M, m) and np.array_equal(opt.W, w) and np.array_equal(opt.tau, tau)
+    assert opt.diagnostics()["elites"] == 0
+    opt.ask()  # and the next generation goes on

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 Vec3 = tuple[float, float, float]
 
@@ -173,6 +173,27 @@ class RuntimeConfig(Section):
         return v
 
 
+class RobustStopConfig(Section):
+    """``stop.robust``: the deployed policy must hit under the experiment's ``perturb:`` amounts, not only in the
+    nominal simulator (docs/learning.md, "Robust stop")."""
+
+    replays: int = Field(
+        10,
+        ge=1,
+        description="perturbed replays of a generation's mean, run only when its nominal rollout hit",
+    )
+    hits: int = Field(
+        9, ge=1, description="a generation is robust when at least this many of its replays hit"
+    )
+    streak: int = Field(1, ge=1, description="stop after this many robust generations in a row")
+
+    @model_validator(mode="after")
+    def _hits_fit(self) -> RobustStopConfig:
+        if self.hits > self.replays:
+            raise ValueError(f"hits ({self.hits}) cannot exceed replays ({self.replays})")
+        return self
+
+
 class StopConfig(Section):
     success_streak: int | None = Field(
         None,
@@ -184,6 +205,11 @@ class StopConfig(Section):
         None,
         ge=1,
         description="stop after this many generations in a row whose mean rollout (the deployed policy) succeeded",
+    )
+    robust: RobustStopConfig | None = Field(
+        None,
+        description="stop once the mean hits under perturbation too: perturbed replays of each generation's mean "
+        "that hit (never told to the optimiser); null: off",
     )
 
 
@@ -218,8 +244,15 @@ class PerturbConfig(Section):
     A backend applies the keys it models and says which it ignores.
     """
 
-    train: bool = Field(
-        False, description="perturb the training rollouts too (else only `hilrt evaluate --perturb`)"
+    train: bool | Literal["after_learned"] = Field(
+        False,
+        description="perturb the training rollouts too (else only `hilrt evaluate --perturb`): true from the start, "
+        "after_learned from the generation after the first whose nominal mean hit",
+    )
+    common: bool = Field(
+        False,
+        description="with train: one perturbation per generation shared by all its samples (common random "
+        "numbers: the samples are ranked in the same world), else one per rollout",
     )
     ball_offset: float = Field(
         0.0,

@@ -138,6 +138,7 @@ class RolloutTask:
     x: np.ndarray
     seed: int
     perturb: bool = False  # draw a perturbation (experiment's ``perturb:``) from ``seed`` for this rollout
+    perturb_seed: int | None = None  # draw it from this seed instead (one world shared by several rollouts)
 
 
 def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
@@ -152,9 +153,15 @@ def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
 
 
 def make_tasks(
-    run_seed: int, generation: int, first_id: int, x: np.ndarray, perturb: bool = False
+    run_seed: int,
+    generation: int,
+    first_id: int,
+    x: np.ndarray,
+    perturb: bool = False,
+    perturb_seed: int | None = None,
 ) -> list[RolloutTask]:
-    """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``."""
+    """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``; with ``perturb_seed``
+    every task's perturbation is drawn from that one seed (common random numbers)."""
     return [
         RolloutTask(
             first_id + i,
@@ -162,6 +169,7 @@ def make_tasks(
             np.asarray(row, dtype=float),
             rollout_seed(run_seed, first_id + i),
             perturb,
+            perturb_seed,
         )
         for i, row in enumerate(np.atleast_2d(x))
     ]
@@ -364,7 +372,8 @@ class Episode:
     def _perturb(self, task: RolloutTask) -> Perturbation | None:
         """Draw and hand the backend this rollout's perturbation (None: the backend as configured)."""
         cfg = self.experiment.perturb
-        p = draw(cfg, task.seed) if task.perturb and cfg.active else None
+        seed = task.seed if task.perturb_seed is None else task.perturb_seed
+        p = draw(cfg, seed) if task.perturb and cfg.active else None
         apply = getattr(self.backend, "perturb", None)
         if not callable(apply):
             if p is not None:

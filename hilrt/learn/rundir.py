@@ -8,6 +8,7 @@ Layout (fields in docs/learning.md)::
     checkpoint.pkl      optimiser state + counters after the last finished generation (temp file + rename)
     best.json           the best executed rollout so far
     means.jsonl         one line per mean rollout (the optimiser's mean each generation, never told)
+    checks.jsonl        perturbed replays of a generation's mean (``stop.robust``, never told)
     policy.json         the run's policy: the optimiser's mean after the last finished generation (+ its rollout)
     failed_attempts.jsonl  failed rollouts that were run again (the attempt that counted is in rollouts.jsonl)
     status.json         running | finished | interrupted | failed, with the reason
@@ -118,6 +119,10 @@ class RunDir:
         return self.path / "means.jsonl"
 
     @property
+    def checks_path(self) -> Path:
+        return self.path / "checks.jsonl"
+
+    @property
     def policy_path(self) -> Path:
         return self.path / "policy.json"
 
@@ -148,6 +153,9 @@ class RunDir:
 
     def append_mean(self, record: dict[str, Any]) -> None:
         self._append(self.means_path, record)
+
+    def append_check(self, record: dict[str, Any]) -> None:
+        self._append(self.checks_path, record)
 
     def append_failed_attempt(self, record: dict[str, Any]) -> None:
         self._append(self.failed_attempts_path, record)
@@ -227,7 +235,13 @@ class RunDir:
     def truncate(self, generations_done: int) -> None:
         """Keep only records of generations ``< generations_done`` (rewritten atomically)."""
         self.close()
-        for path in (self.rollouts_path, self.generations_path, self.means_path, self.failed_attempts_path):
+        for path in (
+            self.rollouts_path,
+            self.generations_path,
+            self.means_path,
+            self.checks_path,
+            self.failed_attempts_path,
+        ):
             if not path.exists():
                 continue
             kept = [r for r in read_jsonl(path) if int(r.get("generation", -1)) < generations_done]

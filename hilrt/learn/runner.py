@@ -54,12 +54,32 @@ MEAN_STREAM = 1
 """Seed stream of the mean rollouts: ``rollout_seed(run_seed, generation, MEAN_STREAM)``."""
 RETRY_STREAM = 2
 """Seed stream of re-runs: attempt a of rollout i uses ``rollout_seed(run_seed, i, RETRY_STREAM + a)``."""
+CHECK_STREAM = 1000
+"""Seed stream of the robust stop's perturbed replays: replay j of generation g's mean uses
+``rollout_seed(run_seed, g * CHECK_SPAN + j, CHECK_STREAM)`` (apart from the retries' streams 2, 3, … and from
+``hilrt evaluate``'s, so a run never selects its policy on the replays that later measure it)."""
+COMMON_STREAM = 1001
+"""Seed stream of a generation's shared perturbation (``perturb.common``): ``rollout_seed(run_seed, g, COMMON_STREAM)``."""
+CHECK_SPAN = 1000
+CHECK_CHUNK = 5
+"""The robust stop's replays run in batches of this many; the next batch only when the hits needed are still
+reachable (a mean that misses early costs a few rollouts, not ``stop.robust.replays``)."""
+"""Check rollout ids: replay j (< CHECK_SPAN) of generation g is ``-(CHECK_SPAN * (g + 1) + j) - 10**6``."""
 
 
 def mean_rollout_id(generation: int) -> int:
     """The (negative) rollout id of generation ``generation``'s mean rollout: -1, -2, …; the final mean after
     n generations is ``mean_rollout_id(n)``."""
     return -(int(generation) + 1)
+
+
+def check_rollout_id(generation: int, j: int) -> int:
+    """The (negative, below every mean rollout's) id of perturbed replay ``j`` of generation ``generation``'s mean."""
+    return -(10**6 + CHECK_SPAN * int(generation) + int(j))
+
+
+def is_check_id(rollout_id: int) -> bool:
+    return rollout_id <= -(10**6)
 
 
 def optimizer_mean(optimizer: Any, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
@@ -118,6 +138,16 @@ def told_costs(results: list[RolloutResult]) -> np.ndarray:
     return out
 
 
+def _takes_executed(optimizer: Any) -> bool:
+    """True when the optimiser's ``tell`` has an ``executed`` keyword (the rows that ran as a throw)."""
+    import inspect
+
+    try:
+        return "executed" in inspect.signature(optimizer.tell).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def _finest_groups(policy: Any) -> dict[str, Any]:
     by = getattr(policy, "groups_by", None)
     return by("joint") if callable(by) else policy.groups
@@ -140,6 +170,9 @@ class Counters:
     mean_streak: int = 0  # generations in a row whose mean rollout succeeded
     learned: dict[str, Any] | None = None  # {"generation", "rollouts", "cost"}: the first mean that succeeded
     mean_rollouts: int = 0  # mean rollouts run (not told to the optimiser)
+    robust_streak: int = 0  # generations in a row whose mean hit nominally and in stop.robust.hits replays
+    robust: dict[str, Any] | None = None  # {"generation", "rollouts", "hits", "replays"}: the first such mean
+    checks: int = 0  # perturbed replays of the mean run for stop.robust (not told)
 
 
 @dataclass
@@ -232,6 +265,11 @@ class Runner:
     # the loop
     def _setup(self) -> None:
         cfg = self.cfg
+        if cfg.stop.robust is not None and not (cfg.perturb.active and cfg.mean_rollout):
+            raise ConfigError(
+                "stop.robust replays the mean rollout perturbed: it needs mean_rollout: true and a perturb: amount "
+                "(e.g. --set perturb.ball_offset=0.003)"
+            )
         self.evaluator = self.pm.create(
             "evaluator",
             cfg.evaluator.name,
@@ -292,6 +330,8 @@ class Runner:
             return "target_cost"
         if cfg.stop.mean_success_streak is not None and c.mean_streak >= cfg.stop.mean_success_streak:
             return "mean_success_streak"
+        if cfg.stop.robust is not None and c.robust_streak >= cfg.stop.robust.streak:
+            return "robust"
         return None
 
     def _bus_control(self) -> str | None:
@@ -327,6 +367,9 @@ class Runner:
     def _on_result(self, result: RolloutResult, attempts: int) -> None:
         params = decoded_parameters(self.policy, result.x)
         rec = rollout_record(result, self._seeds.get(result.rollout_id, 0), params, attempts)
+        if is_check_id(result.rollout_id):  # a perturbed replay of the mean (stop.robust), never told
+            self.run_dir.append_check(rec)
+            return
         if result.rollout_id < 0:  # a mean rollout: the deployed policy, never told to the optimiser
             self.run_dir.append_mean(rec)
             return
@@ -354,7 +397,9 @@ class Runner:
                 a = self._retries[r.rollout_id] = self._retries.get(r.rollout_id, 0) + 1
                 seed = rollout_seed(self.cfg.seed, r.rollout_id, RETRY_STREAM + a)
                 self._seeds[r.rollout_id] = seed
-                retry_tasks.append(RolloutTask(t.rollout_id, t.generation, t.x, seed, t.perturb))
+                retry_tasks.append(
+                    RolloutTask(t.rollout_id, t.generation, t.x, seed, t.perturb, t.perturb_seed)
+                )
             for i, r in zip(again, self.evaluator.evaluate(retry_tasks, self._on_result), strict=True):
                 results[i] = r
 
@@ -398,7 +443,37 @@ class Runner:
         rid = mean_rollout_id(generation)
         seed = rollout_seed(self.cfg.seed, generation, MEAN_STREAM)
         self._seeds[rid] = seed
-        return RolloutTask(rid, generation, m, seed, self.cfg.perturb.train)
+        # The mean is the deployed policy measured in the nominal world ("learned" = it hits there), even when the
+        # samples are perturbed (perturb.train); its perturbed replays are stop.robust's checks.
+        return RolloutTask(rid, generation, m, seed)
+
+    def _train_perturb(self, generation: int) -> tuple[bool, int | None]:
+        """Whether generation ``generation``'s samples are perturbed, and the seed of their shared perturbation
+        (``perturb.common``) or None (each rollout its own draw)."""
+        p = self.cfg.perturb
+        on = p.train is True or (p.train == "after_learned" and self.counters.learned is not None)
+        if not on or not p.active:
+            return False, None
+        return True, rollout_seed(self.cfg.seed, generation, COMMON_STREAM) if p.common else None
+
+    def _robust_checks(self, generation: int, x: np.ndarray) -> tuple[int, int]:
+        """Perturbed replays of the mean ``x`` (``stop.robust``; records in checks.jsonl), in chunks of
+        CHECK_CHUNK, stopped as soon as ``stop.robust.hits`` cannot be reached; (hits, replays run)."""
+        robust = self.cfg.stop.robust
+        assert robust is not None
+        hits = run = 0
+        while run < robust.replays and (robust.replays - run) + hits >= robust.hits and hits < robust.replays:
+            tasks = []
+            for j in range(run, min(run + CHECK_CHUNK, robust.replays)):
+                rid = check_rollout_id(generation, j)
+                seed = rollout_seed(self.cfg.seed, generation * CHECK_SPAN + j, CHECK_STREAM)
+                self._seeds[rid] = seed
+                tasks.append(RolloutTask(rid, generation, np.asarray(x, dtype=float), seed, True))
+            results = self._evaluate(tasks)
+            run += len(results)
+            hits += int(sum(bool(r.success) for r in results))
+        self.counters.checks += run
+        return hits, run
 
     _halt: str | None = None
 
@@ -406,7 +481,8 @@ class Runner:
         c, cfg = self.counters, self.cfg
         t0 = time.perf_counter()
         x = np.asarray(self.optimizer.ask(), dtype=float)
-        tasks = make_tasks(cfg.seed, c.generation, c.rollouts, x, perturb=cfg.perturb.train)
+        perturb, perturb_seed = self._train_perturb(c.generation)
+        tasks = make_tasks(cfg.seed, c.generation, c.rollouts, x, perturb=perturb, perturb_seed=perturb_seed)
         self._seeds = {t.rollout_id: t.seed for t in tasks}
         mean_task = self._mean_task(c.generation)
         self.progress.begin_generation(c.generation, len(tasks))
@@ -427,7 +503,11 @@ class Runner:
                 return None
         self._check_failures(c.generation, results)
         costs = told_costs(results)
-        self.optimizer.tell(x, costs)
+        if _takes_executed(self.optimizer):
+            # which rows ran as a throw (GrouPS picks its elites among those only; others rank by the told cost)
+            self.optimizer.tell(x, costs, executed=np.array([bool(r.executed) for r in results]))
+        else:
+            self.optimizer.tell(x, costs)
         c.failed += sum(r.failed for r in results)
         if mean_result is not None:
             self._last_mean = mean_result
@@ -439,6 +519,21 @@ class Runner:
                     "generation": c.generation,
                     "rollouts": c.rollouts,  # samples told before this generation: what the mean was learnt from
                     "cost": float(mean_result.cost),
+                }
+        checked: int | None = None
+        replayed: int | None = None
+        if cfg.stop.robust is not None and mean_result is not None and mean_task is not None:
+            robust_hit = False
+            if mean_result.success:  # only a mean that hits nominally is worth replaying perturbed
+                checked, replayed = self._robust_checks(c.generation, mean_task.x)
+                robust_hit = checked >= cfg.stop.robust.hits
+            c.robust_streak = c.robust_streak + 1 if robust_hit else 0
+            if robust_hit and c.robust is None:
+                c.robust = {
+                    "generation": c.generation,
+                    "rollouts": c.rollouts,
+                    "hits": checked,
+                    "replays": replayed,
                 }
         for r in sorted(results, key=lambda r: r.rollout_id):
             c.streak = c.streak + 1 if r.success else 0
@@ -487,6 +582,10 @@ class Runner:
         rec["mean_executed"] = bool(mean_result.executed) if mean_result is not None else None
         rec["x_mean_policy"] = to_jsonable(mean_task.x) if mean_task is not None else None
         rec["learned"] = c.learned
+        if cfg.stop.robust is not None:
+            rec["mean_perturbed_hits"] = checked
+            rec["mean_perturbed_replays"] = replayed
+            rec["robust"] = c.robust
         c.generation += 1
         self.run_dir.append_generation(rec)
         self.run_dir.save_checkpoint(
@@ -517,7 +616,8 @@ class Runner:
             return
         c = self.counters
         rec: dict[str, Any] = {
-            "what": "the mean of the last generation, which hit (stop.mean_success_streak): the deployed policy"
+            "what": "the mean of the last generation, which hit (stop.mean_success_streak or stop.robust): the "
+            "deployed policy"
             if verified
             else "the optimiser's mean after the last finished generation (the deployed policy)",
             "after_generations": c.generation - 1 if verified else c.generation,
@@ -526,6 +626,7 @@ class Runner:
             "x": to_jsonable(m),
             "params": decoded_parameters(self.policy, m),
             "learned": c.learned,
+            "robust": c.robust,
             "first_success": c.first_success,
             "run": str(self.run_dir.path),
         }
@@ -546,7 +647,7 @@ class Runner:
 
         A run stopped by ``stop.mean_success_streak`` keeps the mean that just hit (its last generation's) as
         its policy instead: that is the policy the stop rule verified, and one more update could move it off."""
-        if reason == "mean_success_streak" and self._last_mean is not None:
+        if reason in ("mean_success_streak", "robust") and self._last_mean is not None:
             self._write_policy(self._last_mean, verified=True)
             return
         task = self._mean_task(self.counters.generation)
@@ -590,6 +691,7 @@ class Runner:
                 best_cost=c.best["cost"] if c.best else None,
                 first_success=c.first_success,
                 learned=c.learned,
+                robust=c.robust,
                 elapsed=round(c.elapsed, 3),
             )
             self._publish("status", {"status": "finished", "reason": reason, "generation": c.generation})
@@ -626,4 +728,7 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "mean_streak": c.mean_streak,
         "learned": c.learned,
         "mean_rollouts": c.mean_rollouts,
+        "robust_streak": c.robust_streak,
+        "robust": c.robust,
+        "checks": c.checks,
     }

@@ -68,6 +68,12 @@ class PowerConfig(BaseModel):
         "range", description="scale of the reward transform: the batch's cost range, the elites' range, or 1"
     )
     bounds: bool = Field(True, description="clip samples to the codec's bounds")
+    elite_pool: Literal["executed", "all"] = Field(
+        "executed",
+        description="where the K elites come from: executed (the rollouts the runner reports as executed throws; "
+        "rejected plans and failed rollouts never pull the mean, and a batch with none leaves M, W and τ as they "
+        "are) or all (every rollout ranked by its told cost)",
+    )
     scale: float = Field(
         1.0,
         gt=0.0,
@@ -173,14 +179,31 @@ class GrouPS:
             x = np.clip(x, self.problem.lower, self.problem.upper)
         return x
 
-    def tell(self, x: np.ndarray, costs: np.ndarray) -> None:
-        """Costs of the rows of the last ``ask()``, in the same order (NaN/inf rank last)."""
+    def tell(self, x: np.ndarray, costs: np.ndarray, executed: np.ndarray | None = None) -> None:
+        """Costs of the rows of the last ``ask()``, in the same order (NaN/inf rank last); ``executed`` (bool,
+        shape (n,), optional) marks the rows that ran as a throw: with ``elite_pool: executed`` only those can be
+        elites (a rejected plan's penalty ranks it last, but when more than N - K are rejected they would
+        otherwise fill the elites and drag M into plans the validation rejects)."""
         if self._pending_Z is None:
             raise RuntimeError(f"{self.name}: tell() without a pending ask()")
         x, costs = check_tell(x, costs, self.problem.dim, len(self._pending_Z))
         costs, n_bad = finite_costs(costs)
-        K = min(self.config.elites, len(costs))
-        elite = np.argsort(costs, kind="stable")[:K]
+        order = np.argsort(costs, kind="stable")
+        if executed is not None and self.config.elite_pool == "executed":
+            ok = np.asarray(executed, dtype=bool).reshape(-1)
+            if ok.shape != costs.shape:
+                raise ValueError(f"tell(): executed has shape {ok.shape}, costs {costs.shape}")
+            order = order[ok[order]]
+            if order.size == 0:  # nothing ran as a throw: no information on where to move
+                self._pending_Z = None
+                self._best.update(x, costs)
+                self._generation += 1
+                self._evaluations += len(costs)
+                self._alpha_history.append(self._alpha_history[-1] if self._alpha_history else [])
+                self._last = {**self._last, "elites": 0, "skipped": True}
+                return
+        K = min(self.config.elites, len(order))
+        elite = order[:K]
         if self.config.weights == "rank":
             w = rank_weights(K)
         else:
@@ -197,7 +220,7 @@ class GrouPS:
         self._generation += 1
         self._evaluations += len(costs)
         self._alpha_history.append(res.E_alpha.tolist())
-        self._last = self._summary(res, w, costs, n_bad)
+        self._last = {**self._summary(res, w, costs, n_bad), "elites": int(K)}
 
     @property
     def best(self) -> tuple[np.ndarray, float]:
