@@ -202,6 +202,12 @@ def test_robust_stop_replays_a_hitting_mean_perturbed_and_keeps_it(tmp_path: Pat
     # 9 of 10 out of reach after the first chunk's misses: the other 5 replays are never run
     ran = [g["mean_perturbed_replays"] for g in srd.generations() if g["mean_perturbed_hits"] is not None]
     assert ran and set(ran) == {CHECK_CHUNK} and strict.counters.checks == CHECK_CHUNK * len(ran)
+    # no robust generation: the policy is the checked mean that missed least (here the last of the ties)
+    checked_gens = [g for g in srd.generations() if g["mean_perturbed_hits"] is not None]
+    pol = srd.policy()
+    assert pol["x"] == checked_gens[-1]["x_mean_policy"] and pol["success"]
+    assert pol["checked"] == {"hits": 0, "replays": CHECK_CHUNK}
+    assert pol["x"] != srd.generations()[-1]["x_mean_policy"] or checked_gens[-1] == srd.generations()[-1]
     assert [g["mean_success"] for g in srd.generations()] == [g["mean_success"] for g in gens]
     # the replays are never told: the samples are those of a run without the rule
     plain = fake_cfg(tmp_path, generations=last["generation"] + 1)

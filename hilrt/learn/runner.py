@@ -173,6 +173,9 @@ class Counters:
     robust_streak: int = 0  # generations in a row whose mean hit nominally and in stop.robust.hits replays
     robust: dict[str, Any] | None = None  # {"generation", "rollouts", "hits", "replays"}: the first such mean
     checks: int = 0  # perturbed replays of the mean run for stop.robust (not told)
+    # the checked mean with the fewest misses so far (then the most replays): {"generation", "hits", "replays",
+    # "x", "cost", "success"}; the policy of a stop.robust run that ends before a robust generation
+    robust_best: dict[str, Any] | None = None
 
 
 @dataclass
@@ -528,6 +531,19 @@ class Runner:
                 checked, replayed = self._robust_checks(c.generation, mean_task.x)
                 robust_hit = checked >= cfg.stop.robust.hits
             c.robust_streak = c.robust_streak + 1 if robust_hit else 0
+            if checked is not None and replayed is not None:
+                prev = c.robust_best
+                key = (replayed - checked, -replayed)
+                if prev is None or key <= (prev["replays"] - prev["hits"], -prev["replays"]):
+                    c.robust_best = {
+                        "generation": c.generation,
+                        "hits": checked,
+                        "replays": replayed,
+                        "x": to_jsonable(np.asarray(mean_task.x, dtype=float)),
+                        "cost": float(mean_result.cost),
+                        "success": bool(mean_result.success),
+                        "reward_parts": to_jsonable(mean_result.reward_parts),
+                    }
             if robust_hit and c.robust is None:
                 c.robust = {
                     "generation": c.generation,
@@ -642,6 +658,34 @@ class Runner:
 
     _last_mean: RolloutResult | None = None
 
+    def _write_robust_best(self) -> None:
+        """``policy.json`` of a stop.robust run that ended without a robust generation: the checked mean with the
+        fewest misses in its perturbed replays (a nominal hit, the most robust the run has seen), not the last."""
+        c, b = self.counters, self.counters.robust_best
+        assert b is not None
+        x = np.asarray(b["x"], dtype=float)
+        self.run_dir.write_policy(
+            {
+                "what": "the mean whose perturbed replays (stop.robust) missed least; no generation reached "
+                "stop.robust.hits",
+                "after_generations": b["generation"],
+                "rollouts": c.rollouts,
+                "optimizer": self.cfg.optimizer.name,
+                "x": to_jsonable(x),
+                "params": decoded_parameters(self.policy, x),
+                "learned": c.learned,
+                "robust": c.robust,
+                "checked": {"hits": b["hits"], "replays": b["replays"]},
+                "first_success": c.first_success,
+                "run": str(self.run_dir.path),
+                "cost": b["cost"],
+                "success": b["success"],
+                "executed": True,
+                "failure": None,
+                "reward_parts": b.get("reward_parts"),
+            }
+        )
+
     def _final_mean(self, reason: str) -> None:
         """Run the final mean once (recorded in means.jsonl and policy.json); a failure is logged, not raised.
 
@@ -649,6 +693,9 @@ class Runner:
         its policy instead: that is the policy the stop rule verified, and one more update could move it off."""
         if reason in ("mean_success_streak", "robust") and self._last_mean is not None:
             self._write_policy(self._last_mean, verified=True)
+            return
+        if self.cfg.stop.robust is not None and self.counters.robust_best is not None:
+            self._write_robust_best()
             return
         task = self._mean_task(self.counters.generation)
         if task is None or self.evaluator is None:
@@ -731,4 +778,5 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "robust_streak": c.robust_streak,
         "robust": c.robust,
         "checks": c.checks,
+        "robust_best": c.robust_best,
     }
