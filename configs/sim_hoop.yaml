@@ -4,8 +4,14 @@ name: sim_hoop
 description: Throw the ball into the hoop (simulation, CMA-ES, seed §5.3.2)
 seed: 1
 generations: 48
+# The run ends once its mean (the deployed policy) hits nominally AND in 19 of 20 perturbed replays (never told to
+# the optimiser; docs/learning.md "Robust stop"); it keeps that mean as its policy. After the first generation whose
+# mean hits (learned), the samples are perturbed, one world per generation shared by its samples, so CMA-ES moves
+# the mean towards throws that hit whatever the ball's place and the contact. Why: docs/results.md "Perturbations".
+# The seed's 48 iterations without the stop rule: --set stop.robust=null (and --set perturb.train=false: nominal).
 stop:
   success_streak: null
+  robust: {replays: 20, hits: 19, streak: 1}
 task:
   kind: hoop
   hoop: {center: [1.5, 0.0, 1.7], radius: 0.25}
@@ -17,9 +23,10 @@ policy:
   n_basis: 15
   fit: lwr
 # What varies between real throws (docs/learning.md "Perturbations"; the amounts and why: docs/results.md
-# "Perturbations"): used by `hilrt evaluate --perturb`, and by training when `train: true`.
+# "Perturbations"): used by `hilrt evaluate --perturb`, stop.robust's replays, and the training samples (train).
 perturb:
-  train: false
+  train: after_learned
+  common: true
   ball_offset: 0.003
   servo_gain: 0.1
   latency: 0.008

@@ -19,16 +19,25 @@ policy:
   codec: offsets
   n_basis: 15
   fit: lwr
-# The perturbations of configs/sim_hoop.yaml (why: docs/results.md "Perturbations").
+# The stop rule and perturbations of configs/sim_hoop.yaml (why: docs/results.md "Perturbations").
+stop:
+  robust: {replays: 20, hits: 19, streak: 1}
 perturb:
-  train: false
+  train: after_learned
+  common: true
   ball_offset: 0.003
   servo_gain: 0.1
   latency: 0.008
   contact: 0.1
+# GrouPS's exploration does not shrink (std ≈ 1.2·scale, docs/optimizers.md): scale 0.8 explores about as far as
+# CMA-ES's σ over a hoop run (0.7-0.95); the first batch samples at that std too (init_tau = the settled
+# E[τ]/c = 1/1.5, W entries 0.3), not at the port's 5.6 that gave a whole first generation of rejected plans.
 optimizer:
   name: groups
   groups: given
+  scale: 0.8
+  init_tau: 0.667
+  init_w_std: 0.3
 evaluator:
   name: process
 backend:
