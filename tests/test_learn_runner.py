@@ -273,8 +273,10 @@ def test_resume_with_a_real_optimiser(tmp_path: Path, pm: PluginManager, optimiz
 
 def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
     cfg = _write_cfg(tmp_path, sleep_s=0.05)
+    # 400 generations (≥ 30 s of sleeping rollouts): the SIGINT, sent after the first generation, lands long before
+    # the end however late this process is scheduled (with 6 the run could finish first on a loaded machine)
     text = cfg.read_text().replace("evaluator: {name: inline}", "evaluator: {name: process, workers: 2}")
-    cfg.write_text(text)
+    cfg.write_text(text.replace("generations: 6", "generations: 400"))
     out = tmp_path / "int"
     proc = subprocess.Popen(_cli("run", str(cfg), "--out", str(out)), stderr=subprocess.PIPE, text=True)
     gens = out / "generations.jsonl"
@@ -286,9 +288,16 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert f"hilrt run --resume {out}" in err and "Traceback" not in err
     assert json.loads((out / "status.json").read_text())["status"] == "interrupted"
-    res = subprocess.run(_cli("run", "--resume", str(out), "-q"), capture_output=True, text=True, timeout=120)
+    done = len(RunDir.open(out).generations())
+    assert 1 <= done < 400
+    res = subprocess.run(
+        _cli("run", "--resume", str(out), "-q", "--generations", str(done + 2)),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
-    assert len(RunDir.open(out).generations()) == 6
+    assert len(RunDir.open(out).generations()) == done + 2
 
 
 def test_a_run_directory_in_use_is_refused(tmp_path: Path, pm: PluginManager) -> None:
