@@ -358,11 +358,14 @@ def test_rejected_rollouts_never_become_elites():
     assert m_all[0] > m_exec[0] + 0.5  # the baseline: pulled towards the rejected plans
 
 
-def test_a_batch_without_a_throw_leaves_the_distribution():
-    opt = make("groups", seed=3)
-    x = opt.ask()
-    m, w, tau = opt.M.copy(), opt.W.copy(), opt.tau.copy()
-    opt.tell(x, np.full(len(x), 100.0), executed=np.zeros(len(x), dtype=bool))
-    assert np.array_equal(opt.M, m) and np.array_equal(opt.W, w) and np.array_equal(opt.tau, tau)
-    assert opt.diagnostics()["elites"] == 0
-    opt.ask()  # and the next generation goes on
+def test_a_batch_without_a_throw_is_ranked_by_its_penalties():
+    # Nothing executed: the mask would leave no elite; the update ranks the rejected plans by their told penalty
+    # (which falls as a plan nears feasibility), exactly as elite_pool "all" does, instead of freezing.
+    def mean_after(pool: str) -> np.ndarray:
+        opt = make("groups", {"elite_pool": pool}, seed=3)
+        x = opt.ask()
+        opt.tell(x, 100.0 + np.abs(x[:, 0]), executed=np.zeros(len(x), dtype=bool))
+        return opt.mean
+
+    m = mean_after("executed")
+    assert np.array_equal(m, mean_after("all")) and not np.array_equal(m, make("groups", seed=3).mean)

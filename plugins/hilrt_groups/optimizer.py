@@ -70,9 +70,9 @@ class PowerConfig(BaseModel):
     bounds: bool = Field(True, description="clip samples to the codec's bounds")
     elite_pool: Literal["executed", "all"] = Field(
         "executed",
-        description="where the K elites come from: executed (the rollouts the runner reports as executed throws; "
-        "rejected plans and failed rollouts never pull the mean, and a batch with none leaves M, W and τ as they "
-        "are) or all (every rollout ranked by its told cost)",
+        description="where the K elites come from: executed (the rollouts the runner reports as executed throws: "
+        "rejected plans and failed rollouts never pull the mean while a batch has a throw; a batch without one "
+        "is ranked by its told penalties) or all (every rollout ranked by its told cost)",
     )
     scale: float = Field(
         1.0,
@@ -193,15 +193,10 @@ class GrouPS:
             ok = np.asarray(executed, dtype=bool).reshape(-1)
             if ok.shape != costs.shape:
                 raise ValueError(f"tell(): executed has shape {ok.shape}, costs {costs.shape}")
-            order = order[ok[order]]
-            if order.size == 0:  # nothing ran as a throw: no information on where to move
-                self._pending_Z = None
-                self._best.update(x, costs)
-                self._generation += 1
-                self._evaluations += len(costs)
-                self._alpha_history.append(self._alpha_history[-1] if self._alpha_history else [])
-                self._last = {**self._last, "elites": 0, "skipped": True}
-                return
+            if ok.any():
+                order = order[ok[order]]
+            # else: no throw at all; the told penalties (which fall as a plan nears feasibility) are all there is,
+            # so rank by them (towards plans the validation accepts) rather than freeze M and the exploration
         K = min(self.config.elites, len(order))
         elite = order[:K]
         if self.config.weights == "rank":
