@@ -12,7 +12,7 @@ import pytest
 
 from hilrt.config.schema import RuntimeConfig
 from hilrt.motion.waypoints import waypoint_velocities
-from hilrt.runtime import IdealArm, Runtime, VirtualClock
+from hilrt.runtime import IdealArm, Runtime, VirtualClock, WallClock
 from hilrt.runtime.plans import swing_plan
 from hilrt.runtime.safety import clamp_command
 from hilrt.types import SIDES, Fault, JointLimits, WaypointPlan
@@ -289,3 +289,94 @@ async def test_cancel_holds_and_the_next_execution_runs() -> None:
     for s in SIDES:
         arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
     assert (await rt.execute(plan)).ok  # not latched, unlike an e-stop
+
+
+class LoggingArm(IdealArm):
+    """An ideal arm that logs ``(clock time, side, what)`` of every read, write and disable into ``log``."""
+
+    def __init__(self, side, clock, log, **kw):
+        super().__init__(side, clock, **kw)
+        self.log = log
+
+    async def read(self):
+        st = await super().read()
+        self.log.append((self.clock.now(), self.side, "read"))
+        return st
+
+    async def write(self, command):
+        self.log.append((self.clock.now(), self.side, "write"))
+        await super().write(command)
+
+    async def disable(self):
+        self.log.append((self.clock.now(), self.side, "disable"))
+        await super().disable()
+
+
+async def test_estop_torque_off_goes_out_at_once_not_after_the_tick_in_flight() -> None:
+    """The latch's trigger starts the torque-off in the same instant, while an arm is still inside a slow
+    read (before: at that arm's next tick boundary, after its read and the drain); no write follows it."""
+    plan = swing_plan(duration=1.0)
+    clock = VirtualClock()
+    log: list[tuple[float, str, str]] = []
+    arms = {s: LoggingArm(s, clock, log, q0=plan.start(s)) for s in SIDES}
+    rt = Runtime(arms, clock, RuntimeConfig(on_estop="torque_off", watchdog_missed_deadlines=100))
+    t_trip: list[float] = []
+
+    def slow_bus() -> None:
+        arms["left"].read_latency = 3 * PERIOD  # a read in flight for three periods
+
+    def trip() -> None:
+        t_trip.append(clock.now())
+        rt.estop.trigger("button")
+
+    r, *_ = await asyncio.gather(
+        rt.execute(plan), at(clock, 0.2, slow_bus), at(clock, 0.2 + 1.5 * PERIOD, trip)
+    )
+    assert r.stop_reason == "estop" and r.final_action == {"left": "torque_off", "right": "torque_off"}
+    disables = [e for e in log if e[2] == "disable"]
+    assert sorted(s for _, s, _ in disables) == sorted(SIDES)  # once each: not repeated at the end
+    assert all(t == t_trip[0] for t, _, _ in disables)
+    first_off = log.index(disables[0])
+    assert not [e for e in log[first_off:] if e[2] == "write"]  # nothing written after the torque-off
+    assert not any(a.enabled for a in arms.values())
+
+
+async def test_several_arms_on_a_real_time_clock_all_read_before_any_writes() -> None:
+    """On a wall clock every arm due takes its reading before any arm computes and writes (so the last arm
+    does not sample a whole tick late); on a virtual clock the ticks run one after the other, as before."""
+    plan = swing_plan(duration=0.2)
+
+    def shared(log: list[tuple[float, str, str]]) -> float:
+        """The share of readings taken next to the other arm's (no write in between): 1 when every tick
+        reads both arms before it writes either, 0 when the ticks run one after the other."""
+        ops = [(side, op) for _, side, op in log if op in ("read", "write")]
+        reads = [i for i, (_, op) in enumerate(ops) if op == "read"]
+        other = {s: o for s, o in zip(SIDES, SIDES[::-1], strict=True)}
+        hits = sum(
+            any(0 <= j < len(ops) and ops[j] == (other[ops[i][0]], "read") for j in (i - 1, i + 1))
+            for i in reads
+        )
+        return hits / len(reads)
+
+    clock = VirtualClock()
+    log: list[tuple[float, str, str]] = []
+    arms = {s: LoggingArm(s, clock, log, q0=plan.start(s)) for s in SIDES}
+    assert (await Runtime(arms, clock).execute(plan)).ok
+    assert shared(log) < 0.3  # one tick after the other (the arms meet only at waypoints, at the barrier)
+    log.clear()
+    for s in SIDES:
+        arms[s]._q, arms[s]._target = plan.start(s).copy(), plan.start(s).copy()
+    rt = Runtime(arms, clock)
+    rt.share_tick = True  # what a real-time clock selects: the same on the virtual clock, deterministic
+    assert (await rt.execute(plan)).ok
+    assert shared(log) == 1.0
+
+    wall = WallClock()
+    log.clear()
+    arms = {s: LoggingArm(s, wall, log, q0=plan.start(s)) for s in SIDES}
+    cfg = RuntimeConfig(watchdog_missed_deadlines=10**6, barrier_timeout=10.0, goal_time_tolerance=10.0)
+    try:
+        r = await Runtime(arms, wall, cfg).execute(plan)
+    finally:
+        wall.close()
+    assert r.ok and shared(log) >= 0.8  # an arm that skips a deadline (a host stall) ticks alone once

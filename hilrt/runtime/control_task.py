@@ -39,6 +39,8 @@ from hilrt.types import JointCommand, JointState
 
 log = logging.getLogger("hilrt.runtime")
 
+_yield = asyncio.sleep  # _yield(0): one trip through the loop's ready queue
+
 MAX_WAYPOINTS_PER_TICK = 16
 """Bound on the waypoints one tick may pass when waypoints are closer together than a control period."""
 
@@ -82,6 +84,8 @@ class ControlTask:
         self.rec_q: list[np.ndarray] = []
         self.cmd_t: array[float] = array("d")
         self.cmd_q: list[np.ndarray] = []
+        self.share_tick = False
+        """Yield after the read (set by the runtime for several arms on a real-time clock)."""
         self._started: list[int] = []  # waypoints released this tick: their first write is timed for skew
         self._wait_since = 0.0
 
@@ -107,6 +111,7 @@ class ControlTask:
         rec_t, rec_q, cmd_t, cmd_q = self.rec_t, self.rec_q, self.cmd_t, self.cmd_q
         stale_limit, missed_limit = cfg.watchdog_stale_reads, cfg.watchdog_missed_deadlines
         barrier_timeout = cfg.barrier_timeout
+        share = self.share_tick
         t_prev = t0 - period
         deadline, n_tick = t0, 0
         last_read_t = -math.inf
@@ -131,6 +136,11 @@ class ControlTask:
             p1 = perf()
             self.progress += 1
             read_l.append(p1 - p0)
+            if share:
+                # Let every other arm due now take its reading before this one computes and writes: with
+                # arms whose read does not wait on I/O the ticks would otherwise run one after the other,
+                # and the last arm would sample (and start) a whole tick of the others late.
+                await _yield(0)
             q_meas = state.position
             if state.t <= last_read_t:
                 stale += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -23,6 +24,8 @@ class Execution:
         barrier: the waypoint barrier of the arms. tasks: side -> its control task (filled by the runtime).
         late_arm: the arm that missed a barrier, if one did. completed: waypoints every arm has finished.
         t_last: clock time of the last command written by any arm.
+        finishing: arms whose final action already started (an e-stop's torque-off, begun the moment the
+            latch triggered): side -> its task, awaited by the end of the execution instead of repeated.
     """
 
     plan: WaypointPlan
@@ -34,3 +37,4 @@ class Execution:
     late_arm: str | None = None
     completed: int = 0
     t_last: float = 0.0
+    finishing: dict[str, asyncio.Task[None]] = field(default_factory=dict)

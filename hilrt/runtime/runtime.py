@@ -42,7 +42,7 @@ from hilrt.runtime.result import ExecutionResult
 from hilrt.runtime.sensor_tasks import SensorTask
 from hilrt.runtime.stats import LoopStats
 from hilrt.runtime.stop import StopArbiter
-from hilrt.runtime.supervisor import escalate_watchdog, finish_arms, supervise
+from hilrt.runtime.supervisor import escalate_watchdog, finish_arms, start_actions, supervise
 from hilrt.runtime.trajectory_controller import JointTrajectoryController, Tolerances
 from hilrt.types import Fault, Trajectory, WaypointPlan
 
@@ -93,6 +93,9 @@ class Runtime:
         self._sensors: list[SensorTask] = []
         self._tol_cache: dict[int, Tolerances] = {}
         self._signals: list[int] = []
+        self.share_tick: bool | None = None
+        """Arms yield after their reading (see ``ControlTask.share_tick``); None: on a real-time clock with
+        several arms."""
         self.last_result: ExecutionResult | None = None
         self.last_barrier: WaypointBarrier | None = None
         """The barrier of the last execution: per-waypoint ``skews()`` and ``waits()``."""
@@ -194,7 +197,7 @@ class Runtime:
             if arbiter.request is None:
                 await self._run_tasks(ex)
             actions = arbiter.final_actions(tuple(self.arms))
-            await finish_arms(self.arms, actions, self.clock, self.period, arbiter)
+            await finish_arms(self.arms, actions, self.clock, self.period, arbiter, ex.finishing)
             if arbiter.request is not None and arbiter.request.kind == "watchdog":
                 await escalate_watchdog(ex, self.arms, actions, self.clock, self.config)
             result = self._result(ex, actions, time.perf_counter() - wall0)
@@ -247,15 +250,20 @@ class Runtime:
             barrier=WaypointBarrier(sides, on_time_slack=1.5 * self.period),
             t_last=t0,
         )
+        # Several arms on a real-time clock: each takes its reading, then yields, so every arm due samples at
+        # its deadline (on a virtual clock time does not pass during a tick: nothing to share).
+        realtime = getattr(self.clock, "realtime", True)
+        share = self.share_tick if self.share_tick is not None else realtime and len(sides) > 1
         for s in sides:
             arm = self.arms[s]
             ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)), arm.limits)
             # The nominal grid pays off where ticks land on it exactly: on a virtual clock.
-            ctrl.begin(t0, self.period if not getattr(self.clock, "realtime", True) else None)
+            ctrl.begin(t0, self.period if not realtime else None)
             q_first = arm.limits.clip(q_start[s])  # the clamp's first q_prev: inside the position limits
             ex.tasks[s] = ControlTask(
                 s, arm, self.clock, ex, ctrl, q_first, self.config, self.estop, self.observers
             )
+            ex.tasks[s].share_tick = share
         return ex
 
     async def _run_tasks(self, ex: Execution) -> None:
@@ -274,8 +282,10 @@ class Runtime:
         tasks = {s: loop.create_task(t.run(), name=f"hilrt-control-{s}") for s, t in ex.tasks.items()}
         supervisor = loop.create_task(supervise(ex, clock, self.config, self.estop), name="hilrt-supervisor")
         helpers.append(supervisor)  # cancelled with the sensors
+        stopped: asyncio.Future[None] = loop.create_future()
+        unlisten = self.estop.on_trigger(loop, lambda: self._on_estop(ex, stopped))
         try:
-            pending: set[asyncio.Task[None]] = {*tasks.values(), supervisor}
+            pending: set[asyncio.Future[None]] = {*tasks.values(), supervisor, stopped}
             while any(not t.done() for t in tasks.values()):
                 _done, pending = await asyncio.wait(pending, return_when=asyncio.FIRST_COMPLETED)
                 if ex.stop.request is not None and any(not t.done() for t in tasks.values()):
@@ -286,13 +296,33 @@ class Runtime:
             with contextlib.suppress(asyncio.CancelledError):
                 await asyncio.shield(self._drain(tasks, ex))
             actions = ex.stop.final_actions(tuple(self.arms))
-            await asyncio.shield(finish_arms(self.arms, actions, clock, self.period, ex.stop))
+            await asyncio.shield(finish_arms(self.arms, actions, clock, self.period, ex.stop, ex.finishing))
             raise
         finally:
+            unlisten()
+            stopped.cancel()
             for t in helpers:
                 t.cancel()
             await asyncio.gather(*helpers, return_exceptions=True)
             ex.barrier.close()
+
+    def _on_estop(self, ex: Execution, stopped: asyncio.Future[None]) -> None:
+        """The latch triggered (scheduled on the loop by the trigger itself): stop now, and a torque-off goes
+        out at once, not behind the control tasks' drain. Safe at any point of a tick: a task between its read
+        and its write sees the stop before it writes (it never awaits in between), and a request in flight
+        on a bus is abandoned by the driver's torque-off (never cut mid-packet). Idempotent."""
+        arbiter, on_estop = ex.stop, self.config.on_estop
+        if stopped.cancelled() or not arbiter.active:
+            return  # scheduled just as its execution's control phase ended: the latch stops the next one
+        req = arbiter.request
+        if req is None or (req.action == "hold" and on_estop == "torque_off"):
+            arbiter.stop("estop", self.estop.reason or "e-stop", None, on_estop)
+        req = arbiter.request
+        if req is not None and req.action == "torque_off":
+            todo = dict.fromkeys((s for s in self.arms if s not in ex.finishing), "torque_off")
+            ex.finishing.update(start_actions(self.arms, todo, self.clock, arbiter))
+        if not stopped.done():
+            stopped.set_result(None)  # the runtime's wait wakes and drains the control tasks
 
     async def _drain(self, tasks: dict[str, asyncio.Task[None]], ex: Execution) -> None:
         """Let every control task finish its tick; cancel the ones asleep or stuck (never one mid-write)."""

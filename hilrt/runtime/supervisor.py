@@ -3,7 +3,8 @@
 - :func:`supervise`: an arm whose task completes no read or write for the missed-deadline budget (a read that
   never returns) stops the execution. The per-tick watchdog cannot see that (its task is stuck in the read);
   this task can, and on the virtual clock it keeps time moving while every arm is stuck.
-- :func:`finish_arms`: ``hold()`` or ``disable()`` every arm, each bounded in clock time (``stuck`` if not).
+- :func:`start_actions` / :func:`finish_arms`: ``hold()`` or ``disable()`` every arm, each bounded in clock
+  time (``stuck`` if not); an e-stop's torque-off starts at once and is only awaited at the end.
 - :func:`escalate_watchdog`: after the hold, an arm whose watchdog fault persists is disabled (torque off).
 """
 
@@ -59,14 +60,16 @@ async def supervise(ex: Execution, clock: Clock, config: RuntimeConfig, estop: E
                 return
 
 
-async def finish_arms(
+def start_actions(
     arms: Mapping[str, HardwareInterface],
     actions: Mapping[str, str],
     clock: Clock,
-    period: float,
     arbiter: StopArbiter,
-) -> None:
-    """Leave each arm as ``actions`` says (``hold``/``torque_off``), concurrently, bounded in clock time."""
+) -> dict[str, asyncio.Task[None]]:
+    """Start leaving each arm as ``actions`` says (``hold``/``torque_off``): one task per arm, begun now.
+
+    A failure is reported as a fault (the other arms are still tried). :func:`finish_arms` awaits them.
+    """
 
     async def one(side: str, action: str) -> None:
         arm = arms[side]
@@ -79,7 +82,24 @@ async def finish_arms(
             arbiter.add_fault(Fault("error", f"{action} failed: {exc!r}", clock.now(), side))
 
     loop = asyncio.get_running_loop()
-    jobs = {s: loop.create_task(one(s, a)) for s, a in actions.items()}
+    return {s: loop.create_task(one(s, a), name=f"hilrt-{a}-{s}") for s, a in actions.items()}
+
+
+async def finish_arms(
+    arms: Mapping[str, HardwareInterface],
+    actions: Mapping[str, str],
+    clock: Clock,
+    period: float,
+    arbiter: StopArbiter,
+    started: Mapping[str, asyncio.Task[None]] | None = None,
+) -> None:
+    """Leave each arm as ``actions`` says (``hold``/``torque_off``), concurrently, bounded in clock time.
+
+    ``started``: arms whose action already began (an e-stop's immediate torque-off): awaited, not repeated.
+    """
+    started = started or {}
+    todo = {s: a for s, a in actions.items() if s not in started}
+    jobs = {**start_actions(arms, todo, clock, arbiter), **{s: started[s] for s in actions if s in started}}
     until = clock.now() + max(0.5, 10 * period)
     while any(not j.done() for j in jobs.values()) and clock.now() < until:
         await wait_on_clock(clock, [j for j in jobs.values() if not j.done()], until)

@@ -18,7 +18,9 @@ The strategies, measured by ``hilrt bench loop`` (docs/runtime.md has the figure
     few per cent of a core), falling back to the coarse sleep + spin without timerfd.
 
 All tasks sleeping on one clock share one timer: the earliest deadline is armed, and every task due at the
-same time wakes in the same loop iteration (so two arms on the same deadline start their ticks together).
+same time wakes in the same loop iteration (so two arms on the same deadline start their ticks together). The
+timerfd stays registered with the loop while the clock serves it (a fired one-shot timer is never readable),
+so a tick costs one ``timerfd_settime`` and no ``epoll_ctl``.
 """
 
 from __future__ import annotations
@@ -111,8 +113,6 @@ class WallClock:
             self._rebind(loop)
         fut: asyncio.Future[None] = loop.create_future()
         heapq.heappush(self._heap, (t, next(self._seq), fut))
-        if self._armed is None:
-            loop.add_reader(self._tfd.fd, self._on_timer)
         if self._armed is None or t - self._margin < self._armed:
             self._arm(t - self._margin)
         await fut
@@ -128,7 +128,7 @@ class WallClock:
 
     def close(self) -> None:
         if self._tfd is not None:
-            if self._loop is not None and self._armed is not None and not self._loop.is_closed():
+            if self._loop is not None and not self._loop.is_closed():
                 self._loop.remove_reader(self._tfd.fd)
             self._tfd.close()
             self._tfd = None
@@ -143,12 +143,17 @@ class WallClock:
     def _rebind(self, loop: asyncio.AbstractEventLoop) -> None:
         if any(not f.done() for _, _, f in self._heap):
             raise RuntimeError("WallClock is in use by another event loop")
-        if self._loop is not None and self._armed is not None and not self._loop.is_closed():
-            assert self._tfd is not None
+        assert self._tfd is not None
+        if self._loop is not None and not self._loop.is_closed():
             self._loop.remove_reader(self._tfd.fd)
         self._heap.clear()
         self._armed = None
+        self._tfd.disarm()
+        self._tfd.drain()
         self._loop = loop
+        # Watched for as long as the clock serves this loop: a one-shot timer that has fired is disarmed and
+        # never readable, so the reader costs nothing between sleeps (no epoll_ctl pair per tick).
+        loop.add_reader(self._tfd.fd, self._on_timer)
 
     def _arm(self, t: float) -> None:
         assert self._tfd is not None
@@ -172,6 +177,4 @@ class WallClock:
         if heap:
             self._arm(heap[0][0] - self._margin)
         else:
-            self._armed = None
-            self._tfd.disarm()
-            self._loop.remove_reader(self._tfd.fd)
+            self._armed = None  # the one-shot timer fired: it is disarmed already
