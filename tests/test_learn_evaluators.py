@@ -59,6 +59,21 @@ def test_inline_and_process_agree(pm: PluginManager) -> None:
     assert a[0].cost != a[2].cost
 
 
+def test_a_worker_gets_its_next_rollout_before_the_parent_records_the_last(pm: PluginManager) -> None:
+    """While the parent handles a result (on_result: the run's records), the worker that sent it already has
+    its next rollout, so it simulates instead of waiting for the parent's bookkeeping."""
+    cfg, ts = cfg_with(), tasks(6)
+    ev = pm.create("evaluator", "process", {"workers": 1}, experiment=cfg, manager=pm, parts=PARTS)
+    busy = []
+    try:
+        ev.evaluate(ts, lambda r, attempts: busy.append((ev._pool[0].state, ev._pool[0].task)))
+    finally:
+        ev.close()
+    # Every result but the last finds the worker busy with the task after it.
+    assert [(s, t.rollout_id if t else None) for s, t in busy[:-1]] == [("busy", t.rollout_id) for t in ts[1:]]
+    assert busy[-1] == ("idle", None)
+
+
 def test_a_crashing_worker_is_retried(pm: PluginManager, tmp_path: Path, caplog) -> None:
     cfg = cfg_with(crash_once=str(tmp_path / "crashed"))
     with caplog.at_level(logging.WARNING, logger="hilrt.learn"):

@@ -184,19 +184,24 @@ class ProcessEvaluator:
             self._kill(w)
             self._pool[self._pool.index(w)] = self._spawn()
 
+        def dispatch(w: _Worker) -> None:
+            """Send the next pending task to idle worker ``w``."""
+            if w.state != "idle" or not pending:
+                return
+            task = pending.popleft()
+            attempts[task.rollout_id] += 1
+            try:
+                w.conn.send(task)
+            except (BrokenPipeError, OSError):
+                pending.appendleft(task)
+                attempts[task.rollout_id] -= 1
+                replace(w)
+                return
+            w.state, w.task, w.deadline = "busy", task, time.monotonic() + self.options.timeout_s
+
         while len(results) < len(tasks):
-            for w in self._pool:
-                if w.state == "idle" and pending:
-                    task = pending.popleft()
-                    attempts[task.rollout_id] += 1
-                    try:
-                        w.conn.send(task)
-                    except (BrokenPipeError, OSError):
-                        pending.appendleft(task)
-                        attempts[task.rollout_id] -= 1
-                        replace(w)
-                        continue
-                    w.state, w.task, w.deadline = "busy", task, time.monotonic() + self.options.timeout_s
+            for w in list(self._pool):
+                dispatch(w)
             active = [w for w in self._pool if w.state in ("busy", "starting")]
             if not active:
                 raise EvaluatorError("process evaluator: no worker left")  # pragma: no cover - defensive
@@ -231,6 +236,9 @@ class ProcessEvaluator:
                         continue
                     w.state, w.task = "idle", None
                     if kind == "result" and rid == task.rollout_id:
+                        # The worker gets its next rollout before this one is recorded: it simulates while
+                        # the parent writes the records (on_result), instead of waiting for them.
+                        dispatch(w)
                         results[rid] = payload
                         if on_result is not None:
                             on_result(payload, attempts[rid])

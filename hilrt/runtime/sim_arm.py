@@ -32,7 +32,13 @@ class ServoArrays(Protocol):
 
 
 def servo_velocity(
-    q: np.ndarray, target: np.ndarray, ff: np.ndarray, kp: float, v_max: np.ndarray
+    q: np.ndarray,
+    target: np.ndarray,
+    ff: np.ndarray,
+    kp: float,
+    v_max: np.ndarray,
+    out: np.ndarray | None = None,
+    v_min: np.ndarray | None = None,
 ) -> np.ndarray:
     """The servos' position loop: velocity command ``clip(ff + kp (target − q), ±v_max)``.
 
@@ -45,12 +51,17 @@ def servo_velocity(
             feed-forward (rad/s).
         kp: position gain, 1/s.
         v_max: array, shape (n_joints,), rad/s.
+        out: array, shape (n_joints,), to write the result into (a backend's per-tick buffer); None: a new one.
+        v_min: ``-v_max`` precomputed (None: computed here).
 
     Returns:
-        array, shape (n_joints,), rad/s.
+        array, shape (n_joints,), rad/s (``out`` when given). The same IEEE operations either way.
     """
-    v = ff + kp * (target - q)
-    return np.minimum(np.maximum(v, -v_max, out=v), v_max, out=v)  # np.clip costs 3x more on 12 values
+    v = np.subtract(target, q, out=out)
+    v *= kp
+    v += ff
+    np.maximum(v, -v_max if v_min is None else v_min, out=v)
+    return np.minimum(v, v_max, out=v)  # np.clip costs 3x more on 12 values
 
 
 class SimArm:

@@ -78,6 +78,8 @@ class PyBulletBackend:
         self._forces_key = b""
         self._forces_list: list[float] = []
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
+        self._v_min = -self.v_max
+        self._v = np.zeros(12)  # the servo law's output, reused every tick
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
             "right": SimArm(self, "right", slice(6, 12)),
@@ -101,9 +103,11 @@ class PyBulletBackend:
         self._kp = float(options.servo_kp)
         self._flight: FlightWorld | None = None
         self._flying = False
-        self._robot_box: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
+        self._robot_box: tuple[list[float], list[float]] = ([0.0] * 3, [0.0] * 3)
         """The box around the resting robot grown by the ball's radius, while the ball flies."""
         self._ball_r = experiment.task.ball.radius
+        self._renders = self.world.gui or options.video_path is not None
+        """Something renders the robot's world inside a tick (the GUI, a video): then it shows the flying ball."""
         self._read_joints()
 
     # -- perturbations (``perturb:``; hilrt.learn.perturb draws them) -------------------------------------
@@ -225,21 +229,23 @@ class PyBulletBackend:
         t_end = self.steps / self.hz
         rest_ticks_needed = max(1, round(o.rest_time * self.hz / self.substeps))
         rest_ticks = 0
-        while self._rec.landing is None:
-            t = self.steps / self.hz
-            released = not self._rec.contact[-1]
+        rec, hz, substeps, flight_world = self._rec, self.hz, self.substeps, o.flight_world
+        extent, rest_speed2 = o.scene_extent, o.rest_speed**2
+        while rec.landing is None:
+            t = self.steps / hz
+            released = not rec.contact[-1]
             if t - t_end >= o.max_flight_time or (not released and t - t_end >= o.max_hold_time):
                 break
-            x, y, z = self._rec.xyz[-1]
-            if abs(x) > o.scene_extent or abs(y) > o.scene_extent or z < -1.0:
+            x, y, z = rec.xyz[-1]
+            if abs(x) > extent or abs(y) > extent or z < -1.0:
                 break
-            vx, vy, vz = self._rec.vel[-1]
-            rest_ticks = rest_ticks + 1 if vx * vx + vy * vy + vz * vz < o.rest_speed**2 else 0
+            vx, vy, vz = rec.vel[-1]
+            rest_ticks = rest_ticks + 1 if vx * vx + vy * vy + vz * vz < rest_speed2 else 0
             if released and rest_ticks >= rest_ticks_needed:
                 break
-            if o.flight_world:
+            if flight_world and (released or self._flying):
                 self._update_flight(released)
-            self._tick(self.substeps, record=True)
+            self._tick(substeps, record=True)
         if self._flying:  # the ball back in the robot's world, where it ended
             w = self.world
             set_ball_state(w.cid, w.ball, ball_state(self._flight.cid, self._flight.ball))
@@ -275,11 +281,15 @@ class PyBulletBackend:
                     set_ball_contact(self._flight.cid, self._flight.ball, *self._contact_now)
             self._flight.take(ball_state(w.cid, w.ball))
             lo, hi = w.robot_box()
-            self._robot_box = (lo - self._ball_r, hi + self._ball_r)
+            self._robot_box = ((lo - self._ball_r).tolist(), (hi + self._ball_r).tolist())
             self._flying = True
             return
         x, (lo, hi) = self._rec.xyz[-1], self._robot_box
-        if all(lo[i] - reach < x[i] < hi[i] + reach for i in range(3)):
+        if (
+            lo[0] - reach < x[0] < hi[0] + reach
+            and lo[1] - reach < x[1] < hi[1] + reach
+            and lo[2] - reach < x[2] < hi[2] + reach
+        ):
             f = self._flight
             state = ball_state(f.cid, f.ball)
             p.resetBasePositionAndOrientation(w.ball, state[0], state[1], physicsClientId=w.cid)
@@ -314,36 +324,49 @@ class PyBulletBackend:
     def _tick(self, n: int, record: bool) -> None:
         """One servo update, then ``n`` physics steps (of the flight world, without servos, while the ball
         flies there)."""
-        w = self.world
-        flying = self._flying
-        cid = self._flight.cid if flying else w.cid
-        if flying:  # the robot rests and is not stepped (see _update_flight)
+        every = self.trail_every
+        step = p.stepSimulation
+        steps = self.steps
+        if self._flying:  # the robot rests and is not stepped (see _update_flight)
             if self.motor_log is not None:
                 self.motor_log.append((None, n))
+            cid = self._flight.cid
+            for _ in range(n):
+                step(physicsClientId=cid)
+                steps += 1
+                if record and steps % every == 0:
+                    self.steps = steps
+                    self._record_flight()
+            self.flight_steps += n
         else:
+            w = self.world
+            cid = w.cid
             target, ff = self.target, self.ff
             if self._latency_ticks:
                 # The servos act on the command of _latency_ticks control ticks before (bus latency).
                 self._delayed.append((target.copy(), ff.copy()))
                 target, ff = self._delayed[0]
-            v = servo_velocity(self.q, target, ff, self._kp, self.v_max).tolist()
+            v = servo_velocity(self.q, target, ff, self._kp, self.v_max, self._v, self._v_min).tolist()
             if self.motor_log is not None:
                 self.motor_log.append((v, n))
             p.setJointMotorControlArray(
                 w.robot, w.all_joints, p.VELOCITY_CONTROL, targetVelocities=v, forces=self._forces(), physicsClientId=cid
             )  # fmt: skip
-        every = self.trail_every
-        step = p.stepSimulation
-        for _ in range(n):
-            step(physicsClientId=cid)
-            self.steps += 1
-            if record and self.steps % every == 0:
-                self._record()
-        self.stepped_total += n
-        if flying:
-            self.flight_steps += n
-        else:
+            for _ in range(n):
+                step(physicsClientId=cid)
+                steps += 1
+                if record and steps % every == 0:
+                    self.steps = steps
+                    self._record_robot()
             self._read_joints()
+        self.steps = steps
+        self.stepped_total += n
+        if self._renders:
+            self._render(record)
+
+    def _render(self, record: bool) -> None:
+        """The GUI's pacing and the video's frames, after a tick."""
+        w = self.world
         if w.gui and self.options.gui_realtime:
             lag = self._wall0 + self.steps / self.hz - time.perf_counter()
             if lag > 0:
@@ -372,20 +395,29 @@ class PyBulletBackend:
         self._rec = TrailRecorder(self.experiment.task.ball.radius)
 
     def _record(self) -> None:
-        w = self.world
-        if self._flying:  # out of the robot's reach (see _update_flight): no contact to look for
-            f = self._flight
-            pos, orn = p.getBasePositionAndOrientation(f.ball, physicsClientId=f.cid)
-            vel, _ = p.getBaseVelocity(f.ball, physicsClientId=f.cid)
-            touching = False
-            # The robot's world shows the ball where it flies (cameras and videos render that world).
-            p.resetBasePositionAndOrientation(w.ball, pos, orn, physicsClientId=w.cid)
+        if self._flying:
+            self._record_flight()
         else:
-            cid = w.cid
-            pos, _ = p.getBasePositionAndOrientation(w.ball, physicsClientId=cid)
-            vel, _ = p.getBaseVelocity(w.ball, physicsClientId=cid)
-            touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=cid)) > 0
+            self._record_robot()
+
+    def _record_robot(self) -> None:
+        w = self.world
+        cid, ball = w.cid, w.ball
+        pos, _ = p.getBasePositionAndOrientation(ball, physicsClientId=cid)
+        vel, _ = p.getBaseVelocity(ball, physicsClientId=cid)
+        touching = bool(p.getContactPoints(bodyA=ball, bodyB=w.robot, physicsClientId=cid))
         self._rec.record(self.steps / self.hz, pos, vel, touching)
+
+    def _record_flight(self) -> None:
+        """A sample of the ball in the flight world: out of the robot's reach (see _update_flight), so no
+        contact to look for."""
+        f = self._flight
+        pos, orn = p.getBasePositionAndOrientation(f.ball, physicsClientId=f.cid)
+        vel, _ = p.getBaseVelocity(f.ball, physicsClientId=f.cid)
+        if self._renders:  # the robot's world shows the ball where it flies (the GUI, the video)
+            w = self.world
+            p.resetBasePositionAndOrientation(w.ball, pos, orn, physicsClientId=w.cid)
+        self._rec.record(self.steps / self.hz, pos, vel, False)
 
     def _trail(self) -> BallTrail:
         return self._rec.trail()
