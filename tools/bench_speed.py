@@ -4,6 +4,7 @@
     python tools/bench_speed.py --write-docs          # also rewrite the marked blocks of docs/simulation.md
                                                       # and docs/results.md with the tables
     python tools/bench_speed.py --runs 1 --quick      # a smoke test: 1 run, 8 generations, 12 rollouts
+    python tools/bench_speed.py --from-json F --write-docs    # the docs' tables from an earlier result file
 
 Each run does, one after another (so the three runs interleave, and a noisy moment hits one run of each):
 
@@ -146,7 +147,8 @@ def tables(res: dict[str, Any]) -> str:
     )
     lines = [
         f"`python tools/bench_speed.py{res['argv']}` at commit {res['commit']}, {res['started']} UTC, "
-        f"{len(runs)} runs (values: run 1 / 2 / 3); load average (1 min) before each part: {loads}.",
+        f"{len(runs)} run(s) (values: " + " / ".join(f"run {i + 1}" for i in range(len(runs))) + "); "
+        f"load average (1 min) before the `throw`, evaluator and hoop-run parts of each: {loads}.",
         "",
         "| figure (goal, issue 15) | `throw` plan | `policy` plan (the demonstration throw) |",
         "|---|---|---|",
@@ -173,7 +175,7 @@ def tables(res: dict[str, Any]) -> str:
         f"| rollouts (samples + one mean per generation) | {_three(hoop, 'rollouts')} |",
         f"| hoops; first hoop at generation; best cost, m | {_three(hoop, 'hoops')}; "
         f"{_three(hoop, 'first_hoop_generation')}; {_three(hoop, 'best_cost')} |",
-        f"| `hilrt bench evaluators` ({res['evaluator_rollouts']} rollouts): inline rollouts/s | {_three(ev, 'inline_rollouts_per_s')} |",
+        f"| `hilrt bench evaluators` ({res.get('evaluator_rollouts', 60)} rollouts): inline rollouts/s | {_three(ev, 'inline_rollouts_per_s')} |",
         f"| process pool (2 workers) rollouts/s | {_three(ev, 'process_rollouts_per_s')} |",
         f"| pool / inline (≥ 1.9) | {_three(ev, 'ratio')} |",
         f"| CPU s per rollout, inline / pool | {_three(ev, 'cpu_s_per_rollout_inline')} / "
@@ -204,7 +206,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", type=Path, default=ROOT / "runs" / "bench_speed.json")
     ap.add_argument("--write-docs", action="store_true", help="rewrite the marked blocks of the docs")
+    ap.add_argument("--from-json", type=Path, help="no runs: the tables of an earlier result file")
     args = ap.parse_args(argv)
+    if args.from_json is not None:
+        block = tables(json.loads(args.from_json.read_text()))
+        print(block)
+        if args.write_docs:
+            for path in write_docs(block):
+                print(f"rewrote the figures in {path.relative_to(ROOT)}", file=sys.stderr)
+        return 0
     flags = " ".join(a for a in (argv if argv is not None else sys.argv[1:]) if a != "--write-docs")
     res: dict[str, Any] = {
         "commit": _commit(),
