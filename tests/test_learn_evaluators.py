@@ -70,7 +70,9 @@ def test_a_worker_gets_its_next_rollout_before_the_parent_records_the_last(pm: P
     finally:
         ev.close()
     # Every result but the last finds the worker busy with the task after it.
-    assert [(s, t.rollout_id if t else None) for s, t in busy[:-1]] == [("busy", t.rollout_id) for t in ts[1:]]
+    assert [(s, t.rollout_id if t else None) for s, t in busy[:-1]] == [
+        ("busy", t.rollout_id) for t in ts[1:]
+    ]
     assert busy[-1] == ("idle", None)
 
 
