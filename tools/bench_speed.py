@@ -168,7 +168,7 @@ def tables(res: dict[str, Any]) -> str:
         f"| {_three(sim_p, 'overhead_pct_cpu_median')} |",
         f"| landing, m (x, y) | {sim_t[0]['landing_m'][:2]} | {sim_p[0]['landing_m'][:2]} |",
         "",
-        "| figure (goal) | run 1 / 2 / 3 |",
+        "| figure (goal) | " + " / ".join(f"run {i + 1}" for i in range(len(runs))) + " |",
         "|---|---|",
         f"| `hilrt run configs/sim_hoop.yaml --workers 2`, wall s (≤ 20) | {_three(hoop, 'wall_s')} |",
         f"| its CPU s (command + workers) | {_three(hoop, 'cpu_s')} |",
