@@ -29,6 +29,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "sim_frozen.json"
 N_PLAIN, N_PERTURBED = 6, 3
+PINNED = [
+    "perturb.ball_offset=0.003",
+    "perturb.servo_gain=0.1",
+    "perturb.latency=0.008",
+    "perturb.contact=0.1",
+    "perturb.camera_noise=0.0",
+]
 
 
 def _digest(*arrays: Any) -> str:
@@ -52,7 +59,9 @@ def reference_rollouts(
     from hilrt.learn.runner import prepare_config
     from hilrt.runtime import virtual_loop
 
-    cfg = prepare_config(load_config(ROOT / "configs" / "sim_hoop.yaml", []))
+    # The perturbation amounts of the reference pinned here: the config's learning settings may change (the freeze
+    # allows it), the physics of these rollouts may not.
+    cfg = prepare_config(load_config(ROOT / "configs" / "sim_hoop.yaml", PINNED))
     cfg.bus.enabled = False
     episode = Episode.from_config(cfg)
     loop = virtual_loop.new_event_loop()

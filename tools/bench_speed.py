@@ -13,8 +13,9 @@ Each run does, one after another (so the three runs interleave, and a noisy mome
    ≤ 30 are the goals; CPU-time figures beside them);
 2. ``hilrt bench evaluators configs/sim_hoop.yaml --rollouts 60 --workers 2 --evaluators inline process``:
    the same 60 rollouts inline and in the 2-worker pool (pool/inline ≥ 1.9; costs must agree to the bit);
-3. ``hilrt run configs/sim_hoop.yaml --workers 2`` (48 generations, the README's run): wall time of the
-   command (≤ 20 s), CPU of it and its workers, hoops, best cost.
+3. ``hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set perturb.train=false``: the seed's
+   48 generations, nominal (the issue's run; the config's robust stop rule would end it early or add replays):
+   wall time of the command (≤ 20 s), CPU of it and its workers, hoops, best cost.
 
 Takes ≈ 1 min per run on an idle 2-core machine (≈ 3.5 min for three). Every row carries the load average
 before it. Give the machine to it alone: the figures are wall-clock goals.
@@ -36,6 +37,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- bench_speed:begin -->", "<!-- bench_speed:end -->"
+HOOP_48 = ("--set", "stop.robust=null", "--set", "perturb.train=false")
+"""The seed's 48 iterations, nominal (configs/sim_hoop.yaml's own stop rule would end a run early, or add replays)."""
 DOCS = (ROOT / "docs" / "simulation.md", ROOT / "docs" / "results.md")
 
 
@@ -105,7 +108,9 @@ def hoop_run(generations: int | None) -> dict[str, Any]:
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         extra = ["--generations", str(generations)] if generations else []
-        _, wall, cpu = _run(_hilrt("run", "configs/sim_hoop.yaml", "--workers", "2", "--out", tmp, *extra))
+        _, wall, cpu = _run(
+            _hilrt("run", "configs/sim_hoop.yaml", "--workers", "2", "--out", tmp, *HOOP_48, *extra)
+        )
         run = Path(tmp)
         status = json.loads((run / "status.json").read_text())
         rollouts = [json.loads(line) for line in (run / "rollouts.jsonl").read_text().splitlines() if line]
@@ -170,7 +175,8 @@ def tables(res: dict[str, Any]) -> str:
         "",
         "| figure (goal) | " + " / ".join(f"run {i + 1}" for i in range(len(runs))) + " |",
         "|---|---|",
-        f"| `hilrt run configs/sim_hoop.yaml --workers 2`, wall s (≤ 20) | {_three(hoop, 'wall_s')} |",
+        "| `hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set perturb.train=false` "
+        f"(48 generations), wall s (≤ 20) | {_three(hoop, 'wall_s')} |",
         f"| its CPU s (command + workers) | {_three(hoop, 'cpu_s')} |",
         f"| rollouts (samples + one mean per generation) | {_three(hoop, 'rollouts')} |",
         f"| hoops; first hoop at generation; best cost, m | {_three(hoop, 'hoops')}; "

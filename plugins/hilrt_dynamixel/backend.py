@@ -22,7 +22,7 @@ import logging
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -44,14 +44,17 @@ from hilrt_dynamixel.calibration import Calibration, home_check
 from hilrt_dynamixel.cycle import PickError, PickFailed, PickResult, ball_held, check_stand, pick_with_retries
 from hilrt_dynamixel.driver import DynamixelBus
 from hilrt_dynamixel.emulator import ServoBusEmulator
+from hilrt_dynamixel.estop_guard import MotionStopped, guarded
 from hilrt_dynamixel.faults import parse_faults
 from hilrt_dynamixel.flight import FlightCapture, flight_failure
-from hilrt_dynamixel.hand import HandGuided, HandTrajectory, load_hand_trajectory
+from hilrt_dynamixel.hand import HandGuided, HandPlayback, HandTrajectory, load_hand_trajectory
 from hilrt_dynamixel.servo_model import ModelFactory, first_order_factory
 from hilrt_dynamixel.trial import trial_swing
 from hilrt_dynamixel.twin import TwinProcess, move_through
 
 log = logging.getLogger("hilrt.dynamixel")
+ESTOP_KEYS = ("space", "e")
+"""Terminal keys that e-stop the robot (the operator's prompts say "space e-stops")."""
 
 
 class PrepareError(RuntimeError):
@@ -283,6 +286,8 @@ class DynamixelBackend(Closes):
         self.twin: TwinProcess | None = None
         if options.twin:
             self.twin = TwinProcess(experiment, gui=options.gui, return_delay=250, baud=options.baud)
+            if options.emulator_hand is not None:
+                self._set_twin_hand(options.emulator_hand, options.emulator_hand_delay)
         for side in SIDES:
             so: SideOptions = getattr(options, side)
             if self.twin is not None:
@@ -334,6 +339,7 @@ class DynamixelBackend(Closes):
         self.real_ports = bool(real)
         self._operator: Operator | None = None
         self._estop_keys: list[Callable[[], object]] = []
+        self._estop: Any = None
         self._operator_bus: Any = None
         self._first_motion_confirmed = False
         self._trial_done = False
@@ -342,7 +348,8 @@ class DynamixelBackend(Closes):
         self._connected_loop: asyncio.AbstractEventLoop | None = None
 
     def _open_camera(self) -> None:
-        """The configured camera (``sensors.camera``; ``twin_rgbd`` renders this backend's twin) and tracker
+        """The configured camera (``sensors.camera``; ``twin_rgbd`` renders this backend's twin; on the twin any
+        other camera, e.g. the robot's ``kinect_v2``, is replaced by ``twin_rgbd``) and tracker
         (``sensors.tracker``, default ``hsv``), through the plugin manager."""
         from hilrt.plugins import PluginManager
 
@@ -350,8 +357,13 @@ class DynamixelBackend(Closes):
         cam = self.experiment.sensors.camera
         trk = self.experiment.sensors.tracker
         assert cam is not None
+        name, options = cam.name, cam.options
+        if self.twin is not None and name != "twin_rgbd":
+            # The twin stands in for the robot and its Kinect: the robot's camera is the twin's rendered one.
+            log.info("twin: sensors.camera %r is the twin's rendered camera (twin_rgbd, default pose)", name)
+            name, options = "twin_rgbd", {}
         try:
-            self.camera = pm.create("camera", cam.name, cam.options, experiment=self.experiment, backend=self)
+            self.camera = pm.create("camera", name, options, experiment=self.experiment, backend=self)
             name, opts = (trk.name, trk.options) if trk is not None else ("hsv", {})
             self.tracker = pm.create("tracker", name, opts, experiment=self.experiment)
         except Exception:
@@ -435,10 +447,26 @@ class DynamixelBackend(Closes):
 
         return make
 
+    def _set_twin_hand(self, path: Path, delay: float) -> None:
+        """The twin's limp joints will be moved along a demonstration file (:class:`HandPlayback`), from
+        :meth:`limp` on: the physics moves the arms, the servos report the simulated joints."""
+        try:
+            hand = HandPlayback.from_demonstration(path, delay)
+            self.twin.control.call(  # type: ignore[union-attr]
+                "hand", t=hand.t.tolist(), q=hand.q.tolist(), delay=hand.delay
+            )
+        except Exception:
+            self.close()
+            raise
+
     async def limp(self) -> None:
-        """Torque off on both arms (a person holds them: kinesthetic teaching); on the emulator with
-        ``emulator_hand`` the hand starts moving them."""
+        """Torque off on both arms (a person holds them: kinesthetic teaching); with ``emulator_hand`` the hand
+        starts moving them (the plain emulator's :class:`HandGuided` servos, or the twin's physics)."""
         await self.connect()
+        if self.twin is not None and self.options.emulator_hand is not None:
+            # What people do before teaching: the ball off and the stand out of the arms' way.
+            self.twin.control.call("place_ball", xyz=[0.0, 1.5, 0.13])
+            self.twin.control.call("stand", collide=False)
         for a in self.arms.values():
             await a.disable()
         await asyncio.sleep(0.05)  # the broadcast torque-off has no reply: let it land before the hand starts
@@ -446,6 +474,8 @@ class DynamixelBackend(Closes):
         for models in self.hands.values():
             for m in models:
                 m.start(t)
+        if self.twin is not None and self.options.emulator_hand is not None:
+            self.twin.control.call("hand", start=t)  # CLOCK_MONOTONIC is the same in the twin's process
 
     def _spawn_emulator(self, faults: list[str]) -> str:
         o = self.options
@@ -540,17 +570,29 @@ class DynamixelBackend(Closes):
                     log.warning("operator: prompts only in the terminal (bus: %s)", exc)
             self._operator = Operator(self.experiment.robot.name, yes=self.options.assume_yes, bus=bus)
             for cb in self._estop_keys:
-                self._operator.on_key("space", cb)
+                for key in ESTOP_KEYS:
+                    self._operator.on_key(key, cb)
         return self._operator
 
+    def use_estop(self, latch: object) -> None:
+        """The episode's e-stop latch (:class:`hilrt.runtime.EStop`): the backend's own motions (pick, start
+        pose, trial swing) obey it like the runtime does (:mod:`hilrt_dynamixel.estop_guard`)."""
+        self._estop = latch
+
+    def _motion_arms(self) -> Mapping[str, Any]:
+        """The arms for the backend's own motions: refusing to move once the e-stop is latched."""
+        return guarded(self.arms, self._estop, self.experiment.runtime.on_estop)
+
     def on_estop_key(self, callback: Callable[[], object]) -> None:
-        """Call ``callback`` (the episode's ``estop.trigger``) when space is pressed in the terminal. On real
-        ports with a terminal the operator (the one keyboard reader) starts now, so the key works from the
-        first motion on, prompt or not."""
+        """Call ``callback`` (the episode's ``estop.trigger``) when space or ``e`` is pressed in the terminal.
+        Whenever stdin is a terminal (real ports, the twin, emulated buses; with ``--yes`` too: it answers
+        prompts, it does not take the keys away) the operator, the one keyboard reader, starts now, so the key
+        works from the first motion on, prompt or not."""
         self._estop_keys.append(callback)
         if self._operator is not None:
-            self._operator.on_key("space", callback)
-        elif self.real_ports and sys.stdin is not None and sys.stdin.isatty():
+            for key in ESTOP_KEYS:
+                self._operator.on_key(key, callback)
+        elif sys.stdin is not None and sys.stdin.isatty():
             _ = self.operator
 
     async def ask(self, text: str, choices: dict[str, str] | None = None) -> str:
@@ -591,7 +633,7 @@ class DynamixelBackend(Closes):
             self.twin.control.call("stand", collide=False)
         try:
             await move_through(
-                self.arms,
+                self._motion_arms(),
                 self.clock,
                 [start],
                 o.prepare_speed,
@@ -599,7 +641,7 @@ class DynamixelBackend(Closes):
                 o.prepare_tolerance,
                 o.prepare_timeout,
             )
-            took = await trial_swing(self.arms, self.clock, plan, speed, self.period)
+            took = await trial_swing(self._motion_arms(), self.clock, plan, speed, self.period)
         except RuntimeError as exc:
             raise PrepareError(f"trial swing: {exc}", "trial_swing") from None
         self._trial_done = True
@@ -613,10 +655,12 @@ class DynamixelBackend(Closes):
                 raise ValueError(
                     f"plan joints for {s} are {plan.joint_names[s]}, expected {rm.joint_names(s)}"
                 )
+        if self._estop is not None and self._estop.triggered:  # nothing moves while the e-stop is latched
+            raise MotionStopped(f"e-stop latched: {self._estop.reason}")
         await self.connect()
         await self._stop_capture()
         await self._confirm_first_motion()
-        arms = self.arms
+        arms = self._motion_arms()
         for a in arms.values():
             a.check_hardware()  # a servo in hardware error is not retried (a failed rollout, kind hardware_error)
         for a in arms.values():
@@ -722,7 +766,7 @@ class DynamixelBackend(Closes):
     async def _move(self, poses: list, speed: float) -> None:
         o = self.options
         await move_through(
-            self.arms,
+            self._motion_arms(),
             self.clock,
             [{"left": p.left, "right": p.right} for p in poses],
             speed,
