@@ -19,6 +19,7 @@ from hilrt.learn.runner import (
     Runner,
     mean_rollout_id,
     prepare_config,
+    to_jsonable_counters,
     told_costs,
 )
 from hilrt.plugins import PluginManager
@@ -248,3 +249,27 @@ def test_train_after_learned_shares_one_perturbation_per_generation(
     run(cfg, pm, tmp_path / "u")
     ps = [x["perturbation"] for x in RunDir.open(tmp_path / "u").rollouts() if x["generation"] == learned + 1]
     assert len({json.dumps(p) for p in ps}) == len(ps)
+
+
+def test_a_resumed_robust_run_ends_as_an_uninterrupted_one(tmp_path: Path, pm: PluginManager) -> None:
+    def cfg(generations: int) -> ExperimentConfig:
+        c = _robust_cfg(tmp_path, offset=0.05, generations=generations)
+        c.stop.robust = RobustStopConfig(replays=10, hits=10, streak=2)  # hard to reach: the run goes on
+        c.perturb.train, c.perturb.common = "after_learned", True
+        return c
+
+    full = run(cfg(12), pm, tmp_path / "full")
+    part = run(cfg(5), pm, tmp_path / "part")
+    resumed = Runner.resume(part.run_dir.path, generations=12, manager=pm, parts=PARTS)
+    resumed.run()
+    assert resumed.counters.learned is not None and resumed.counters.checks > 0
+    assert to_jsonable_counters(resumed.counters) == {
+        **to_jsonable_counters(full.counters),
+        "elapsed": resumed.counters.elapsed,
+    }
+    a, b = RunDir.open(tmp_path / "full"), RunDir.open(part.run_dir.path)
+    assert [r["cost"] for r in a.rollouts()] == [r["cost"] for r in b.rollouts()]
+    assert sorted(c["cost"] for c in read_jsonl(a.checks_path)) == sorted(
+        c["cost"] for c in read_jsonl(b.checks_path)
+    )
+    assert a.policy()["x"] == b.policy()["x"]
