@@ -121,3 +121,16 @@ def test_run_end_to_end_with_the_real_parts(tmp_path: Path, capsys) -> None:
     assert all(r["timing"]["arms"][s]["ticks"] > 100 for r in rolls for s in ("left", "right"))
     assert all(len(r["landing_point"]) == 3 and r["reward_parts"]["released"] == 1.0 for r in rolls)
     assert rolls[0]["cost"] != rolls[1]["cost"]  # two different vectors, two different throws
+
+
+def test_a_missing_demonstration_is_a_message_and_exit_2(tmp_path: Path, capsys) -> None:
+    """`--set demonstration.path=` to a file that is not there: one clear message, exit 2, no traceback (it
+    was a DemonstrationError traceback from the runner's setup). The real policy, so the file is read."""
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text(
+        f"name: sim\ntask: {{kind: hoop}}\nbus: {{enabled: false}}\noutput: {{dir: {tmp_path / 'runs'}}}\n"
+    )
+    argv = ["run", str(cfg), "--generations", "1", "--set", "demonstration.path=no_such_demo.csv"]
+    assert cli_main(argv, manager=_PM) == 2
+    err = capsys.readouterr().err
+    assert "demonstration file not found" in err and "no_such_demo.csv" in err and "Traceback" not in err

@@ -188,6 +188,7 @@ def main(args: argparse.Namespace) -> int:
     from hilrt.learn.progress import Progress
     from hilrt.learn.rundir import RunDirBusy
     from hilrt.learn.runner import Runner, prepare_config
+    from hilrt.motion.demonstration import DemonstrationError
 
     _setup_logging(args.quiet)
     for flag in ("generations", "workers", "seed"):
@@ -276,6 +277,8 @@ def main(args: argparse.Namespace) -> int:
         return 130
     except (EvaluatorError, RunDirBusy) as exc:
         raise CLIError(str(exc), exit_code=exc.exit_code) from None
+    except DemonstrationError as exc:  # e.g. --set demonstration.path=… to a file that is not there
+        raise CLIError(f"{exc} (demonstration.path is relative to the experiment file's directory)") from None
     finally:
         signal.signal(signal.SIGTERM, old_term)
         if runner.publisher is not None:
