@@ -252,7 +252,7 @@ class ServoBusEmulator:
 
     Fault injection besides ``faults``/:meth:`inject`: attributes ``silent`` (process instructions, never
     reply), ``dead`` (ignore everything), ``corrupt_replies`` (flip the CRC of that many following replies),
-    ``reply_delay`` (s, on top of Return Delay Time: a slow or congested bus).
+    ``reply_delay`` (s, once per instruction, on top of Return Delay Time: a slow or congested link).
 
     Counters: ``packets`` (instructions parsed), ``crc_errors``, ``unstuffed``, ``baud_mismatches``,
     ``collisions`` (an instruction arrived while replies were still due), ``replies``, ``dropped``,
@@ -486,7 +486,9 @@ class ServoBusEmulator:
     def _schedule(self, replies: list[tuple[EmulatedServo, bytes]], now: float) -> None:
         """Queue replies one after another on the wire: Return Delay, then the packet's wire time (lock held)."""
         baud = self.line_baud() or 3_000_000
-        t = now  # one instruction's replies follow each other; another's are independent
+        # One instruction's replies follow each other; another's are independent. A slow or congested link
+        # (reply_delay) delays the instruction's answer once, not each servo's reply again.
+        t = now + self.reply_delay
         for s, reply in replies:
             if self._is_silent(s.id):
                 continue
@@ -501,7 +503,7 @@ class ServoBusEmulator:
                 self.corrupt_replies = max(0, self.corrupt_replies - 1)
                 reply = reply[:-1] + bytes([reply[-1] ^ 0xFF])
             # Due when its last byte would have arrived: delay, then the bytes at the line's baud.
-            t += s.return_delay + self.reply_delay + self._late(s.id) + len(reply) * 10.0 / baud
+            t += s.return_delay + self._late(s.id) + len(reply) * 10.0 / baud
             self._seq += 1
             heapq.heappush(self._outbox, (t, self._seq, reply))
         self._wire_free = max(self._wire_free, t)
