@@ -48,3 +48,7 @@ runtime:
   on_shutdown: hold
   watchdog_missed_deadlines: 100   # a shared 2-core host stalls for tens of ms (the robot's PC would not)
   barrier_timeout: 1.0
+  # An arm reaches a waypoint on the first tick after its nominal end, and arrives once its sync read has
+  # come back (≈ 1-3 ms from the Python emulator here, ≈ 1 ms on the robot): with the default 1.5 periods most
+  # waypoints released late and the throw ran ≈ 20 % slow (docs/twin.md). 6 periods keep it on its timing.
+  barrier_slack: 6

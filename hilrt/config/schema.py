@@ -138,6 +138,13 @@ class RuntimeConfig(Section):
     barrier_timeout: float = Field(
         0.25, gt=0.0, description="max wait of one arm for the other at a waypoint, s"
     )
+    barrier_slack: float = Field(
+        1.5,
+        gt=0.0,
+        le=50.0,
+        description="control periods after a waypoint's nominal end within which the last arm's arrival is on "
+        "time (the next segment starts at its nominal time, no drift); a later arrival starts it then",
+    )
     goal_tolerance: float | list[float] = Field(
         0.05, description="rad at the end of the plan: one value for every joint or one per joint"
     )

@@ -244,7 +244,7 @@ class Runtime:
             t0=t0,
             period=self.period,
             stop=self._arbiter,
-            barrier=WaypointBarrier(sides, on_time_slack=1.5 * self.period),
+            barrier=WaypointBarrier(sides, on_time_slack=self.config.barrier_slack * self.period),
             t_last=t0,
         )
         for s in sides:

@@ -7,8 +7,8 @@ the physics on the wall clock at ``physics_hz``; every step each joint's velocit
 
     v = clip(ff + kp·(goal − q), ±v_max),   force ≤ effort   (0 with Torque Enable = 0: a limp joint)
 
-with ``goal`` = the Goal Position register, ``ff`` = the rate at which goals arrive over the bus (the profile
-the simulation's servos see too), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
+with ``goal`` = the Goal Position register, ``ff`` = the goals' rate (:func:`goal_rate`: what the
+simulation's servos get as the command's velocity), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
 Velocity Limit (capped at the joint's physical limit) and ``effort`` from Torque Limit. Present Position,
 Velocity and Current are the simulated joint's. The servos' register handling (packets, errors, replies) is
 the emulator's own, so the driver sees the bytes a real chain of servos sends.
@@ -52,10 +52,28 @@ from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
 POSITION_P_GAIN_DEFAULT = 32
 """The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
 register; 0, the emulator's power-on value, also means ``servo_kp``)."""
-FF_SAMPLES = 4
-"""Goals the feed-forward rate is fitted over (4 at 250 Hz: 12 ms)."""
+FF_SAMPLES = 3
+"""Goals the feed-forward rate is estimated from (the last three writes)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
+
+
+def goal_rate(hist: Sequence[tuple[int, float]], period: float) -> float:
+    """The goals' rate at the latest write, rad/s, from ``hist`` = the last writes as (control tick, goal).
+
+    Three writes on consecutive ticks: the second-order backward difference (the rate at the latest goal, as
+    the simulation's servos get the command's velocity, not the mean over the last period); otherwise the
+    last two writes' difference over the ticks between them; fewer than two writes: 0.
+
+    >>> round(goal_rate([(0, 0.0), (1, 0.004), (2, 0.016)], 0.004), 9)  # q = 250 t², at t = 8 ms: 4 rad/s
+    4.0
+    """
+    if len(hist) < 2:
+        return 0.0
+    (s1, g1), (s2, g2) = hist[-2], hist[-1]
+    if len(hist) >= 3 and s2 - s1 == 1 and s1 - hist[-3][0] == 1:
+        return (1.5 * g2 - 2.0 * g1 + 0.5 * hist[-3][1]) / period
+    return (g2 - g1) / ((s2 - s1) * period)
 
 
 # ------------------------------------------------------------------------------------------ the scene state
@@ -154,25 +172,23 @@ class JointModel:
         self.twin = twin
         self.j = j
         self.info = info
-        self._hist: deque[tuple[float, float]] = deque(maxlen=FF_SAMPLES)
+        self._hist: deque[tuple[int, float]] = deque(maxlen=FF_SAMPLES)
+        self._t_last = -np.inf
 
     def command(self, t: float, cmd: ServoCommand) -> None:
         tw, j = self.twin, self.j
-        if cmd.goal != tw.goal[j]:
-            hist = self._hist
-            if hist and t - hist[-1][0] > FF_WINDOW:
-                hist.clear()  # a new motion after a hold
-            hist.append((t, cmd.goal))
-            if len(hist) >= 2 and tw.ff_mode == "rate":
-                # The goals' rate, a least-squares slope over the last few: their arrival jitters with the
-                # bus and the host, and a rate from two goals alone shakes the two cradles apart.
-                ts = np.array([h[0] for h in hist])
-                gs = np.array([h[1] for h in hist])
-                ts -= ts.mean()
-                tw.ff[j] = float(np.dot(ts, gs - gs.mean()) / max(np.dot(ts, ts), 1e-12))
-            else:
-                tw.ff[j] = 0.0
-            tw.goal_t[j] = t
+        hist = self._hist
+        if hist and t - self._t_last > FF_WINDOW:
+            hist.clear()  # a new motion after a hold
+        # Every write counts (an unchanged goal is a rate of 0: the simulation's servo stops feeding forward
+        # as soon as its command stops moving). Its tick on the control grid: the interval since the last write
+        # rounded to whole control periods (the runtime writes once per tick and skips missed ones), so the
+        # bus's and the host's jitter do not shake the two cradles apart.
+        slot = hist[-1][0] + max(1, round((t - self._t_last) / tw.control_period)) if hist else 0
+        self._t_last = t
+        hist.append((slot, cmd.goal))
+        tw.ff[j] = goal_rate(hist, tw.control_period) if tw.ff_mode == "rate" else 0.0
+        tw.goal_t[j] = t
         tw.goal[j] = cmd.goal
         tw.torque[j] = cmd.torque
         gain = cmd.position_p / POSITION_P_GAIN_DEFAULT if cmd.position_p > 0 else 1.0
@@ -251,8 +267,12 @@ class PhysicsTwin:
         """Held while stepping and while the control channel changes the scene."""
         self.steps = 0
         self.slips = 0
+        self.slip_log: deque[tuple[float, int]] = deque(maxlen=1000)
+        """(wall time, steps let slip) of the last slips."""
         self.step_time: deque[float] = deque(maxlen=5000)
-        self.trail: deque[tuple[float, float, float, float, bool]] = deque(maxlen=int(60 * opts.trail_hz))
+        self.trail: deque[tuple[Any, ...]] = deque(maxlen=int(60 * opts.trail_hz))
+        """(t, x, y, z, touching the robot, 12 joints, 12 Goal Positions, lag behind the wall clock) every
+        ``trail_hz``: the truth."""
         self._trail_every = max(1, round(self.hz / opts.trail_hz))
         first = pick_sequence(self.stand, experiment.robot)[0]
         w.reset_arms({"left": first.left, "right": first.right})  # parked with the cradles open (see brake)
@@ -352,6 +372,7 @@ class PhysicsTwin:
                 continue
             if due > max_catchup:  # let the twin's time slip rather than burst through a stall
                 self.slips += due - max_catchup
+                self.slip_log.append((now, due - max_catchup))
                 self.t0 += (due - max_catchup) / self.hz
                 due = max_catchup
             for _ in range(due):
@@ -385,7 +406,18 @@ class PhysicsTwin:
             self.state.write(t, self.q.tolist(), (*pos, *orn))
             if self.steps % self._trail_every == 0:
                 touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=w.cid)) > 0
-                self.trail.append((t, pos[0], pos[1], pos[2], touching))
+                lag = time.monotonic() - t  # how far the physics runs behind the wall clock (a host stall)
+                self.trail.append(
+                    (
+                        t,
+                        *pos,
+                        touching,
+                        tuple(self.q.tolist()),
+                        tuple(self.goal.tolist()),
+                        lag,
+                        tuple(ff.tolist()),
+                    )
+                )
         self.step_time.append(time.perf_counter() - c0)
 
     # -- the world around the robot ---------------------------------------------------------------------------
@@ -457,13 +489,21 @@ class PhysicsTwin:
             )
 
     def truth(self, since: float = 0.0) -> dict[str, list[Any]]:
-        """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot."""
+        """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot; the 12 joints'
+        positions, Goal Positions and feed-forward rates (left 1-6, right 1-6, rad, rad/s) and how far the
+        physics ran behind the wall clock (s) at each sample; the physics slips since then ([wall time, steps])."""
         with self.lock:
             rows = [r for r in self.trail if r[0] >= since]
+            slips = [list(e) for e in self.slip_log if e[0] >= since]
         return {
             "t": [r[0] for r in rows],
             "xyz": [list(r[1:4]) for r in rows],
             "contact": [bool(r[4]) for r in rows],
+            "q": [list(r[5]) for r in rows],
+            "goal": [list(r[6]) for r in rows],
+            "lag": [r[7] for r in rows],
+            "ff": [list(r[8]) for r in rows],
+            "slips": slips,
         }
 
     def bus_counters(self) -> dict[str, int]:

@@ -61,6 +61,19 @@ class TwinCameraOptions(BaseModel):
     )
     baseline: float = Field(0.052, ge=0.0, le=0.5, description="depth camera to the colour camera's right, m")
     fps: float = Field(30.0, gt=0.0, le=120.0, description="frames per second of wall time")
+    idle_fps: float = Field(
+        3.0,
+        ge=0.0,
+        le=120.0,
+        description="frames per second while the ball is not in flight (in the cradles, on the stand, at rest); "
+        "0: every frame at fps (docs/twin.md: the flight window)",
+    )
+    flight_gap: float = Field(
+        0.05,
+        gt=0.0,
+        description="the ball is in flight when its centre is this far from the cradles' seat, m …",
+    )
+    flight_speed: float = Field(0.2, ge=0.0, description="… and moves faster than this, m/s")
     near: float = Field(0.5, gt=0.0, description="depth range start, m (Kinect v2: 0.5)")
     far: float = Field(4.5, gt=0.0, description="depth range end, m (Kinect v2: 4.5)")
     depth_noise: float = Field(0.0015, ge=0.0, description="depth noise std at 1 m, m (grows with distance²)")
@@ -101,6 +114,21 @@ def camera_model(o: TwinCameraOptions) -> RGBDCamera:
 
 
 # ---------------------------------------------------------------------------------------- the renderer
+def in_flight(
+    ball: np.ndarray, seat: np.ndarray, prev: np.ndarray | None, dt: float, gap: float, speed: float
+) -> bool:
+    """Whether the ball flies: its centre ``ball`` (3,) is more than ``gap`` from the cradles' ``seat`` (3,) and
+    it moved faster than ``speed`` since ``prev`` (3,), ``dt`` s before (None: no earlier sample: not moving).
+
+    A ball in the cradles (near the seat), on its stand or at rest is not in flight: the camera renders it at
+    ``idle_fps`` only, so the renderer leaves the CPU to the servos while the arms throw (docs/twin.md)."""
+    if np.linalg.norm(ball - seat) <= gap:
+        return False
+    if prev is None or dt <= 0:
+        return False
+    return bool(np.linalg.norm(ball - prev) > speed * dt)
+
+
 def _render(cid: int, k: Intrinsics, pose: Rigid, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
     from hilrt_pybullet.camera import render_rgbd
 
@@ -117,6 +145,7 @@ def renderer_main(argv: list[str] | None = None) -> int:
     import pybullet as p
 
     from hilrt.config import ExperimentConfig
+    from hilrt.motion.kinematics import hold_point
     from hilrt_dynamixel.physics import SceneState, make_stand, twin_section
     from hilrt_pybullet.options import PyBulletOptions
     from hilrt_pybullet.world import World
@@ -145,7 +174,10 @@ def renderer_main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
     period = 1.0 / o.fps
+    idle_period = 1.0 / o.idle_fps if o.idle_fps > 0 else 0.0
     deadline = time.monotonic()
+    prev: tuple[float, np.ndarray] | None = None
+    last_frame = -np.inf
     while not stop.is_set():
         deadline += period
         now = time.monotonic()
@@ -154,6 +186,18 @@ def renderer_main(argv: list[str] | None = None) -> int:
         else:
             deadline = now  # late: the next frame one period from now (no burst)
         t, q, ball = state.read()
+        if idle_period > 0:
+            # The flight window: every frame while the ball flies, idle_fps otherwise (a held ball moves with
+            # the cradles; rendering it at full rate took the CPU the two arms' ticks need, docs/twin.md).
+            seat = hold_point(q[:6], q[6:], cfg.robot)
+            flying = in_flight(
+                ball[:3], seat, None if prev is None else prev[1], t - prev[0] if prev else 0.0,
+                o.flight_gap, o.flight_speed,
+            )  # fmt: skip
+            prev = (t, ball[:3].copy())
+            if not flying and t - last_frame < idle_period - 0.5 * period:
+                continue
+        last_frame = t
         for j, v in zip(world.all_joints, q, strict=True):
             p.resetJointState(world.robot, j, float(v), 0.0, physicsClientId=world.cid)
         p.resetBasePositionAndOrientation(
@@ -294,7 +338,7 @@ def make_camera(
     return TwinCamera(options, experiment, state, stand)
 
 
-__all__ = ["TwinCamera", "TwinCameraOptions", "camera_model", "make_camera"]
+__all__ = ["TwinCamera", "TwinCameraOptions", "camera_model", "in_flight", "make_camera"]
 
 
 if __name__ == "__main__":
