@@ -85,13 +85,17 @@ def test_goal_rate_falls_back_to_two_writes_over_the_ticks_between_them() -> Non
 def test_the_camera_renders_every_frame_only_while_the_ball_flies() -> None:
     seat = np.array([0.4, 0.0, 1.2])
     dt = 1 / 30
+
     # In the cradles (within the gap of the seat), even swinging fast: not in flight.
-    assert not in_flight(seat + [0.02, 0, 0], seat, seat - [0.1, 0, 0], dt, 0.05, 0.2)
+    def at(dx: float, dz: float = 0.0) -> np.ndarray:
+        return seat + np.array([dx, 0.0, dz])
+
+    assert not in_flight(at(0.02), seat, at(-0.1), dt, 0.05, 0.2)
     # On the stand or on the floor, at rest, far from the cradles: not in flight.
     assert not in_flight(np.array([0.5, 0.3, 0.9]), seat, np.array([0.5, 0.3, 0.9]), dt, 0.05, 0.2)
     # Out of the cradles and moving: in flight; no earlier sample: not yet.
-    assert in_flight(seat + [0.2, 0, 0.1], seat, seat + [0.1, 0, 0.05], dt, 0.05, 0.2)
-    assert not in_flight(seat + [0.2, 0, 0.1], seat, None, dt, 0.05, 0.2)
+    assert in_flight(at(0.2, 0.1), seat, at(0.1, 0.05), dt, 0.05, 0.2)
+    assert not in_flight(at(0.2, 0.1), seat, None, dt, 0.05, 0.2)
 
 
 def test_barrier_slack_reaches_the_waypoint_barrier() -> None:
