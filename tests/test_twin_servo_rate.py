@@ -36,50 +36,51 @@ def _command(model: JointModel, t: float, goal: float) -> None:
     model.command(t, ServoCommand(goal=goal, torque=True, velocity_cap=3.0))
 
 
-def test_the_feed_forward_is_the_commands_rate_despite_the_buss_jitter() -> None:
-    # A joint commanded along q = 2 t + 25 t² (rate 2 + 50 t) once per 4 ms tick, each write arriving late by
-    # up to 1.8 ms (the host and the bus), one tick skipped (an overrun: the runtime skips missed deadlines).
+def test_the_feed_forward_follows_the_commands_rate_despite_the_buss_jitter() -> None:
+    # A joint commanded along q = sin(8 t) (rate up to 8 rad/s) once per 4 ms tick: each goal is the plan at the
+    # tick's wake-up (up to 0.6 ms late) and reaches the servo after the tick's sync read (1.2 ms plus a
+    # long tail up to 10 ms), some ticks skipped (overruns). What the twin's bus sees.
     rng = np.random.default_rng(3)
-    ticks = [k for k in range(40) if k != 20]
     twin = _Twin()
     model = JointModel(twin, 0, _Info())  # type: ignore[arg-type]
-    errors, naive = [], []
+    err, naive = [], []
     prev = None
-    for k in ticks:
-        t_cmd = 1.0 + 0.004 * k
-        goal = 2 * (t_cmd - 1.0) + 25 * (t_cmd - 1.0) ** 2
-        arrival = t_cmd + rng.uniform(0.0, 0.0018)
+    k = 0
+    while k < 200:
+        k += 1 + int(rng.random() < 0.03)
+        wake = 0.004 * k + rng.exponential(0.0002)
+        arrival = wake + 0.0012 + min(0.01, rng.lognormal(np.log(0.0005), 1.0))
+        goal = float(np.sin(8 * wake))
         _command(model, arrival, goal)
-        true_rate = 2 + 50 * (t_cmd - 1.0)
-        if k == 21:  # right after the skipped tick: the rate over the two ticks between the writes
-            assert abs(twin.ff[0] - true_rate) < 0.25, twin.ff[0]
-        if k > 22:
-            errors.append(abs(twin.ff[0] - true_rate))
-            naive.append(abs((goal - prev[1]) / (arrival - prev[0]) - true_rate))
+        rate = 8 * np.cos(8 * arrival)  # what the simulation's servo would be told at that instant
+        if prev is not None and k > 5:
+            err.append(twin.ff[0] - rate)
+            naive.append((goal - prev[1]) / (arrival - prev[0]) - rate)
         prev = (arrival, goal)
-    # The rate on the control grid is exact for this parabola (second order); the rate over the arrival times
-    # (what the twin used to fit) is off by tens of percent.
-    assert max(errors) < 1e-9, max(errors)
-    assert np.median(naive) > 0.1, np.median(naive)
+    rms = float(np.sqrt(np.mean(np.square(err))))
+    rms_naive = float(np.sqrt(np.mean(np.square(naive))))
+    # The slope over four writes: within a fifth of the rate's amplitude (its lag included); two writes'
+    # difference is off by far more (two writes arriving together: spikes, which shook the ball out of the cradles).
+    assert rms < 0.2 * 8 and rms < 0.1 * rms_naive, (rms, rms_naive)
 
 
-def test_an_unchanged_goal_stops_the_feed_forward_at_once_and_a_pause_resets_it() -> None:
+def test_an_unchanged_goal_stops_the_feed_forward_and_a_pause_resets_it() -> None:
     twin = _Twin()
     model = JointModel(twin, 0, _Info())  # type: ignore[arg-type]
     for k in range(5):
         _command(model, 0.004 * k, 0.01 * k)  # 2.5 rad/s
     assert abs(twin.ff[0] - 2.5) < 1e-9
-    _command(model, 0.020, 0.04)
-    _command(model, 0.024, 0.04)  # the command stopped moving: two unchanged goals, rate 0
+    for k in range(5, 9):
+        _command(model, 0.004 * k, 0.04)  # the command stopped moving: four unchanged goals, rate 0
     assert abs(twin.ff[0]) < 1e-9
-    _command(model, 0.024 + FF_WINDOW + 0.01, 0.5)  # a new motion after a pause: no rate from before it
+    _command(model, 0.032 + FF_WINDOW + 0.01, 0.5)  # a new motion after a pause: no rate from before it
     assert twin.ff[0] == 0.0
 
 
-def test_goal_rate_falls_back_to_two_writes_over_the_ticks_between_them() -> None:
-    assert goal_rate([(0, 1.0)], 0.004) == 0.0
-    assert abs(goal_rate([(0, 0.0), (2, 0.016)], 0.004) - 2.0) < 1e-12  # a skipped tick
-    assert abs(goal_rate([(0, 0.0), (1, 0.004), (3, 0.012)], 0.004) - 1.0) < 1e-12
+def test_goal_rate_is_the_least_squares_slope() -> None:
+    assert goal_rate([0.0], [1.0]) == 0.0
+    assert abs(goal_rate([0.0, 0.008], [0.0, 0.016]) - 2.0) < 1e-12
+    assert abs(goal_rate([0.0, 0.005, 0.008, 0.012], [0.0, 0.01, 0.016, 0.024]) - 2.0) < 1e-9
 
 
 def test_the_camera_renders_every_frame_only_while_the_ball_flies() -> None:

@@ -7,8 +7,8 @@ the physics on the wall clock at ``physics_hz``; every step each joint's velocit
 
     v = clip(ff + kp·(goal − q), ±v_max),   force ≤ effort   (0 with Torque Enable = 0: a limp joint)
 
-with ``goal`` = the Goal Position register, ``ff`` = the goals' rate (:func:`goal_rate`: what the
-simulation's servos get as the command's velocity), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
+with ``goal`` = the Goal Position register, ``ff`` = the goals' rate (:func:`goal_rate`: the servo's
+estimate of what the simulation's servos get as the command's velocity), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
 Velocity Limit (capped at the joint's physical limit) and ``effort`` from Torque Limit. Present Position,
 Velocity and Current are the simulated joint's. The servos' register handling (packets, errors, replies) is
 the emulator's own, so the driver sees the bytes a real chain of servos sends.
@@ -52,30 +52,32 @@ from hilrt_dynamixel.servo_model import ServoCommand, ServoSample
 POSITION_P_GAIN_DEFAULT = 32
 """The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
 register; 0, the emulator's power-on value, also means ``servo_kp``)."""
-FF_SAMPLES = 3
-"""Goals the feed-forward rate is estimated from (the last three writes)."""
+FF_SAMPLES = 4
+"""Goal writes the feed-forward rate is fitted over (the last four: 12 ms at 250 Hz)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
 HAND_KP = 50.0
 """/s: how firmly the people's hands (``PhysicsTwin.hand``) pull a limp joint onto the hand trajectory."""
 
 
-def goal_rate(hist: Sequence[tuple[int, float]], period: float) -> float:
-    """The goals' rate at the latest write, rad/s, from ``hist`` = the last writes as (control tick, goal).
+def goal_rate(t: Sequence[float], goal: Sequence[float]) -> float:
+    """The goals' rate, rad/s: the least-squares slope of the last writes' ``goal`` (rad) over their arrival
+    times ``t`` (s); 0 for fewer than two writes.
 
-    Three writes on consecutive ticks: the second-order backward difference (the rate at the latest goal, as
-    the simulation's servos get the command's velocity, not the mean over the last period); otherwise the
-    last two writes' difference over the ticks between them; fewer than two writes: 0.
+    The goals are the plan sampled at each tick's wake-up and they arrive after the tick's sync read, so the
+    interval between two writes jitters by milliseconds: the difference of two writes (or a second-order one)
+    is off by tens of percent (spikes of ±3 rad/s where the command's velocity was 1.5 were measured), a slope
+    over four writes by a few (tests/test_twin_servo_rate.py; docs/twin.md).
 
-    >>> round(goal_rate([(0, 0.0), (1, 0.004), (2, 0.016)], 0.004), 9)  # q = 250 t², at t = 8 ms: 4 rad/s
-    4.0
+    >>> round(goal_rate([0.0, 0.004, 0.008, 0.012], [0.0, 0.008, 0.016, 0.024]), 9)
+    2.0
     """
-    if len(hist) < 2:
+    ts = np.asarray(t, dtype=float)
+    if ts.size < 2:
         return 0.0
-    (s1, g1), (s2, g2) = hist[-2], hist[-1]
-    if len(hist) >= 3 and s2 - s1 == 1 and s1 - hist[-3][0] == 1:
-        return (1.5 * g2 - 2.0 * g1 + 0.5 * hist[-3][1]) / period
-    return (g2 - g1) / ((s2 - s1) * period)
+    gs = np.asarray(goal, dtype=float)
+    ts = ts - ts.mean()
+    return float(np.dot(ts, gs - gs.mean()) / max(float(np.dot(ts, ts)), 1e-12))
 
 
 # ------------------------------------------------------------------------------------------ the scene state
@@ -174,22 +176,20 @@ class JointModel:
         self.twin = twin
         self.j = j
         self.info = info
-        self._hist: deque[tuple[int, float]] = deque(maxlen=FF_SAMPLES)
-        self._t_last = -np.inf
+        self._hist: deque[tuple[float, float]] = deque(maxlen=FF_SAMPLES)
 
     def command(self, t: float, cmd: ServoCommand) -> None:
         tw, j = self.twin, self.j
         hist = self._hist
-        if hist and t - self._t_last > FF_WINDOW:
+        if hist and t - hist[-1][0] > FF_WINDOW:
             hist.clear()  # a new motion after a hold
-        # Every write counts (an unchanged goal is a rate of 0: the simulation's servo stops feeding forward
-        # as soon as its command stops moving). Its tick on the control grid: the interval since the last write
-        # rounded to whole control periods (the runtime writes once per tick and skips missed ones), so the
-        # bus's and the host's jitter do not shake the two cradles apart.
-        slot = hist[-1][0] + max(1, round((t - self._t_last) / tw.control_period)) if hist else 0
-        self._t_last = t
-        hist.append((slot, cmd.goal))
-        tw.ff[j] = goal_rate(hist, tw.control_period) if tw.ff_mode == "rate" else 0.0
+        # Every write counts: an unchanged goal pulls the rate to 0 (the simulation's servo stops feeding
+        # forward as soon as its command stops moving).
+        hist.append((t, cmd.goal))
+        if tw.ff_mode == "rate":
+            tw.ff[j] = goal_rate([h[0] for h in hist], [h[1] for h in hist])
+        else:
+            tw.ff[j] = 0.0
         tw.goal_t[j] = t
         tw.goal[j] = cmd.goal
         tw.torque[j] = cmd.torque
