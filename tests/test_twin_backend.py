@@ -50,7 +50,10 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
                 t_hold = time.monotonic()
                 await asyncio.sleep(0.3)  # holding: the ball must stay in the cradles
                 # every sample of the hold (a fixed 0.1 s window came back empty after a twin-process stall)
-                out.append(ctl.call("truth", since=t_hold))
+                truth = ctl.call("truth", since=t_hold)
+                hold = ctl.call("status")["hold_points"]
+                truth["seat"] = 0.5 * (np.asarray(hold["left"]) + np.asarray(hold["right"]))
+                out.append(truth)
             return out
 
         truths = asyncio.run(main())
@@ -64,6 +67,10 @@ def test_reset_puts_the_ball_back_and_the_arms_pick_it() -> None:
         assert np.all(xyz[:, 2] > stand[2] + 0.06), (xyz[-1], stand)
         assert np.all(np.abs(xyz[:, :2] - stand[:2]) < 0.05)
         assert all(truth["contact"])
+        # Held by the pick itself (nobody moves the ball into the cradles): within 2 cm of the seat where the
+        # simulation spawns it (the lift leaves it ≈ 1.3 cm off; the carry to a throw's start pose, cradles
+        # tilted further, rolls it to within 2-3 mm: docs/twin.md).
+        assert np.linalg.norm(xyz[-1] - truth["seat"]) < 0.02, (xyz[-1], truth["seat"])
 
 
 def _episode(**camera: object):

@@ -685,9 +685,13 @@ class DynamixelBackend(Closes):
                     o.prepare_timeout,
                 )
                 if self.twin is not None:
-                    # A known limit of the twin (PhysicsTwin.seat_ball): the carry may let the ball creep out.
-                    off = self._perturbation.ball_offset if self._perturbation is not None else np.zeros(3)
-                    self.twin.control.call("seat", max_offset=10.0, offset=np.asarray(off, float).tolist())
+                    off = self._perturbation.ball_offset if self._perturbation is not None else None
+                    if off is not None and np.any(np.asarray(off, float) != 0.0):
+                        # The ball_offset perturbation: the ball at the cradles' seat plus the offset, as the
+                        # simulation spawns it (the twin's only teleport of a held ball; the pick seats it).
+                        self.twin.control.call(
+                            "seat", max_offset=10.0, offset=np.asarray(off, float).tolist()
+                        )
                     await self._hold_for(0.2)  # the squeeze settles (the simulation's settle_time)
             except RuntimeError as exc:
                 raise PrepareError(f"prepare: {exc}", "start_pose") from None
@@ -752,11 +756,6 @@ class DynamixelBackend(Closes):
             self._pick_attempt, self._check_held, self._open_cradles, self.ask, self.options.pick_retries
         )
         self.pick_log.append(result)
-        if self.twin is not None:
-            try:
-                self.twin.control.call("seat")  # a known limit of the twin's cradles (PhysicsTwin.seat_ball)
-            except RuntimeError as exc:
-                raise PrepareError(f"pick: {exc}", "pick") from None
 
     def _pick_sequence(self, start: np.ndarray | None = None) -> list:
         from hilrt.motion.pick import pick_sequence

@@ -453,15 +453,9 @@ class PhysicsTwin:
     def seat_ball(
         self, max_offset: float = 0.05, offset: Sequence[float] | None = None
     ) -> list[float] | None:
-        """Put the ball at the midpoint of the two grippers' hold points, at rest: where the simulation spawns it.
-
-        Known limit of the twin (docs/twin.md): the rod cradles' sideways close leaves the ball ≈ 1 cm out of
-        that seat toward their open side, and carrying it to a throw's start pose (cradles tilted further)
-        lets it creep out and often drop (the simulation's own carry from the same pose holds it). The pick
-        and the carry are real; this re-seat (after the lift, where a ball further than ``max_offset`` from the
-        seat means the pick failed and is not moved: returns None; and at the start pose, unconditionally, plus
-        ``offset``: the ``ball_offset`` perturbation),
-        which no robot can do, stands in for a gripper that seats the ball.
+        """Put the ball at the midpoint of the two grippers' hold points (plus ``offset``), at rest: where the
+        simulation spawns it. The backend uses it only for the ``ball_offset`` perturbation (the pick seats the
+        ball itself, docs/twin.md); a ball further than ``max_offset`` from the seat is not moved (returns None).
         """
         import pybullet as p
 
