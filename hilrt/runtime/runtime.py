@@ -247,7 +247,7 @@ class Runtime:
             t0=t0,
             period=self.period,
             stop=self._arbiter,
-            barrier=WaypointBarrier(sides, on_time_slack=1.5 * self.period),
+            barrier=WaypointBarrier(sides, on_time_slack=self.config.barrier_slack * self.period),
             t_last=t0,
         )
         # Several arms on a real-time clock: each takes its reading, then yields, so every arm due samples at

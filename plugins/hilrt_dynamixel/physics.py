@@ -7,8 +7,8 @@ the physics on the wall clock at ``physics_hz``; every step each joint's velocit
 
     v = clip(ff + kp·(goal − q), ±v_max),   force ≤ effort   (0 with Torque Enable = 0: a limp joint)
 
-with ``goal`` = the Goal Position register, ``ff`` = the rate at which goals arrive over the bus (the profile
-the simulation's servos see too), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
+with ``goal`` = the Goal Position register, ``ff`` = the goals' rate (:func:`goal_rate`: the servo's
+estimate of what the simulation's servos get as the command's velocity), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
 Velocity Limit (capped at the joint's physical limit) and ``effort`` from Torque Limit. Present Position,
 Velocity and Current are the simulated joint's. The servos' register handling (packets, errors, replies) is
 the emulator's own, so the driver sees the bytes a real chain of servos sends.
@@ -57,11 +57,31 @@ POSITION_P_GAIN_DEFAULT = 32
 """The Position P Gain register value that means the simulation's ``servo_kp`` (inferred mapping: kp ∝
 register; 0, the emulator's power-on value, also means ``servo_kp``)."""
 FF_SAMPLES = 4
-"""Goals the feed-forward rate is fitted over (4 at 250 Hz: 12 ms)."""
+"""Goal writes the feed-forward rate is fitted over (the last four: 12 ms at 250 Hz)."""
 FF_WINDOW = 0.012
 """Goal writes further apart than this (s, 3 control periods) give no feed-forward: a hold, not a motion."""
 HAND_KP = 50.0
 """/s: how firmly the people's hands (``PhysicsTwin.hand``) pull a limp joint onto the hand trajectory."""
+
+
+def goal_rate(t: Sequence[float], goal: Sequence[float]) -> float:
+    """The goals' rate, rad/s: the least-squares slope of the last writes' ``goal`` (rad) over their arrival
+    times ``t`` (s); 0 for fewer than two writes.
+
+    The goals are the plan sampled at each tick's wake-up and they arrive after the tick's sync read, so the
+    interval between two writes jitters by milliseconds: the difference of two writes (or a second-order one)
+    is off by tens of percent (spikes of ±3 rad/s where the command's velocity was 1.5 were measured), a slope
+    over four writes by a few (tests/test_twin_servo_rate.py; docs/twin.md).
+
+    >>> round(goal_rate([0.0, 0.004, 0.008, 0.012], [0.0, 0.008, 0.016, 0.024]), 9)
+    2.0
+    """
+    ts = np.asarray(t, dtype=float)
+    if ts.size < 2:
+        return 0.0
+    gs = np.asarray(goal, dtype=float)
+    ts = ts - ts.mean()
+    return float(np.dot(ts, gs - gs.mean()) / max(float(np.dot(ts, ts)), 1e-12))
 
 
 # ------------------------------------------------------------------------------------------ the scene state
@@ -166,21 +186,17 @@ class JointModel:
 
     def command(self, t: float, cmd: ServoCommand) -> None:
         tw, j = self.twin, self.j
-        if cmd.goal != tw.goal[j]:
-            hist = self._hist
-            if hist and t - hist[-1][0] > FF_WINDOW:
-                hist.clear()  # a new motion after a hold
-            hist.append((t, cmd.goal))
-            if len(hist) >= 2 and tw.ff_mode == "rate":
-                # The goals' rate, a least-squares slope over the last few: their arrival jitters with the
-                # bus and the host, and a rate from two goals alone shakes the two cradles apart.
-                ts = np.array([h[0] for h in hist])
-                gs = np.array([h[1] for h in hist])
-                ts -= ts.mean()
-                tw.ff[j] = float(np.dot(ts, gs - gs.mean()) / max(np.dot(ts, ts), 1e-12))
-            else:
-                tw.ff[j] = 0.0
-            tw.goal_t[j] = t
+        hist = self._hist
+        if hist and t - hist[-1][0] > FF_WINDOW:
+            hist.clear()  # a new motion after a hold
+        # Every write counts: an unchanged goal pulls the rate to 0 (the simulation's servo stops feeding
+        # forward as soon as its command stops moving).
+        hist.append((t, cmd.goal))
+        if tw.ff_mode == "rate":
+            tw.ff[j] = goal_rate([h[0] for h in hist], [h[1] for h in hist])
+        else:
+            tw.ff[j] = 0.0
+        tw.goal_t[j] = t
         tw.goal[j] = cmd.goal
         tw.torque[j] = cmd.torque
         gain = cmd.position_p / POSITION_P_GAIN_DEFAULT if cmd.position_p > 0 else 1.0
@@ -263,8 +279,12 @@ class PhysicsTwin:
         """Held while stepping and while the control channel changes the scene."""
         self.steps = 0
         self.slips = 0
+        self.slip_log: deque[tuple[float, int]] = deque(maxlen=1000)
+        """(wall time, steps let slip) of the last slips."""
         self.step_time: deque[float] = deque(maxlen=5000)
-        self.trail: deque[tuple[float, float, float, float, bool]] = deque(maxlen=int(60 * opts.trail_hz))
+        self.trail: deque[tuple[Any, ...]] = deque(maxlen=int(60 * opts.trail_hz))
+        """(t, x, y, z, touching the robot, 12 joints, 12 Goal Positions, lag behind the wall clock) every
+        ``trail_hz``: the truth."""
         self._trail_every = max(1, round(self.hz / opts.trail_hz))
         first = pick_sequence(self.stand, experiment.robot)[0]
         w.reset_arms({"left": first.left, "right": first.right})  # parked with the cradles open (see brake)
@@ -364,6 +384,7 @@ class PhysicsTwin:
                 continue
             if due > max_catchup:  # let the twin's time slip rather than burst through a stall
                 self.slips += due - max_catchup
+                self.slip_log.append((now, due - max_catchup))
                 self.t0 += (due - max_catchup) / self.hz
                 due = max_catchup
             for _ in range(due):
@@ -403,7 +424,18 @@ class PhysicsTwin:
             self.state.write(t, self.q.tolist(), (*pos, *orn))
             if self.steps % self._trail_every == 0:
                 touching = len(p.getContactPoints(bodyA=w.ball, bodyB=w.robot, physicsClientId=w.cid)) > 0
-                self.trail.append((t, pos[0], pos[1], pos[2], touching))
+                lag = time.monotonic() - t  # how far the physics runs behind the wall clock (a host stall)
+                self.trail.append(
+                    (
+                        t,
+                        *pos,
+                        touching,
+                        tuple(self.q.tolist()),
+                        tuple(self.goal.tolist()),
+                        lag,
+                        tuple(ff.tolist()),
+                    )
+                )
         self.step_time.append(time.perf_counter() - c0)
 
     # -- the world around the robot ---------------------------------------------------------------------------
@@ -427,15 +459,9 @@ class PhysicsTwin:
     def seat_ball(
         self, max_offset: float = 0.05, offset: Sequence[float] | None = None
     ) -> list[float] | None:
-        """Put the ball at the midpoint of the two grippers' hold points, at rest: where the simulation spawns it.
-
-        Known limit of the twin (docs/twin.md): the rod cradles' sideways close leaves the ball ≈ 1 cm out of
-        that seat toward their open side, and carrying it to a throw's start pose (cradles tilted further)
-        lets it creep out and often drop (the simulation's own carry from the same pose holds it). The pick
-        and the carry are real; this re-seat (after the lift, where a ball further than ``max_offset`` from the
-        seat means the pick failed and is not moved: returns None; and at the start pose, unconditionally, plus
-        ``offset``: the ``ball_offset`` perturbation),
-        which no robot can do, stands in for a gripper that seats the ball.
+        """Put the ball at the midpoint of the two grippers' hold points (plus ``offset``), at rest: where the
+        simulation spawns it. The backend uses it only for the ``ball_offset`` perturbation (the pick seats the
+        ball itself, docs/twin.md); a ball further than ``max_offset`` from the seat is not moved (returns None).
         """
         import pybullet as p
 
@@ -499,13 +525,21 @@ class PhysicsTwin:
         return {"hand": state}
 
     def truth(self, since: float = 0.0) -> dict[str, list[Any]]:
-        """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot."""
+        """The ball's simulated trail since wall time ``since``: t, xyz, touching the robot; the 12 joints'
+        positions, Goal Positions and feed-forward rates (left 1-6, right 1-6, rad, rad/s) and how far the
+        physics ran behind the wall clock (s) at each sample; the physics slips since then ([wall time, steps])."""
         with self.lock:
             rows = [r for r in self.trail if r[0] >= since]
+            slips = [list(e) for e in self.slip_log if e[0] >= since]
         return {
             "t": [r[0] for r in rows],
             "xyz": [list(r[1:4]) for r in rows],
             "contact": [bool(r[4]) for r in rows],
+            "q": [list(r[5]) for r in rows],
+            "goal": [list(r[6]) for r in rows],
+            "lag": [r[7] for r in rows],
+            "ff": [list(r[8]) for r in rows],
+            "slips": slips,
         }
 
     def bus_counters(self) -> dict[str, int]:
