@@ -30,6 +30,8 @@ from hilrt_mujoco.bare import BareReplay
 from hilrt_mujoco.model import build_flight_model, build_model
 from hilrt_mujoco.options import MuJoCoOptions
 
+SLACK = 0.05
+"""m: more than the ball moves in a physics step (25 m/s at 2 ms), for :meth:`Scene.touching`."""
 FLIGHT_HORIZON = 0.3
 """In flight, robot geoms nearer than this (bounding sphere) get their exact distance to the ball, m."""
 
@@ -68,6 +70,15 @@ class Scene:
         self.robot_geom = (m.geom_bodyid > 0) & (m.geom_bodyid != ball_body)
         """Per geom: part of the robot."""
         self.robot_ids = np.flatnonzero(self.robot_geom)
+        # Where the ball's centre must be to touch the floor or a hoop geom (static: from qpos0), with SLACK for
+        # the step between the contacts' positions and the sampled one.
+        mujoco.mj_forward(m, self.data)
+        scene = np.flatnonzero((m.geom_bodyid == 0) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE))
+        reach = m.geom_rbound[scene] + m.geom_margin[scene] + m.geom_rbound[self.ball_geom] + SLACK
+        at = self.data.geom_xpos[scene]
+        self._scene_box = ((at - reach[:, None]).min(0).tolist(), (at + reach[:, None]).max(0).tolist())
+        floors = (m.geom_bodyid == 0) & (m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+        self._floor_clear = float(m.geom_rbound[self.ball_geom] + m.geom_margin[floors].max() + SLACK)
         self.effort = np.concatenate([rm.EFFORT, rm.EFFORT])
         # Contiguous addresses (MuJoCo lays the arms' joints and actuators out in order): plain slices.
         self.qsl = _as_slice(self.qadr)
@@ -86,12 +97,17 @@ class Scene:
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
 
-    def touching(self) -> bool:
-        """Whether the ball touches the robot now."""
+    def touching(self, at: list[float]) -> bool:
+        """Whether the ball (centre ``at``, its present position) touches the robot now."""
         d = self.data
         if d.ncon == 0:
             return False
-        # The ball is the only thing the robot can touch (collision bits): any contact with a robot geom.
+        # The robot, the floor and the hoop touch only the ball (collision bits): away from the floor and the
+        # hoop every contact is with the robot.
+        x, y, z = at
+        (x0, y0, z0), (x1, y1, z1) = self._scene_box
+        if z > self._floor_clear and not (x0 < x < x1 and y0 < y < y1 and z0 < z < z1):
+            return True
         g = d.contact.geom[: d.ncon]
         return bool(self.robot_geom[g].any())
 
@@ -254,6 +270,9 @@ class MuJoCoBackend:
         rest = 0
         extent, rest2 = o.scene_extent, o.rest_speed**2
         flight = self.flight is not None
+        n = self.substeps
+        tick = n / self.hz
+        fast = n == self.trail_every  # a flight tick is one mj_step call and one trail sample
         while rec.landing is None:
             t = self.steps / self.hz
             released = not rec.contact[-1]
@@ -263,12 +282,28 @@ class MuJoCoBackend:
             if abs(x) > extent or abs(y) > extent or z < -1.0:
                 break
             vx, vy, vz = rec.vel[-1]
-            rest = rest + 1 if vx * vx + vy * vy + vz * vz < rest2 else 0
+            v2 = vx * vx + vy * vy + vz * vz
+            rest = rest + 1 if v2 < rest2 else 0
             if released and rest >= rest_needed:
                 break
             if flight and released:
-                self._update_flight()
-            self._tick(self.substeps, record=True)
+                if self._flying:  # the robot rests: the ball's path per tick is at most (speed + g·tick)·tick
+                    self._clear -= (math.sqrt(v2) + 9.81 * tick) * tick
+                    if self._clear <= 0.0:
+                        self._update_flight()
+                else:
+                    self._update_flight()
+            if self._flying and fast:  # the flight tick of _tick, inlined
+                if self.motor_log is not None:
+                    self.motor_log.append((None, n))
+                fd = self.flight.data
+                mujoco.mj_step(self.flight.model, fd, n)
+                self.steps += n
+                self.stepped_total += n
+                self.flight_steps += n
+                rec.record(self.steps / self.hz, fd.qpos[0:3].tolist(), fd.qvel[0:3].tolist(), False)
+            else:
+                self._tick(n, record=True)
         if self._flying:  # the ball back in the robot's model, where it ended
             self.flight.give(self.scene)
             self._flying = False
@@ -283,15 +318,11 @@ class MuJoCoBackend:
         stepped) and no robot geom within twice ``reach`` of the ball, where ``reach`` is 1 cm plus the
         distance the ball covers in two control ticks. It comes back as soon as a robot geom is within
         ``reach``. Distances are exact (``mj_geomDistance``) for the geoms whose bounding spheres are close;
-        in flight the next check waits until the ball can have covered the distance it was clear by (its path
-        length bounded by (speed + g·tick)·tick per tick: the robot rests)."""
+        in flight :meth:`finish` calls it again only once the ball can have covered the distance it was clear
+        by (``_clear``, its path length bounded by (speed + g·tick)·tick per tick: the robot rests)."""
         v = self._rec.vel[-1]
         speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
         tick = self.substeps / self.hz
-        if self._flying:
-            self._clear -= (speed + 9.81 * tick) * tick
-            if self._clear > 0.0:
-                return
         reach = 0.01 + 2.0 * tick * speed
         p = self._rec.xyz[-1]
         sc = self.scene
@@ -415,7 +446,8 @@ class MuJoCoBackend:
         sc = self.scene
         d = sc.data
         q, v = sc.ball_q, sc.ball_v
-        self._rec.record(t, d.qpos[q : q + 3].tolist(), d.qvel[v : v + 3].tolist(), sc.touching())
+        at = d.qpos[q : q + 3].tolist()
+        self._rec.record(t, at, d.qvel[v : v + 3].tolist(), sc.touching(at))
 
 
 def make_backend(options: MuJoCoOptions, *, experiment: ExperimentConfig, seed: int = 0) -> MuJoCoBackend:
