@@ -94,6 +94,10 @@ def _commit() -> str:
         return "?"
 
 
+# The commit of the code a sweep process imported (taken once at its start: the worktree may move on while it runs).
+_RUN_COMMIT: str | None = None
+
+
 def _load() -> float:
     return os.getloadavg()[0]
 
@@ -133,7 +137,7 @@ def run_seed(name: str, seed: int, runs: Path, extra_sets: list[str] = ()) -> Pa
     meta = {
         "experiment": name,
         "seed": seed,
-        "commit": _commit(),
+        "commit": _RUN_COMMIT or _commit(),
         "wall_s": time.perf_counter() - t0,
         "cpu_s": (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime),
         "load_start": load0,
@@ -347,6 +351,8 @@ def main(args: Any) -> int:
         print(f"unknown experiment {name!r}; known: {', '.join(EXPERIMENTS)}")
         return 2
     extra = list(args.set or [])
+    global _RUN_COMMIT
+    _RUN_COMMIT = _commit()
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         run = run_seed(name, seed, runs, extra)
         rec = seed_record(run)
