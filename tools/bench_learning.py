@@ -305,7 +305,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="a chapter-5 experiment of tools/chapter5.py (kept run directories)",
     )
-    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "ch5", help="with --experiment/--tables")
+    ap.add_argument(
+        "--runs",
+        type=Path,
+        action="append",
+        default=None,
+        help="run root (default runs/ch5); --experiment runs into the first; --tables reads every one given "
+        "(each experiment from the first root that has it)",
+    )
     ap.add_argument(
         "--replays", type=int, default=0, help="with --experiment: perturbed replays of each final mean"
     )
@@ -317,13 +324,31 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--weights-study", action="store_true", help="rank vs reward weights on the 54-D sphere")
     ap.add_argument(
+        "--release",
+        default=None,
+        metavar="EXPERIMENT",
+        help="replay each seed's best throw with the joint speeds watched (RUN/release.json)",
+    )
+    ap.add_argument(
+        "--limits", action="store_true", help="the arms' release-speed and throw-distance bounds (markdown)"
+    )
+    ap.add_argument(
         "--sensitivity",
         type=Path,
         default=None,
         help="hit rate of RUN_DIR's final mean under each perturbation",
     )
     args = ap.parse_args(argv)
-    if args.experiment or args.tables or args.sensitivity or args.weights_study:
+    if args.runs is None:
+        args.runs = [ROOT / "runs" / "ch5"]
+    if (
+        args.experiment
+        or args.tables
+        or args.sensitivity
+        or args.weights_study
+        or args.limits
+        or args.release
+    ):
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         import chapter5
 

@@ -20,6 +20,7 @@ import resource
 import statistics
 import subprocess
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -177,10 +178,19 @@ def _jsonl(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+def _release(v: Any) -> tuple[float | None, float | None]:
+    """(speed m/s, elevation angle °) of a release velocity, or (None, None)."""
+    if not v:
+        return None, None
+    v = np.asarray(v, dtype=float)
+    return float(np.linalg.norm(v)), math.degrees(math.atan2(v[2], math.hypot(v[0], v[1])))
+
+
 def seed_record(run: Path) -> dict[str, Any]:
     """What the tables need from one run directory."""
     gens = _jsonl(run / "generations.jsonl")
     rolls = sorted(_jsonl(run / "rollouts.jsonl"), key=lambda r: r["rollout_id"])
+    means = sorted(_jsonl(run / "means.jsonl"), key=lambda r: r["generation"])
     policy = json.loads((run / "policy.json").read_text()) if (run / "policy.json").exists() else {}
     bench = json.loads((run / "bench.json").read_text()) if (run / "bench.json").exists() else {}
     replay = json.loads((run / "replay.json").read_text()) if (run / "replay.json").exists() else None
@@ -210,14 +220,21 @@ def seed_record(run: Path) -> dict[str, Any]:
     }
     if best is not None:
         rec["best_landing"] = best.get("landing_point")
-        v = best.get("release_velocity")
-        if v:
-            speed = float(np.linalg.norm(v))
-            rec["best_release_speed"] = speed
-            rec["best_release_angle_deg"] = math.degrees(math.atan2(v[2], math.hypot(v[0], v[1])))
+        rec["best_release_speed"], rec["best_release_angle_deg"] = _release(best.get("release_velocity"))
         rec["best_distance"] = (best.get("reward_parts") or {}).get("throw_distance")
-    pm = policy.get("reward_parts") or {}
-    rec["final_mean_distance"] = pm.get("throw_distance")
+        rec["best_generation"] = best["generation"] + 1
+    # The distance task's deployed policy: the mean of the last generation (the mean rollouts, never told).
+    last = means[-1] if means else None
+    rec["final_mean_distance"] = (last.get("reward_parts") or {}).get("throw_distance") if last else None
+    rec["final_mean_release_speed"], rec["final_mean_release_angle_deg"] = _release(
+        last.get("release_velocity") if last else None
+    )
+    dists = [(m.get("reward_parts") or {}).get("throw_distance") for m in means]
+    dists = [d for d in dists if d is not None]
+    rec["best_mean_distance"] = max(dists) if dists else None
+    rec["demo_distance"] = dists[0] if dists else None
+    if (run / "release.json").exists():
+        rec["release"] = json.loads((run / "release.json").read_text())
     if replay is not None:
         rec["replay_hits"] = replay["successes"]
         rec["replay_repeats"] = len(replay["repeats"])
@@ -225,8 +242,20 @@ def seed_record(run: Path) -> dict[str, Any]:
     return rec
 
 
-def summarise(name: str, runs: Path) -> dict[str, Any]:
-    seeds = sorted((p for p in (runs / name).glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
+def _roots(runs: Path | Sequence[Path]) -> list[Path]:
+    return [Path(runs)] if isinstance(runs, (str, Path)) else [Path(r) for r in runs]
+
+
+def experiment_dir(name: str, runs: Path | Sequence[Path]) -> Path | None:
+    """The experiment's directory in the first run root that has one."""
+    return next((r / name for r in _roots(runs) if (r / name).is_dir()), None)
+
+
+def summarise(name: str, runs: Path | Sequence[Path], write: bool = True) -> dict[str, Any]:
+    """One experiment over its finished seeds (in the first root of ``runs`` that has it); with ``write``, also
+    into ``<root>/<name>/summary.json``."""
+    where = experiment_dir(name, runs) or _roots(runs)[0] / name
+    seeds = sorted((p for p in where.glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
 
     def finished(p: Path) -> bool:
         st = p / "status.json"
@@ -234,15 +263,18 @@ def summarise(name: str, runs: Path) -> dict[str, Any]:
 
     recs = [seed_record(p) for p in seeds if finished(p)]  # a run still going (or interrupted) is left out
 
-    def med(key: str, missing_as: float | None = None) -> float | None:
-        vals = [r[key] for r in recs if r[key] is not None]
-        if missing_as is not None:
-            vals += [missing_as] * sum(r[key] is None for r in recs)
+    def med(key: str) -> float | None:
+        vals = [r[key] for r in recs if r.get(key) is not None]
         return statistics.median(vals) if vals else None
+
+    def span(key: str) -> list[float] | None:
+        vals = [r[key] for r in recs if r.get(key) is not None]
+        return [min(vals), max(vals)] if vals else None
 
     out = {
         "experiment": name,
         "label": EXPERIMENTS.get(name, {}).get("label", name),
+        "dir": str(where),
         "seeds": len(recs),
         "learned": sum(r["learned_generation"] is not None for r in recs),
         "lucky": sum(r["first_lucky_generation"] is not None for r in recs),
@@ -257,7 +289,14 @@ def summarise(name: str, runs: Path) -> dict[str, Any]:
         "commits": sorted({r["commit"] for r in recs if r["commit"]}),
         "runs": recs,
     }
-    (runs / name / "summary.json").write_text(json.dumps(out, indent=1, default=float))
+    loads = [v for r in recs for v in r["load"] if v is not None]
+    out["load"] = [min(loads), max(loads)] if loads else None
+    for key in ("best_distance", "final_mean_distance", "best_mean_distance", "best_release_speed"):
+        out[f"median_{key}"], out[f"span_{key}"] = med(key), span(key)
+    out["median_best_release_angle_deg"] = med("best_release_angle_deg")
+    out["demo_distance"] = med("demo_distance")
+    if write and recs:
+        (where / "summary.json").write_text(json.dumps(out, indent=1, default=float))
     return out
 
 
@@ -265,19 +304,82 @@ def _f(v: Any, fmt: str = "{:.3g}") -> str:
     return "–" if v is None else fmt.format(v)
 
 
-def tables(runs: Path) -> str:
-    """Markdown: one summary row per experiment, then one table per experiment with a row per seed."""
+def _range(med: Any, span: Any, fmt: str = "{:.2f}") -> str:
+    if med is None:
+        return "–"
+    return f"{fmt.format(med)} ({fmt.format(span[0])}–{fmt.format(span[1])})"
+
+
+def _load_span(s: dict[str, Any]) -> str:
+    return "–" if not s.get("load") else f"{s['load'][0]:.1f}–{s['load'][1]:.1f}"
+
+
+def distance_tables(s: dict[str, Any]) -> list[str]:
+    """Summary and per-seed rows of a distance experiment (markdown lines)."""
+    lines = [
+        f"\n**{s['label']}** (`{s['experiment']}`; {s['seeds']} seeds; commit {', '.join(s['commits'])}; "
+        f"load {_load_span(s)}; wall / CPU {s['wall_s']:.0f} / {s['cpu_s']:.0f} s)\n",
+        "| | median (min–max) over the seeds |",
+        "|---|---|",
+        f"| demonstration (generation 0's mean), m | {_f(s['demo_distance'], '{:.2f}')} |",
+        f"| best throw of the run (a sample), m | {_range(s['median_best_distance'], s['span_best_distance'])} |",
+        f"| its release speed, m/s | {_range(s['median_best_release_speed'], s['span_best_release_speed'])} |",
+        f"| its release angle above the horizontal, ° | {_f(s['median_best_release_angle_deg'], '{:.1f}')} |",
+        "| the deployed policy (the optimiser's mean after the last generation), m | "
+        f"{_range(s['median_final_mean_distance'], s['span_final_mean_distance'])} |",
+        f"| the best mean of the run, m | {_range(s['median_best_mean_distance'], s['span_best_mean_distance'])} |",
+        "",
+        "| seed | best throw, m (generation) | release speed, m/s | release angle, ° | the best throw replayed: "
+        "peak joint speeds 2 / 3 / 5 (wrist-2), rad/s; peak hold-point speed, m/s; ball from its seat at the "
+        "release, cm | final mean's throw, m | its release speed, m/s, angle, ° | best mean, m | generations / "
+        "rollouts | wall / CPU, s | load |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in s["runs"]:
+        load = "–" if r["load"][0] is None else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
+        lines.append(
+            f"| {r['seed']} | {_f(r.get('best_distance'), '{:.2f}')} ({_f(r.get('best_generation'), '{}')}) | "
+            f"{_f(r.get('best_release_speed'), '{:.2f}')} | {_f(r.get('best_release_angle_deg'), '{:.1f}')} | "
+            f"{_release_cell(r.get('release'))} | {_f(r.get('final_mean_distance'), '{:.2f}')} | {_f(r.get('final_mean_release_speed'), '{:.2f}')}, "
+            f"{_f(r.get('final_mean_release_angle_deg'), '{:.1f}')} | {_f(r.get('best_mean_distance'), '{:.2f}')} | "
+            f"{r['generations']} / {r['rollouts']} | {_f(r['wall_s'], '{:.0f}')} / {_f(r['cpu_s'], '{:.0f}')} | "
+            f"{load} |"
+        )
+    return lines
+
+
+def _release_cell(d: dict[str, Any] | None) -> str:
+    if not d or not d.get("peak_joint_speed_to_release"):
+        return "–"
+    pk = d["peak_joint_speed_to_release"]
+    seat = (d.get("ball_from_hold_point_start_release") or [None, None])[1]
+    return (
+        f"{pk[1]:.2f} / {pk[2]:.2f} / {pk[4]:.2f}; {d['hold_point_speed_all_joints']:.2f}; "
+        f"{_f(seat * 100 if seat is not None else None, '{:.0f}')}"
+    )
+
+
+def tables(runs: Path | Sequence[Path]) -> str:
+    """Markdown: one summary row per hoop experiment, then one table per experiment with a row per seed (the
+    distance experiments: their own summary and per-seed tables). ``runs``: one run root or several (each
+    experiment is read from the first root that has it)."""
     lines = [
         "| experiment | seeds | learned (mean hits) | median learned generation / rollouts | first lucky sample: "
-        "seeds, median generation / rollouts | perturbed replays of the final mean: hits | wall / CPU, s | commit |",
-        "|---|---|---|---|---|---|---|---|",
+        "seeds, median generation / rollouts | perturbed replays of the final mean: hits | wall / CPU, s | "
+        "commit | load |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     per: list[str] = []
+    first_root = _roots(runs)[0]
     for name in EXPERIMENTS:
-        if not (runs / name).exists():
+        where = experiment_dir(name, runs)
+        if where is None:
             continue
-        s = summarise(name, runs)
+        s = summarise(name, runs, write=where.parent == first_root)
         if not s["seeds"]:
+            continue
+        if name.startswith("distance"):
+            per += distance_tables(s)
             continue
         rep = f"{s['replay_hits']}/{s['replay_repeats']}" if s["replay_repeats"] else "–"
         lines.append(
@@ -285,66 +387,186 @@ def tables(runs: Path) -> str:
             f"{_f(s['median_learned_generation'])} / {_f(s['median_learned_rollouts'])} | "
             f"{s['lucky']}/{s['seeds']}, {_f(s['median_first_lucky_generation'])} / "
             f"{_f(s['median_first_lucky_rollouts'])} | {rep} | {s['wall_s']:.0f} / {s['cpu_s']:.0f} | "
-            f"{', '.join(s['commits'])} |"
+            f"{', '.join(s['commits'])} | {_load_span(s)} |"
         )
         per.append(f"\n**{s['label']}** (`{name}`)\n")
-        distance = name.startswith("distance")
-        if distance:
-            per.append(
-                "| seed | best distance, m | release speed, m/s | release angle, ° | final mean's distance, m | "
-                "demonstration's distance, m | generations | wall / CPU, s | load |"
-            )
-            per.append("|---|---|---|---|---|---|---|---|---|")
-        else:
-            per.append(
-                "| seed | learned: generation (rollouts) | first lucky: generation (rollouts) | demonstration's cost, m | "
-                "final mean: cost, m, hit | perturbed replays: hits | generations run | wall / CPU, s | load |"
-            )
-            per.append("|---|---|---|---|---|---|---|---|---|")
+        per.append(
+            "| seed | learned: generation (rollouts) | first lucky: generation (rollouts) | demonstration's cost, m | "
+            "final mean: cost, m, hit | perturbed replays: hits | generations run | wall / CPU, s | load |"
+        )
+        per.append("|---|---|---|---|---|---|---|---|---|")
         for r in s["runs"]:
             load = "–" if r["load"][0] is None else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
             wc = f"{_f(r['wall_s'], '{:.0f}')} / {_f(r['cpu_s'], '{:.0f}')}"
-            if distance:
-                per.append(
-                    f"| {r['seed']} | {_f(r.get('best_distance'))} | {_f(r.get('best_release_speed'))} | "
-                    f"{_f(r.get('best_release_angle_deg'), '{:.1f}')} | {_f(r.get('final_mean_distance'))} | "
-                    f"{_f(-r['demo_cost'] if r['demo_cost'] is not None else None)} | {r['generations']} | {wc} | {load} |"
-                )
-            else:
-                lg = (
-                    f"{r['learned_generation']} ({r['learned_rollouts']})"
-                    if r["learned_generation"] is not None
-                    else "–"
-                )
-                fl = (
-                    f"{r['first_lucky_generation']} ({r['first_lucky_rollouts']})"
-                    if r["first_lucky_generation"] is not None
-                    else "–"
-                )
-                fm = f"{_f(r['final_mean_cost'])}, {'hit' if r['final_mean_success'] else 'miss'}"
-                rep = f"{r['replay_hits']}/{r['replay_repeats']}" if "replay_hits" in r else "–"
-                per.append(
-                    f"| {r['seed']} | {lg} | {fl} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {wc} | {load} |"
-                )
+            lg = (
+                f"{r['learned_generation']} ({r['learned_rollouts']})"
+                if r["learned_generation"] is not None
+                else "–"
+            )
+            fl = (
+                f"{r['first_lucky_generation']} ({r['first_lucky_rollouts']})"
+                if r["first_lucky_generation"] is not None
+                else "–"
+            )
+            fm = f"{_f(r['final_mean_cost'])}, {'hit' if r['final_mean_success'] else 'miss'}"
+            rep = f"{r['replay_hits']}/{r['replay_repeats']}" if "replay_hits" in r else "–"
+            per.append(
+                f"| {r['seed']} | {lg} | {fl} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {wc} | {load} |"
+            )
+    if len(lines) == 2:
+        lines = []
     return "\n".join(lines + per) + "\n"
 
 
+# -- the arms' physical limit for the distance task (shared/specs/manipulator-h.md) ---------------------------
+def ballistic_limits(samples: int = 100_000, seed: int = 0) -> list[dict[str, Any]]:
+    """Upper bounds on the ball's release speed and throw distance from the arms' joint-speed limit.
+
+    The ball sits at the gripper's hold point; both arms move mirrored, so it stays in the robot's x-z plane.
+    Over ``samples`` random poses (joints 2-4, and wrist-2 unless a row fixes it, uniform within their limits;
+    pan 0; kept: poses whose hold point is within 2 cm of that plane) and joint speeds on a grid of the box
+    |q̇_j| ≤ limit (only those whose ball velocity stays in the plane, |v_y| < 0.1 m/s), the largest in-plane
+    hold-point speed; and, with that speed from that pose at the best elevation (no drag), the farthest landing
+    point of the ball's centre at its radius above the floor: x + (v/g)·sqrt(v² + 2 g h). Both are bounds (the
+    speed's direction is not free, the release is not instantaneous). Rows: which joints move and how fast."""
+    import itertools
+
+    from hilrt.config.schema import RobotConfig
+    from hilrt.motion import kinematics as kin
+    from hilrt.motion import robot_model as rm
+
+    cfg, g, radius = RobotConfig(), 9.81, GRIPPER_BALL
+    hold = rm.gripper_hold_point("left")
+    vmax = float(rm.VELOCITY[1])
+
+    def ball(qq: np.ndarray) -> np.ndarray:
+        t = kin.fk(qq, side="left", robot_cfg=cfg)
+        return t[..., :3, 3] + np.einsum("...ij,j->...i", t[..., :3, :3], hold)
+
+    def poses(wrist2: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(seed)
+        q = np.zeros((samples, 6))
+        for j in (1, 2, 3, 4):
+            q[:, j] = rng.uniform(rm.LOWER[j], rm.UPPER[j], samples)
+        if wrist2 is not None:
+            q[:, 4] = wrist2
+        p = ball(q)
+        keep = np.abs(p[:, 1]) < 0.02
+        q, p = q[keep], p[keep]
+        eps = 1e-6
+        jac = np.stack([(ball(q + eps * np.eye(6)[j]) - p) / eps for j in (1, 2, 3, 4)], -1)  # (n, 3, 4)
+        return q, p, jac
+
+    demo_wrist2 = DEMO_WRIST2
+    cases = [
+        (f"joints 2-4 at their limit; wrist-2 held at the demonstration's {demo_wrist2:.2f} rad", demo_wrist2,
+         [2, 3, 4], [vmax] * 3),
+        ("joints 2-4 at their limit; wrist-2 held at any angle", None, [2, 3, 4], [vmax] * 3),
+        ("joints 2-5 at their limit (wrist-2 driven too)", None, [2, 3, 4, 5], [vmax] * 4),
+        ("joints 2-4 at their limit, wrist-2 swinging at 6 rad/s", None, [2, 3, 4, 5], [vmax] * 3 + [6.0]),
+    ]  # fmt: skip
+    rows = []
+    for label, wrist2, joints, speeds in cases:
+        q, p, jac = poses(wrist2)
+        grid = np.linspace(-1.0, 1.0, 11 if len(joints) == 3 else 9)
+        w = np.array(list(itertools.product(grid, repeat=len(joints)))) * np.array(speeds)
+        cols = [j - 2 for j in joints]
+        best: dict[str, Any] = {"distance": -1.0, "speed": 0.0}
+        for a in range(0, len(q), 4000):
+            v = np.einsum("nij,kj->nki", jac[a : a + 4000][:, :, cols], w)
+            speed = np.where(np.abs(v[..., 1]) < 0.1, np.hypot(v[..., 0], v[..., 2]), 0.0).max(axis=1)
+            pp = p[a : a + 4000]
+            reach = pp[:, 0] + speed / g * np.sqrt(speed**2 + 2 * g * np.maximum(pp[:, 2] - radius, 0.0))
+            k = int(np.argmax(reach))
+            if reach[k] > best["distance"]:
+                best.update(distance=float(reach[k]), speed_at_best=float(speed[k]), release_point=pp[k])
+            best["speed"] = max(best["speed"], float(speed.max()))
+        rows.append({"label": label, **best})
+    return rows
+
+
+DEMO_WRIST2 = -0.60
+"""Wrist-2 (joint 5) of data/demo_throw.csv, rad: the policy holds it (the seed's three throwing joints move)."""
+
+
+GRIPPER_BALL = 0.13
+"""The simulated ball's radius, m (configs/sim_distance.yaml)."""
+
+
+def needed_speed(distance: float, x0: float, h: float, g: float = 9.81) -> float:
+    """The smallest release speed (best elevation, no drag) that lands ``distance`` from the robot from a release
+    ``x0`` ahead of it and ``h`` above the landing height, m/s (bisection on x0 + (v/g)·sqrt(v² + 2gh))."""
+    lo, hi = 0.0, 50.0
+    for _ in range(60):
+        v = (lo + hi) / 2
+        if x0 + v / g * math.sqrt(v * v + 2 * g * h) < distance:
+            lo = v
+        else:
+            hi = v
+    return hi
+
+
+def limits_table(samples: int = 100_000) -> str:
+    rows = ballistic_limits(samples)
+    p = rows[0]["release_point"]
+    out = [
+        "| joints moving | largest release speed, m/s | farthest throw, m (speed there; release point x, z) |",
+        "|---|---|---|",
+    ]
+    for r in rows:
+        rp = r["release_point"]
+        out.append(
+            f"| {r['label']} | {r['speed']:.2f} | {r['distance']:.2f} ({r['speed_at_best']:.2f} m/s; "
+            f"{rp[0]:.2f}, {rp[2]:.2f} m) |"
+        )
+    v720 = needed_speed(7.2, float(p[0]), float(p[2]) - GRIPPER_BALL)
+    out.append(
+        f"\nThe seed's 720 cm from that release point needs ≥ {v720:.1f} m/s. "
+        f"(`python tools/bench_learning.py --limits`; {samples} poses, numpy only.)"
+    )
+    return "\n".join(out) + "\n"
+
+
+def _run_roots(args: Any) -> list[Path]:
+    runs = args.runs if isinstance(args.runs, list) else [args.runs]
+    return [Path(r) for r in runs] or [ROOT / "runs" / "ch5"]
+
+
 def main(args: Any) -> int:
-    runs = Path(args.runs)
+    roots = _run_roots(args)
+    runs = roots[0]  # experiments run into the first root; tables read every root
     if getattr(args, "weights_study", False):
         print(weights_study())
         return 0
     if getattr(args, "sensitivity", None):
         print(sensitivity(Path(args.sensitivity), args.replays or 20))
         return 0
+    if getattr(args, "release", None):
+        where = experiment_dir(args.release, roots)
+        if where is None:
+            print(f"no runs of {args.release!r} under {', '.join(map(str, roots))}")
+            return 2
+        for run in sorted(
+            (p for p in where.glob("s*") if (p / "best.json").exists()), key=lambda p: int(p.name[1:])
+        ):
+            d = release_diagnostic(run)
+            print(f"{run}: {d['release_speed']:.2f} m/s, {_release_cell(d)}", flush=True)
+        return 0
+    if getattr(args, "limits", False) and not args.tables:
+        print(limits_table())
+        return 0
     if args.tables:
-        text = tables(runs)
+        blocks = {"chapter5": tables(roots), "limits": limits_table()}
+        sens = sensitivity_block(roots)
+        if sens:
+            blocks["sensitivity"] = sens
         doc = getattr(args, "write_docs", None)
         if doc:
-            write_block(Path(doc), "chapter5", text)
-            print(f"wrote the tables into {doc}")
+            for block, text in blocks.items():
+                write_block(Path(doc), block, text)
+            print(f"wrote the blocks {', '.join(blocks)} into {doc}")
         else:
-            print(text)
+            print("\n".join(blocks.values()))
         return 0
     name = args.experiment
     if name not in EXPERIMENTS:
@@ -356,11 +578,18 @@ def main(args: Any) -> int:
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         run = run_seed(name, seed, runs, extra)
         rec = seed_record(run)
-        msg = (
-            f"{name} seed {seed}: learned at generation {rec['learned_generation']}, first lucky "
-            f"{rec['first_lucky_generation']}, final mean {rec['final_mean_cost']}, {rec['generations']} generations, "
-            f"{_f(rec['wall_s'], '{:.0f}')} s"
-        )
+        if name.startswith("distance"):
+            msg = (
+                f"{name} seed {seed}: best throw {_f(rec.get('best_distance'))} m at "
+                f"{_f(rec.get('best_release_speed'))} m/s, final mean {_f(rec.get('final_mean_distance'))} m, "
+                f"{rec['generations']} generations, {_f(rec['wall_s'], '{:.0f}')} s"
+            )
+        else:
+            msg = (
+                f"{name} seed {seed}: learned at generation {rec['learned_generation']}, first lucky "
+                f"{rec['first_lucky_generation']}, final mean {rec['final_mean_cost']}, {rec['generations']} "
+                f"generations, {_f(rec['wall_s'], '{:.0f}')} s"
+            )
         if args.replays:
             rep = replay_seed(name, run, args.replays, list(args.perturb_set or []))
             msg += f"; perturbed replays {rep['successes']}/{len(rep['repeats'])}"
@@ -383,8 +612,8 @@ SENSITIVITY: dict[str, list[float]] = {
 
 
 def sensitivity(run: Path, repeats: int) -> str:
-    """Hit rate of the run's final mean under each perturbation alone, at each amount of :data:`SENSITIVITY`, and
-    under the experiment's perturb: defaults together (markdown)."""
+    """Hit rate of the run's final mean under each perturbation alone, at each amount of :data:`SENSITIVITY`
+    (markdown); also kept in ``RUN/sensitivity.json`` for :func:`sensitivity_block`."""
     from hilrt.config import load_config
     from hilrt.learn.replay import replay, vector_from
     from hilrt.motion.policy import ThrowPolicy
@@ -393,17 +622,50 @@ def sensitivity(run: Path, repeats: int) -> str:
     policy = ThrowPolicy.from_config(base)
     x, what = vector_from(policy, run=run, which="mean")
     zero = [f"perturb.{k}=0" for k in ("ball_offset", "servo_gain", "latency", "contact", "camera_noise")]
-    rows = [
-        f"Final mean of {what}, {repeats} perturbed replays per row (commit {_commit()}, load {_load():.1f}):\n"
-    ]
-    rows += ["| perturbation | amount | hits | median cost, m |", "|---|---|---|---|"]
+    load0, t0 = _load(), time.perf_counter()
+    rows = []
     for key, amounts in SENSITIVITY.items():
         for a in amounts:
             cfg = load_config(run / "config.yaml", ["evaluator={name: inline}", *zero, f"perturb.{key}={a}"])
             out = replay(cfg, x, repeats=repeats, perturb=True)
-            rows.append(f"| {key} | {a:g} | {out['successes']}/{repeats} | {_f(out['cost_median'])} |")
-            print(rows[-1], flush=True)
-    return "\n".join(rows) + "\n"
+            rows.append(
+                {"key": key, "amount": a, "hits": out["successes"], "cost_median": out["cost_median"]}
+            )
+            print(f"| {key} | {a:g} | {out['successes']}/{repeats} | {_f(out['cost_median'])} |", flush=True)
+    data = {
+        "what": what,
+        "repeats": repeats,
+        "commit": _commit(),
+        "load": [load0, _load()],
+        "wall_s": time.perf_counter() - t0,
+        "rows": rows,
+    }
+    (run / "sensitivity.json").write_text(json.dumps(data, indent=1))
+    return _sensitivity_markdown(data, run)
+
+
+def _sensitivity_markdown(data: dict[str, Any], run: Path) -> str:
+    n = data["repeats"]
+    head = (
+        f"Final mean of `{run.parent.name}/{run.name}`, {n} replays per row "
+        f"(`python tools/bench_learning.py --sensitivity {run.parent.name}/{run.name} --replays {n}` with the "
+        f"run root's path; commit {data['commit']}, load {data['load'][0]:.1f} → {data['load'][1]:.1f}):\n"
+    )
+    rows = ["| perturbation | amount | hits | median cost, m |", "|---|---|---|---|"]
+    for r in data["rows"]:
+        rows.append(f"| {r['key']} | {r['amount']:g} | {r['hits']}/{n} | {_f(r['cost_median'])} |")
+    return head + "\n" + "\n".join(rows) + "\n"
+
+
+def sensitivity_block(
+    runs: Path | Sequence[Path], experiment: str = "hoop_cmaes", seed: int = 1
+) -> str | None:
+    """The sensitivity table of ``experiment``'s seed (from its ``sensitivity.json``), or None."""
+    where = experiment_dir(experiment, runs)
+    path = where / f"s{seed}" / "sensitivity.json" if where else None
+    if path is None or not path.exists():
+        return None
+    return _sensitivity_markdown(json.loads(path.read_text()), path.parent)
 
 
 def weights_study(seeds: int = 10, generations: int = 48, d: int = 54) -> str:
@@ -447,3 +709,89 @@ def write_block(path: Path, name: str, text: str) -> None:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     a, b = doc.index(begin) + len(begin), doc.index(end)
     path.write_text(doc[:a] + "\n" + text + doc[b:])
+
+
+def release_diagnostic(run: Path, which: str = "best") -> dict[str, Any]:
+    """Replay ``which`` (``best``: the run's best rollout, ``mean``: its final mean) once on the run's backend with
+    the joint states watched: the peak speed of every joint up to the release, the ball's release speed and the
+    hold point's speed from the throwing joints (2-4) alone at the release tick (what the joint-speed bound
+    covers). Kept in ``RUN/release.json`` (the distance tables show it)."""
+    from hilrt.config import load_config
+    from hilrt.learn.replay import vector_from
+    from hilrt.motion import kinematics as kin
+    from hilrt.motion import robot_model as rm
+    from hilrt.motion.policy import ThrowPolicy
+    from hilrt.plugins import PluginManager
+    from hilrt.runtime import Runtime, virtual_loop
+
+    cfg = load_config(run / "config.yaml", ["evaluator={name: inline}"])
+    policy = ThrowPolicy.from_config(cfg)
+    x, what = vector_from(policy, run=run, which=which)
+    planned = policy.plan(x)
+    if planned.plan is None:
+        raise SystemExit(f"{what}: the plan is rejected ({planned.violation})")
+    states: list[tuple[float, np.ndarray, np.ndarray]] = []
+
+    class Watch:  # a runtime observer (hilrt.runtime.observers): the left arm's states, every tick
+        def on_joint_state(self, side: str, state: Any) -> None:
+            if side == "left":
+                states.append((state.t, np.array(state.position), np.array(state.velocity)))
+
+    backend = PluginManager.default().create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg)
+    loop = virtual_loop.new_event_loop()
+    try:
+
+        async def rollout() -> Any:
+            await backend.prepare(planned.plan)
+            await Runtime(backend.arms, backend.clock, cfg.runtime, observers=[Watch()]).execute(planned.plan)
+            return await backend.finish()
+
+        trail = loop.run_until_complete(rollout())
+    finally:
+        loop.close()
+        backend.close()
+    t = np.array([s[0] for s in states])
+    q = np.array([s[1] for s in states])
+    qd = np.array([s[2] for s in states])
+    rel = trail.release_time if trail.release_time is not None else float(t[-1])
+    upto = t <= rel + 1e-9
+    k = int(np.flatnonzero(upto)[-1]) if upto.any() else len(t) - 1
+    hold = rm.gripper_hold_point("left")
+
+    def point(qq: np.ndarray) -> np.ndarray:
+        f = kin.fk(qq, side="left")
+        return f[:3, 3] + f[:3, :3] @ hold
+
+    def speeds(i: int) -> tuple[float, float]:
+        """The hold point's speed from joints 2-4 alone and from all joints at tick i, m/s."""
+        eps = 1e-6
+        jac = np.stack([(point(q[i] + eps * np.eye(6)[j]) - point(q[i])) / eps for j in range(6)], -1)
+        return float(np.linalg.norm(jac[:, 1:4] @ qd[i, 1:4])), float(np.linalg.norm(jac @ qd[i]))
+
+    hs = np.array([speeds(i) for i in range(k + 1)])
+    # where the ball sits against the hold point (the cradle's nominal seat) at the start and at the release
+    tt, xyz = np.asarray(trail.t), np.asarray(trail.xyz)
+    seat = [
+        float(np.linalg.norm(xyz[int(np.argmin(np.abs(tt - t[i])))] - point(q[i]))) if len(tt) else None
+        for i in (0, k)
+    ]
+    out = {
+        "what": what,
+        "release_time": trail.release_time,
+        "release_speed": _release(to_list(trail.release_velocity))[0],
+        "release_angle_deg": _release(to_list(trail.release_velocity))[1],
+        "landing_point": to_list(trail.landing_point),
+        "peak_joint_speed_to_release": np.abs(qd[upto]).max(axis=0).tolist() if upto.any() else None,
+        # peaks over the ticks up to the release
+        "hold_point_speed_joints_2_4": float(hs[:, 0].max()),
+        "hold_point_speed_all_joints": float(hs[:, 1].max()),
+        "ball_from_hold_point_start_release": seat,
+        "joint_speed_limit": rm.VELOCITY.tolist(),
+        "commit": _commit(),
+    }
+    (run / "release.json").write_text(json.dumps(out, indent=1))
+    return out
+
+
+def to_list(v: Any) -> list[float] | None:
+    return None if v is None else np.asarray(v, dtype=float).tolist()
