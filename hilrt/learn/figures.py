@@ -23,40 +23,52 @@ def _plt() -> Any:
 
 
 def fig_fitness(run: RunData, out: Path) -> Path:
+    """Cost per generation; for the distance task the throw distance (= −cost, higher is better), as the seed's
+    fig. 19 shows it, without hoop "successes" (the distance task has no hoop to pass)."""
     plt = _plt()
+    distance = ((run.config.get("task") or {}).get("kind")) == "distance"
+    sign = -1.0 if distance else 1.0
+    word = "distance" if distance else "cost"
     g = np.array([r["generation"] + 1 for r in run.generations])
     fig, ax = plt.subplots(figsize=(7, 4))
     if g.size:
-        ax.plot(g, [r["cost_mean"] for r in run.generations], label="generation mean cost", color="0.6")
-        ax.plot(g, [r["cost_median"] for r in run.generations], label="median", color="tab:blue")
+        ax.plot(
+            g, [sign * r["cost_mean"] for r in run.generations], label=f"generation mean {word}", color="0.6"
+        )
+        ax.plot(g, [sign * r["cost_median"] for r in run.generations], label="median", color="tab:blue")
         ax.plot(
             g,
-            [r["cost_best"] for r in run.generations],
+            [sign * r["cost_best"] for r in run.generations],
             label="generation best",
             color="tab:green",
             marker=".",
         )
-        so_far = np.minimum.accumulate([r["cost_best"] for r in run.generations])
+        so_far = sign * np.minimum.accumulate([r["cost_best"] for r in run.generations])
         ax.plot(g, so_far, label="best so far", color="black", lw=2)
         mean = [
-            (r["generation"] + 1, r["mean_cost"]) for r in run.generations if r.get("mean_cost") is not None
+            (r["generation"] + 1, sign * r["mean_cost"])
+            for r in run.generations
+            if r.get("mean_cost") is not None
         ]
         if mean:  # the deployed policy: the optimiser's mean, run each generation (never told)
             ax.plot(*zip(*mean, strict=True), label="the mean (deployed policy)", color="tab:red", lw=1.5)
             mhits = [(r["generation"] + 1, r["mean_cost"]) for r in run.generations if r.get("mean_success")]
-            if mhits:
+            if mhits and not distance:
                 ax.scatter(
                     *zip(*mhits, strict=True), marker="o", s=40, color="tab:red", zorder=6, label="mean hits"
                 )
         hits = [(r["generation"] + 1, r["cost_best"]) for r in run.generations if r.get("successes")]
-        if hits:
+        if hits and not distance:
             ax.scatter(
                 *zip(*hits, strict=True), marker="*", s=120, color="tab:orange", zorder=5, label="success"
             )
-    if g.size and min(r["cost_best"] for r in run.generations) > 0:
+    if g.size and not distance and min(r["cost_best"] for r in run.generations) > 0:
         ax.set_yscale("log")  # rejected plans cost 10+, hits a few cm: both must stay readable
+    if distance and g.size:
+        # rejected plans and dropped balls score 0 or less; keep the throws readable
+        ax.set_ylim(bottom=max(-0.5, min(sign * r["cost_median"] for r in run.generations) - 0.5))
     ax.set_xlabel("iteration (generation)")
-    ax.set_ylabel("cost (lower is better)")
+    ax.set_ylabel("throw distance, m (higher is better)" if distance else "cost (lower is better)")
     ax.set_title("Fitness per iteration")
     ax.grid(alpha=0.3)
     ax.legend()
