@@ -233,6 +233,13 @@ def seed_record(run: Path) -> dict[str, Any]:
     dists = [d for d in dists if d is not None]
     rec["best_mean_distance"] = max(dists) if dists else None
     rec["demo_distance"] = dists[0] if dists else None
+    # stop.robust (when the config sets it): the first mean that hit nominally and in enough perturbed replays
+    robust = policy.get("robust") or next((g["robust"] for g in reversed(gens) if g.get("robust")), None)
+    rec["robust_checked"] = any("robust" in g for g in gens)
+    rec["robust_generation"] = robust["generation"] + 1 if robust else None
+    rec["robust_rollouts"] = robust["rollouts"] if robust else None
+    rec["robust_hits"] = f"{robust['hits']}/{robust['replays']}" if robust else None
+    rec["checks"] = len(_jsonl(run / "checks.jsonl"))
     if (run / "release.json").exists():
         rec["release"] = json.loads((run / "release.json").read_text())
     if replay is not None:
@@ -282,6 +289,10 @@ def summarise(name: str, runs: Path | Sequence[Path], write: bool = True) -> dic
         "median_learned_rollouts": med("learned_rollouts"),
         "median_first_lucky_generation": med("first_lucky_generation"),
         "median_first_lucky_rollouts": med("first_lucky_rollouts"),
+        "robust_checked": any(r["robust_checked"] for r in recs),
+        "robust": sum(r["robust_generation"] is not None for r in recs),
+        "median_robust_generation": med("robust_generation"),
+        "median_robust_rollouts": med("robust_rollouts"),
         "replay_hits": sum(r.get("replay_hits", 0) for r in recs),
         "replay_repeats": sum(r.get("replay_repeats", 0) for r in recs),
         "wall_s": sum(r["wall_s"] or 0 for r in recs),
@@ -348,6 +359,22 @@ def distance_tables(s: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _robust_summary(s: dict[str, Any]) -> str:
+    if not s["robust_checked"]:
+        return "not checked"
+    return (
+        f"{s['robust']}/{s['seeds']}, {_f(s['median_robust_generation'])} / {_f(s['median_robust_rollouts'])}"
+    )
+
+
+def _robust_cell(r: dict[str, Any]) -> str:
+    if not r["robust_checked"]:
+        return "not checked"
+    if r["robust_generation"] is None:
+        return "–"
+    return f"{r['robust_generation']} ({r['robust_rollouts']}), {r['robust_hits']}"
+
+
 def _release_cell(d: dict[str, Any] | None) -> str:
     if not d or not d.get("peak_joint_speed_to_release"):
         return "–"
@@ -365,9 +392,9 @@ def tables(runs: Path | Sequence[Path]) -> str:
     experiment is read from the first root that has it)."""
     lines = [
         "| experiment | seeds | learned (mean hits) | median learned generation / rollouts | first lucky sample: "
-        "seeds, median generation / rollouts | perturbed replays of the final mean: hits | wall / CPU, s | "
-        "commit | load |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "seeds, median generation / rollouts | robust (stop.robust): seeds, median generation / rollouts | "
+        "perturbed replays of the final mean: hits | wall / CPU, s | commit | load |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     per: list[str] = []
     first_root = _roots(runs)[0]
@@ -386,15 +413,17 @@ def tables(runs: Path | Sequence[Path]) -> str:
             f"| {s['label']} | {s['seeds']} | {s['learned']}/{s['seeds']} | "
             f"{_f(s['median_learned_generation'])} / {_f(s['median_learned_rollouts'])} | "
             f"{s['lucky']}/{s['seeds']}, {_f(s['median_first_lucky_generation'])} / "
-            f"{_f(s['median_first_lucky_rollouts'])} | {rep} | {s['wall_s']:.0f} / {s['cpu_s']:.0f} | "
+            f"{_f(s['median_first_lucky_rollouts'])} | {_robust_summary(s)} | {rep} | "
+            f"{s['wall_s']:.0f} / {s['cpu_s']:.0f} | "
             f"{', '.join(s['commits'])} | {_load_span(s)} |"
         )
         per.append(f"\n**{s['label']}** (`{name}`)\n")
         per.append(
-            "| seed | learned: generation (rollouts) | first lucky: generation (rollouts) | demonstration's cost, m | "
-            "final mean: cost, m, hit | perturbed replays: hits | generations run | wall / CPU, s | load |"
+            "| seed | learned: generation (rollouts) | first lucky: generation (rollouts) | robust: generation "
+            "(rollouts), perturbed hits | demonstration's cost, m | final mean: cost, m, hit | perturbed replays: "
+            "hits | generations run | wall / CPU, s | load |"
         )
-        per.append("|---|---|---|---|---|---|---|---|---|")
+        per.append("|---|---|---|---|---|---|---|---|---|---|")
         for r in s["runs"]:
             load = "–" if r["load"][0] is None else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
             wc = f"{_f(r['wall_s'], '{:.0f}')} / {_f(r['cpu_s'], '{:.0f}')}"
@@ -411,7 +440,7 @@ def tables(runs: Path | Sequence[Path]) -> str:
             fm = f"{_f(r['final_mean_cost'])}, {'hit' if r['final_mean_success'] else 'miss'}"
             rep = f"{r['replay_hits']}/{r['replay_repeats']}" if "replay_hits" in r else "–"
             per.append(
-                f"| {r['seed']} | {lg} | {fl} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {wc} | {load} |"
+                f"| {r['seed']} | {lg} | {fl} | {_robust_cell(r)} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {wc} | {load} |"
             )
     if len(lines) == 2:
         lines = []
