@@ -37,6 +37,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "label": "§5.3.1 sim distance, CMA-ES σ0 0.85, 130 iterations",
         "config": "configs/sim_distance.yaml",
         "sets": [],
+        "replays": False,
     },
     "hoop_cmaes": {
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54)",
@@ -68,6 +69,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         # 12 generations: about the budget after which CMA-ES's mean has learnt (its median learned rollouts)
         "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1"],
+        "replays": False,
     },
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
@@ -597,13 +599,27 @@ def main(args: Any) -> int:
         else:
             print("\n".join(blocks.values()))
         return 0
-    name = args.experiment
-    if name not in EXPERIMENTS:
-        print(f"unknown experiment {name!r}; known: {', '.join(EXPERIMENTS)}")
+    names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown:
+        print(f"unknown experiment {unknown[0]!r}; known: all, {', '.join(EXPERIMENTS)}")
         return 2
-    extra = list(args.set or [])
     global _RUN_COMMIT
     _RUN_COMMIT = _commit()
+    for name in names:
+        # "all": the perturbed replays only where the final mean is a policy worth replaying (not the distance
+        # task's, not random search's x0)
+        replays = args.replays if EXPERIMENTS[name].get("replays", True) or len(names) == 1 else 0
+        run_experiment(name, args, runs, replays)
+    if len(names) > 1:
+        write_block(ROOT / "docs" / "results.md", "chapter5", tables(roots))
+        print("wrote the tables into docs/results.md")
+    return 0
+
+
+def run_experiment(name: str, args: Any, runs: Path, replays: int) -> dict[str, Any]:
+    """``args.seeds`` seeds of one experiment (kept, resumed or run), each with ``replays`` perturbed replays."""
+    extra = list(args.set or [])
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         run = run_seed(name, seed, runs, extra)
         rec = seed_record(run)
@@ -619,16 +635,17 @@ def main(args: Any) -> int:
                 f"{rec['first_lucky_generation']}, final mean {rec['final_mean_cost']}, {rec['generations']} "
                 f"generations, {_f(rec['wall_s'], '{:.0f}')} s"
             )
-        if args.replays:
-            rep = replay_seed(name, run, args.replays, list(args.perturb_set or []))
+        if replays:
+            rep = replay_seed(name, run, replays, list(args.perturb_set or []))
             msg += f"; perturbed replays {rep['successes']}/{len(rep['repeats'])}"
         print(msg, flush=True)
     s = summarise(name, runs)
     print(
         f"{name}: learned {s['learned']}/{s['seeds']}, median generation {s['median_learned_generation']}, "
-        f"replays {s['replay_hits']}/{s['replay_repeats']}"
+        f"replays {s['replay_hits']}/{s['replay_repeats']}",
+        flush=True,
     )
-    return 0
+    return s
 
 
 SENSITIVITY: dict[str, list[float]] = {
