@@ -102,3 +102,28 @@ def test_progress_rich_and_plain(tmp_path: Path, caplog) -> None:
     assert any(
         "gen 1/2  rollouts 6  best 0.5 (run 0.5)" in m and "12.3 rollouts/s" in m for m in caplog.messages
     )
+
+
+def test_the_distance_fitness_figure_plots_the_throw_distance(tmp_path: Path, monkeypatch) -> None:
+    from hilrt.learn import figures
+    from hilrt.learn.run_data import RunData
+
+    gens = [
+        {"generation": g, "cost_mean": -c + 1, "cost_median": -c + 0.5, "cost_best": -c, "mean_cost": -c + 0.2,
+         "successes": 1, "mean_success": True}
+        for g, c in enumerate([1.0, 2.5, 2.0, 3.0])
+    ]  # fmt: skip
+    seen = {}
+    monkeypatch.setattr(figures, "_save", lambda fig, path: seen.setdefault("fig", fig) and path)
+    for kind in ("distance", "hoop"):
+        seen.clear()
+        run = RunData(tmp_path, {"task": {"kind": kind}}, [], gens, {}, None)
+        figures.fig_fitness(run, tmp_path)
+        ax = seen["fig"].axes[0]
+        lines = {ln.get_label(): list(ln.get_ydata()) for ln in ax.lines}
+        stars = [c for c in ax.collections if c.get_label() == "success"]
+        if kind == "distance":  # metres thrown, best so far = the running maximum; no hoop to "succeed" at
+            assert lines["best so far"] == [1.0, 2.5, 2.5, 3.0] and not stars
+            assert "distance" in ax.get_ylabel()
+        else:
+            assert lines["best so far"] == [-1.0, -2.5, -2.5, -3.0] and stars
