@@ -260,17 +260,18 @@ def experiment_dir(name: str, runs: Path | Sequence[Path]) -> Path | None:
     return next((r / name for r in _roots(runs) if (r / name).is_dir()), None)
 
 
+def _finished(run: Path) -> bool:
+    st = run / "status.json"
+    return st.exists() and json.loads(st.read_text()).get("status") == "finished"
+
+
 def summarise(name: str, runs: Path | Sequence[Path], write: bool = True) -> dict[str, Any]:
     """One experiment over its finished seeds (in the first root of ``runs`` that has it); with ``write``, also
     into ``<root>/<name>/summary.json``."""
     where = experiment_dir(name, runs) or _roots(runs)[0] / name
     seeds = sorted((p for p in where.glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:]))
 
-    def finished(p: Path) -> bool:
-        st = p / "status.json"
-        return st.exists() and json.loads(st.read_text()).get("status") == "finished"
-
-    recs = [seed_record(p) for p in seeds if finished(p)]  # a run still going (or interrupted) is left out
+    recs = [seed_record(p) for p in seeds if _finished(p)]  # a run still going (or interrupted) is left out
 
     def med(key: str) -> float | None:
         vals = [r[key] for r in recs if r.get(key) is not None]
@@ -577,9 +578,9 @@ def main(args: Any) -> int:
         if where is None:
             print(f"no runs of {args.release!r} under {', '.join(map(str, roots))}")
             return 2
-        for run in sorted(
-            (p for p in where.glob("s*") if (p / "best.json").exists()), key=lambda p: int(p.name[1:])
-        ):
+        for run in sorted(where.glob("s*"), key=lambda p: int(p.name[1:])):
+            if not _finished(run):
+                continue
             d = release_diagnostic(run)
             print(f"{run}: {d['release_speed']:.2f} m/s, {_release_cell(d)}", flush=True)
         return 0
