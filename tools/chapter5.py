@@ -28,9 +28,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# The hoop runs stop once the mean (the deployed policy) has hit 3 generations in a row: the question is when the
-# policy is learnt and whether it is robust, and the rest of 48 generations would triple the sweep's cost.
-MEAN_STOP = ["stop.mean_success_streak=3"]
+# The hoop runs' stop rule is the configs' own (configs/sim_hoop*.yaml `stop.robust`: the run ends at the first
+# generation whose mean hits nominally and in 19 of 20 perturbed replays; docs/learning.md), so every experiment
+# below runs its config's rule unchanged. Session 1's runs stopped at 3 nominal hits of the mean in a row
+# (stop.mean_success_streak=3, since dropped: it would end a run before the robust rule can).
 
 EXPERIMENTS: dict[str, dict[str, Any]] = {
     "distance_cmaes": {
@@ -42,27 +43,27 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_cmaes": {
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54)",
         "config": "configs/sim_hoop.yaml",
-        "sets": MEAN_STOP,
+        "sets": [],
     },
     "hoop_cmaes_robust": {
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, trained with the perturbations on (perturb.train)",
         "config": "configs/sim_hoop.yaml",
-        "sets": [*MEAN_STOP, "perturb.train=true"],
+        "sets": ["perturb.train=true"],
     },
     "hoop_groups_offsets": {
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": [*MEAN_STOP, "policy.codec=offsets", "optimizer.groups=given"],
+        "sets": ["policy.codec=offsets", "optimizer.groups=given"],
     },
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": [*MEAN_STOP, "policy.codec=mirrored", "optimizer.groups=joint"],
+        "sets": ["policy.codec=mirrored", "optimizer.groups=joint"],
     },
     "hoop_power": {
-        "label": "floor: sim hoop, PoWER-style reward-weighted averaging (mirrored 54)",
+        "label": "floor: sim hoop, PoWER (memory of the best rollouts, adaptive per-parameter σ; mirrored 54)",
         "config": "configs/sim_hoop.yaml",
-        "sets": [*MEAN_STOP, "optimizer={name: power}"],
+        "sets": ["optimizer={name: power}"],
     },
     "hoop_random": {
         "label": "floor: sim hoop, random search σ 1 around the demonstration, 12 generations (192 rollouts)",
@@ -74,12 +75,12 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": [*MEAN_STOP, "task.hoop.center=[1.2, 0.0, 1.5]"],
+        "sets": ["task.hoop.center=[1.2, 0.0, 1.5]"],
     },
     "hoop_far_cmaes": {
         "label": "sim hoop 2.0 m away, 1.9 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": [*MEAN_STOP, "task.hoop.center=[2.0, 0.0, 1.9]"],
+        "sets": ["task.hoop.center=[2.0, 0.0, 1.9]"],
     },
 }
 
