@@ -303,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--experiment",
         default=None,
-        help="a chapter-5 experiment of tools/chapter5.py (kept run directories)",
+        help="a chapter-5 experiment of tools/chapter5.py (kept run directories), several comma-separated, or all",
     )
     ap.add_argument(
         "--runs",

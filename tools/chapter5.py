@@ -601,7 +601,7 @@ def main(args: Any) -> int:
         else:
             print("\n".join(blocks.values()))
         return 0
-    names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
+    names = list(EXPERIMENTS) if args.experiment == "all" else args.experiment.split(",")
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         print(f"unknown experiment {unknown[0]!r}; known: all, {', '.join(EXPERIMENTS)}")
@@ -613,7 +613,7 @@ def main(args: Any) -> int:
         # task's, not random search's x0)
         replays = args.replays if EXPERIMENTS[name].get("replays", True) or len(names) == 1 else 0
         run_experiment(name, args, runs, replays)
-    if len(names) > 1:
+    if args.experiment == "all":
         write_block(ROOT / "docs" / "results.md", "chapter5", tables(roots))
         print("wrote the tables into docs/results.md")
     return 0
