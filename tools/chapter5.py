@@ -346,7 +346,7 @@ def distance_tables(s: dict[str, Any]) -> list[str]:
         "",
         "| seed | best throw, m (generation) | release speed, m/s | release angle, ° | the best throw replayed: "
         "peak joint speeds 2 / 3 / 5 (wrist-2), rad/s; peak hold-point speed, m/s; ball from its seat at the "
-        "release, cm | final mean's throw, m | its release speed, m/s, angle, ° | best mean, m | generations / "
+        "release, cm; release point x, z, m | final mean's throw, m | its release speed, m/s, angle, ° | best mean, m | generations / "
         "rollouts | wall / CPU, s | load |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -384,9 +384,11 @@ def _release_cell(d: dict[str, Any] | None) -> str:
         return "–"
     pk = d["peak_joint_speed_to_release"]
     seat = (d.get("ball_from_hold_point_start_release") or [None, None])[1]
+    rp = d.get("release_point")
     return (
         f"{pk[1]:.2f} / {pk[2]:.2f} / {pk[4]:.2f}; {d['hold_point_speed_all_joints']:.2f}; "
-        f"{_f(seat * 100 if seat is not None else None, '{:.0f}')}"
+        f"{_f(seat * 100 if seat is not None else None, '{:.0f}')}; "
+        + ("–" if rp is None else f"{rp[0]:.2f}, {rp[2]:.2f}")
     )
 
 
@@ -834,6 +836,11 @@ def release_diagnostic(run: Path, which: str = "best") -> dict[str, Any]:
         "hold_point_speed_joints_2_4": float(hs[:, 0].max()),
         "hold_point_speed_all_joints": float(hs[:, 1].max()),
         "ball_from_hold_point_start_release": seat,
+        "release_point": (
+            xyz[int(np.argmin(np.abs(tt - rel)))].tolist()
+            if len(tt) and trail.release_time is not None
+            else None
+        ),
         "joint_speed_limit": rm.VELOCITY.tolist(),
         "commit": _commit(),
     }
