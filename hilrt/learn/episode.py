@@ -138,6 +138,7 @@ class RolloutTask:
     x: np.ndarray
     seed: int
     perturb: bool = False  # draw a perturbation (experiment's ``perturb:``) from ``seed`` for this rollout
+    perturb_seed: int | None = None  # draw it from this seed instead (one world shared by several rollouts)
 
 
 def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
@@ -152,9 +153,15 @@ def rollout_seed(run_seed: int, rollout_id: int, stream: int = 0) -> int:
 
 
 def make_tasks(
-    run_seed: int, generation: int, first_id: int, x: np.ndarray, perturb: bool = False
+    run_seed: int,
+    generation: int,
+    first_id: int,
+    x: np.ndarray,
+    perturb: bool = False,
+    perturb_seed: int | None = None,
 ) -> list[RolloutTask]:
-    """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``."""
+    """Tasks for one generation's batch ``x`` (array, shape (n, d)), ids ``first_id …``; with ``perturb_seed``
+    every task's perturbation is drawn from that one seed (common random numbers)."""
     return [
         RolloutTask(
             first_id + i,
@@ -162,6 +169,7 @@ def make_tasks(
             np.asarray(row, dtype=float),
             rollout_seed(run_seed, first_id + i),
             perturb,
+            perturb_seed,
         )
         for i, row in enumerate(np.atleast_2d(x))
     ]
@@ -220,8 +228,11 @@ class Episode:
         backend = pm.create("backend", cfg.backend.name, cfg.backend.options, experiment=cfg, seed=cfg.seed)
         episode = cls(cfg, policy, backend, reward, parts.runtime, worker, tuple(observers))
         # A backend with a terminal (the robot's operator) e-stops this episode's runtimes on its e-stop key.
+        # A backend that moves the arms itself (a robot's pick, its move to the start pose) obeys the same latch.
+        if callable(use := getattr(backend, "use_estop", None)):
+            use(episode.estop)
         if callable(on_key := getattr(backend, "on_estop_key", None)):
-            on_key(lambda: episode.estop.trigger("e-stop key (space) in the terminal"))
+            on_key(lambda: episode.estop.trigger("e-stop key (space or e) in the terminal"))
         return episode
 
     async def run(self, task: RolloutTask) -> RolloutResult:
@@ -364,7 +375,8 @@ class Episode:
     def _perturb(self, task: RolloutTask) -> Perturbation | None:
         """Draw and hand the backend this rollout's perturbation (None: the backend as configured)."""
         cfg = self.experiment.perturb
-        p = draw(cfg, task.seed) if task.perturb and cfg.active else None
+        seed = task.seed if task.perturb_seed is None else task.perturb_seed
+        p = draw(cfg, seed) if task.perturb and cfg.active else None
         apply = getattr(self.backend, "perturb", None)
         if not callable(apply):
             if p is not None:
