@@ -581,7 +581,7 @@ def main(args: Any) -> int:
         if where is None:
             print(f"no runs of {args.release!r} under {', '.join(map(str, roots))}")
             return 2
-        for run in sorted(where.glob("s*"), key=lambda p: int(p.name[1:])):
+        for run in sorted((p for p in where.glob("s*") if p.is_dir()), key=lambda p: int(p.name[1:])):
             if not _finished(run):
                 continue
             d = release_diagnostic(run)
