@@ -179,8 +179,9 @@ def tables(res: dict[str, Any]) -> str:
         f"(48 generations), wall s (≤ 20) | {_three(hoop, 'wall_s')} |",
         f"| its CPU s (command + workers) | {_three(hoop, 'cpu_s')} |",
         f"| rollouts (samples + one mean per generation) | {_three(hoop, 'rollouts')} |",
-        f"| hoops; first hoop at generation; best cost, m | {_three(hoop, 'hoops')}; "
-        f"{_three(hoop, 'first_hoop_generation')}; {_three(hoop, 'best_cost')} |",
+        f"| hoops; first hoop at generation (0-based); the mean hits from generation; best cost, m "
+        f"| {_three(hoop, 'hoops')}; {_three(hoop, 'first_hoop_generation')}; "
+        f"{_three(hoop, 'learned_generation')}; {_three(hoop, 'best_cost')} |",
         f"| `hilrt bench evaluators` ({res.get('evaluator_rollouts', 60)} rollouts): inline rollouts/s | {_three(ev, 'inline_rollouts_per_s')} |",
         f"| process pool (2 workers) rollouts/s | {_three(ev, 'process_rollouts_per_s')} |",
         f"| pool / inline (≥ 1.9) | {_three(ev, 'ratio')} |",
