@@ -9,7 +9,7 @@ import pytest
 
 from hilrt.cli import main as cli_main
 from tests.learn_helpers import fake_cli as main
-from tests.learn_helpers import fake_config_file
+from tests.learn_helpers import fake_config_file, fake_manager
 
 
 @pytest.fixture
@@ -120,6 +120,6 @@ def test_a_missing_demonstration_is_a_message_and_exit_2(tmp_path: Path, capsys)
         f"name: sim\ntask: {{kind: hoop}}\nbus: {{enabled: false}}\noutput: {{dir: {tmp_path / 'runs'}}}\n"
     )
     argv = ["run", str(cfg), "--generations", "1", "--set", "demonstration.path=no_such_demo.csv"]
-    assert cli_main(argv, manager=_PM) == 2
+    assert cli_main(argv, manager=fake_manager()) == 2
     err = capsys.readouterr().err
     assert "demonstration file not found" in err and "no_such_demo.csv" in err and "Traceback" not in err
