@@ -2,10 +2,13 @@
 
 Runs ``configs/robot_hoop.yaml`` on the twin with perturbed physics (every training rollout: the ball's place in
 the cradles, servo gains, bus latency, contact, camera noise) from the demonstration and from finished simulation
-runs (``--init-from``), a few small generations each, then prints the table of docs/results.md. Each run holds
-/work/twin.lock (one wall-clock twin run at a time on a shared host) at nice -10.
+runs (``--init-from``), a few small generations each, then prints the table of docs/results.md. Each run holds an
+exclusive lock on ``--lock`` (one wall-clock twin run at a time on a shared host; default: ``$HILRT_TWIN_LOCK``,
+else ``hilrt-twin.lock`` in the system's temp dir; on the shared development host pass ``--lock /work/twin.lock``,
+the lock other twin runs there take with ``flock``) and runs at ``--nice`` (-10: ahead of background sweeps;
+without the privilege to raise priority it runs at the caller's).
 
-    python tools/twin_warm_start.py --sources runs/ws/s5 runs/ws/s8 --seeds 1 2 --out runs/ws
+    python tools/twin_warm_start.py --sources runs/ws/s5 runs/ws/s8 --seeds 1 2 --out runs/ws [--lock /work/twin.lock]
     python tools/twin_warm_start.py --table-only --out runs/ws          # the table of runs already made
 
 A run costs ~9-10 s of wall time per rollout (pick, throw, camera-watched flight): 6 generations × (4 samples +
@@ -15,10 +18,12 @@ the mean) ≈ 4.5-5 min; the default set (2 seeds × demonstration, s5, s8) ≈ 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,9 +38,30 @@ TWIN = [
 ]  # fmt: skip
 
 
-def run(out: Path, seed: int, source: str | None, generations: int, popsize: int) -> Path:
+def default_lock() -> Path:
+    """``$HILRT_TWIN_LOCK``, else ``hilrt-twin.lock`` in the system's temp dir (exists on any machine)."""
+    return Path(os.environ.get("HILRT_TWIN_LOCK") or Path(tempfile.gettempdir()) / "hilrt-twin.lock")
+
+
+def prioritised(cmd: list[str], nice: int) -> list[str]:
+    """``cmd`` in a new session at niceness ``nice`` (and its autogroup's, where the kernel has one)."""
+    if nice == 0:
+        return cmd
+    script = f'echo {nice} > /proc/self/autogroup 2>/dev/null; exec nice -n {nice} "$@"'
+    return ["setsid", "sh", "-c", script, "rt", *cmd]
+
+
+def run(
+    out: Path,
+    seed: int,
+    source: str | None,
+    generations: int,
+    popsize: int,
+    lock: Path | None = None,
+    nice: int = -10,
+) -> Path:
     name = f"twin_{Path(source).name if source else 'demo'}_seed{seed}"
-    cmd = ["flock", "/work/twin.lock", "nice", "-n", "-10", sys.executable, "-m", "hilrt", "run"]
+    cmd = [sys.executable, "-m", "hilrt", "run"]
     cmd += [str(ROOT / "configs" / "robot_hoop.yaml"), "--seed", str(seed), *TWIN, "-q"]
     cmd += [
         "--generations",
@@ -47,8 +73,12 @@ def run(out: Path, seed: int, source: str | None, generations: int, popsize: int
     ]
     if source:
         cmd += ["--init-from", source]
-    print(f"== {name}: load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
-    subprocess.run(cmd, check=False)
+    lock = lock or default_lock()
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)  # the same lock as flock(1) on that path
+        print(f"== {name}: load {os.getloadavg()[0]:.1f}", file=sys.stderr, flush=True)
+        subprocess.run(prioritised(cmd, nice), check=False)
     return out / name
 
 
@@ -89,11 +119,19 @@ def main() -> int:
     ap.add_argument("--popsize", type=int, default=4)
     ap.add_argument("--out", type=Path, default=Path("runs/ws"))
     ap.add_argument("--table-only", action="store_true")
+    ap.add_argument(
+        "--lock",
+        type=Path,
+        default=default_lock(),
+        help="file locked while each run goes: one wall-clock twin run at a time "
+        "(default: $HILRT_TWIN_LOCK or hilrt-twin.lock in the temp dir)",
+    )
+    ap.add_argument("--nice", type=int, default=-10, help="niceness of the runs (0: as the caller)")
     args = ap.parse_args()
     if not args.table_only:
         for seed in args.seeds:
             for src in [None, *args.sources]:
-                run(args.out, seed, src, args.generations, args.popsize)
+                run(args.out, seed, src, args.generations, args.popsize, args.lock, args.nice)
     head = ["run", "mean cost per generation (the first: the start)", "best sample", "hits", "first hit",
             "the mean hit", "samples: executed / rejected plan / failed", "s per throw"]  # fmt: skip
     print("| " + " | ".join(head) + " |")
