@@ -101,6 +101,8 @@ def summary(d: Path) -> dict | None:
         else "—",
         "run": d.name,
         "means": [round(m["cost"], 3) if m.get("executed") else "failed" for m in ms],
+        # the mean after the last generation (run once more when the run ends; not part of "learned")
+        "final": (f"{ms[-1]['cost']:.3f}" + (" hit" if ms[-1].get("success") else "")) if ms else "—",
         "best": round(min([r["cost"] for r in ex] or [float("nan")]), 3),
         "hits": sum(bool(r.get("success")) for r in rs) + sum(bool(m.get("success")) for m in ms),
         "samples": len(rs),
@@ -133,13 +135,13 @@ def main() -> int:
             for src in [None, *args.sources]:
                 run(args.out, seed, src, args.generations, args.popsize, args.lock, args.nice)
     head = ["run", "mean cost per generation (the first: the start)", "best sample", "hits", "first hit",
-            "the mean hit", "samples: executed / rejected plan / failed", "s per throw"]  # fmt: skip
+            "the mean hit", "final mean", "samples: executed / rejected plan / failed", "s per throw"]  # fmt: skip
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for d in sorted(args.out.glob("twin_*_seed*")):
         s = summary(d)
         if s is not None:
-            row = [s["run"], " → ".join(map(str, s["means"])), s["best"], s["hits"], s["first"], s["learned"],
+            row = [s["run"], " → ".join(map(str, s["means"])), s["best"], s["hits"], s["first"], s["learned"], s["final"],
                    f"{s['samples']}: {s['executed']} / {s['invalid']} / {s['failed']}", s["wall_per_throw"]]  # fmt: skip
             print("| " + " | ".join(map(str, row)) + " |")
     return 0
