@@ -100,6 +100,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="run the whole benchmark (baselines too) under SCHED_FIFO priority N (needs privileges)",
     )
+    p.add_argument(
+        "--sched-slice",
+        type=float,
+        default=RuntimeConfig().sched_slice,
+        metavar="S",
+        help="the runtime's runtime.sched_slice, s (default: the config's; 0: the kernel's default slice); "
+        "the baselines always run with the kernel's default",
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -157,7 +165,9 @@ def _fake_capture(t: float) -> None:
 class _Rig:
     """Two ideal arms, one wall clock, one runtime, reused for every slice (sequential rollouts)."""
 
-    def __init__(self, rate: float, strategy: str, sensor_hz: float = 0.0) -> None:
+    def __init__(
+        self, rate: float, strategy: str, sensor_hz: float = 0.0, sched_slice: float | None = 1e-4
+    ) -> None:
         self.rate, self.period = rate, 1.0 / rate
         self.clock = WallClock(strategy)
         self.arms = {s: IdealArm(s, self.clock) for s in SIDES}
@@ -168,6 +178,7 @@ class _Rig:
             watchdog_missed_deadlines=10**9,
             barrier_timeout=10.0,
             goal_time_tolerance=10.0,
+            sched_slice=sched_slice,
         )
         self.rt = Runtime(self.arms, self.clock, cfg)
         if sensor_hz > 0:
@@ -251,6 +262,9 @@ class _Rig:
                 "skew_over_period": int((skew >= period).sum()),
                 "late_releases": self.late_releases,
             },
+            "spin_margin_us": _us(self.clock.spin_margin),
+            "sched_slice_us": _us(self.rt.config.sched_slice) if self.rt.config.sched_slice else None,
+            "sched_slice_taken": self.rt.sched_slice_taken,
             "cpu_per_arm_pct": round(100.0 * self.cpu / max(self.wall, 1e-9) / len(SIDES), 2),
             "spin_pct_of_core": round(100.0 * self.clock.spin_time / max(self.wall, 1e-9), 2),
         }
@@ -445,10 +459,17 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     rt_slice, base_slice = args.duration / n_slices, base_dur / n_slices
     period = 1.0 / args.rate
     load0, (tot0, steal0) = os.getloadavg(), _cpu_stat()
-    main_rig = _Rig(args.rate, args.strategy)
-    sensor_rig = _Rig(args.rate, args.strategy, sensor_hz=args.sensor_hz) if args.sensor_hz > 0 else None
+    sl = args.sched_slice or None
+    main_rig = _Rig(args.rate, args.strategy, sched_slice=sl)
+    sensor_rig = (
+        _Rig(args.rate, args.strategy, sensor_hz=args.sensor_hz, sched_slice=sl)
+        if args.sensor_hz > 0
+        else None
+    )
     strategy_rigs = (
-        [_Rig(args.rate, s) for s in ("asyncio", "timerfd", "spin")] if args.compare_strategies else []
+        [_Rig(args.rate, s, sched_slice=sl) for s in ("asyncio", "timerfd", "spin")]
+        if args.compare_strategies
+        else []
     )
     naive: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
     thread: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
@@ -590,6 +611,8 @@ def _print(res: dict[str, Any]) -> None:
 def main(args: argparse.Namespace) -> int:
     if args.duration <= 0 or args.rate <= 0 or args.virtual_seconds <= 0:
         raise CLIError("--duration, --rate and --virtual-seconds must be > 0", exit_code=2)
+    if args.sched_slice and not 1e-4 <= args.sched_slice <= 0.1:
+        raise CLIError("--sched-slice must be 0 (the kernel's default) or 0.0001..0.1 s", exit_code=2)
     if args.rt_priority is not None:
         from hilrt.runtime.realtime import set_realtime_priority
 

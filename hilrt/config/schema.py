@@ -168,7 +168,14 @@ class RuntimeConfig(Section):
         "auto", description="wall-clock wake-up strategy (see docs/runtime.md)"
     )
     spin_margin: float = Field(
-        0.0002, ge=0.0, le=0.002, description="s before a deadline the spin/auto strategies stop sleeping"
+        0.0001, ge=0.0, le=0.002, description="s before a deadline the spin/auto strategies stop sleeping"
+    )
+    sched_slice: float | None = Field(
+        0.0001,
+        ge=0.0001,
+        le=0.1,
+        description="s, the time slice asked of the kernel for the loop's thread while an execution runs on the "
+        "wall clock (EEVDF, Linux >= 6.12; null: the kernel's default)",
     )
 
     @field_validator("goal_tolerance", "path_tolerance", "waypoint_tolerance")

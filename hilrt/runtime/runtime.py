@@ -37,6 +37,7 @@ from hilrt.runtime.estop import EStop
 from hilrt.runtime.execution import Execution
 from hilrt.runtime.hardware import HardwareInterface
 from hilrt.runtime.observers import ObserverSet
+from hilrt.runtime.realtime import sched_slice
 from hilrt.runtime.reporting import report_stats, timing
 from hilrt.runtime.result import ExecutionResult
 from hilrt.runtime.sensor_tasks import SensorTask
@@ -96,6 +97,8 @@ class Runtime:
         self.share_tick: bool | None = None
         """Arms yield after their reading (see ``ControlTask.share_tick``); None: on a real-time clock with
         several arms."""
+        self.sched_slice_taken = False
+        """Whether the kernel took ``config.sched_slice`` for the last execution's thread."""
         self.last_result: ExecutionResult | None = None
         self.last_barrier: WaypointBarrier | None = None
         """The barrier of the last execution: per-waypoint ``skews()`` and ``waits()``."""
@@ -188,7 +191,17 @@ class Runtime:
         self._validate(plan)
         arbiter.begin()
         wall0 = time.perf_counter()
-        frozen = self.gc_freeze and getattr(self.clock, "realtime", True)
+        realtime = getattr(self.clock, "realtime", True)
+        frozen = self.gc_freeze and realtime
+        # A short kernel time slice for the loop's thread on the wall clock (realtime.sched_slice): its wake-ups
+        # then preempt the task running instead of queueing behind its slice.
+        with sched_slice(self.config.sched_slice if realtime else None) as took:
+            self.sched_slice_taken = took
+            return await self._execute(plan, arbiter, frozen, wall0)
+
+    async def _execute(
+        self, plan: WaypointPlan, arbiter: StopArbiter, frozen: bool, wall0: float
+    ) -> ExecutionResult:
         try:
             q_start = await self._start_pose(plan)
             if frozen:
