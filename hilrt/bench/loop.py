@@ -108,6 +108,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the runtime's runtime.sched_slice, s (default: the config's; 0: the kernel's default slice); "
         "the baselines always run with the kernel's default",
     )
+    p.add_argument(
+        "--spin-margin",
+        type=float,
+        default=RuntimeConfig().spin_margin,
+        metavar="S",
+        help="the runtime's runtime.spin_margin, s (default: the config's; 0: timerfd wake-up without a spin)",
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -166,10 +173,15 @@ class _Rig:
     """Two ideal arms, one wall clock, one runtime, reused for every slice (sequential rollouts)."""
 
     def __init__(
-        self, rate: float, strategy: str, sensor_hz: float = 0.0, sched_slice: float | None = 1e-4
+        self,
+        rate: float,
+        strategy: str,
+        sensor_hz: float = 0.0,
+        sched_slice: float | None = 1e-4,
+        spin_margin: float = 1e-4,
     ) -> None:
         self.rate, self.period = rate, 1.0 / rate
-        self.clock = WallClock(strategy)
+        self.clock = WallClock(strategy, spin_margin=spin_margin)
         self.arms = {s: IdealArm(s, self.clock) for s in SIDES}
         # Timing is what is measured: safety budgets wide enough that a stalled VM does not end a rollout.
         cfg = RuntimeConfig(
@@ -179,6 +191,7 @@ class _Rig:
             barrier_timeout=10.0,
             goal_time_tolerance=10.0,
             sched_slice=sched_slice,
+            spin_margin=spin_margin,
         )
         self.rt = Runtime(self.arms, self.clock, cfg)
         if sensor_hz > 0:
@@ -459,15 +472,15 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     rt_slice, base_slice = args.duration / n_slices, base_dur / n_slices
     period = 1.0 / args.rate
     load0, (tot0, steal0) = os.getloadavg(), _cpu_stat()
-    sl = args.sched_slice or None
-    main_rig = _Rig(args.rate, args.strategy, sched_slice=sl)
+    sl, sm = args.sched_slice or None, args.spin_margin
+    main_rig = _Rig(args.rate, args.strategy, sched_slice=sl, spin_margin=sm)
     sensor_rig = (
-        _Rig(args.rate, args.strategy, sensor_hz=args.sensor_hz, sched_slice=sl)
+        _Rig(args.rate, args.strategy, sensor_hz=args.sensor_hz, sched_slice=sl, spin_margin=sm)
         if args.sensor_hz > 0
         else None
     )
     strategy_rigs = (
-        [_Rig(args.rate, s, sched_slice=sl) for s in ("asyncio", "timerfd", "spin")]
+        [_Rig(args.rate, s, sched_slice=sl, spin_margin=sm) for s in ("asyncio", "timerfd", "spin")]
         if args.compare_strategies
         else []
     )
@@ -613,6 +626,8 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError("--duration, --rate and --virtual-seconds must be > 0", exit_code=2)
     if args.sched_slice and not 1e-4 <= args.sched_slice <= 0.1:
         raise CLIError("--sched-slice must be 0 (the kernel's default) or 0.0001..0.1 s", exit_code=2)
+    if not 0.0 <= args.spin_margin <= 0.002:
+        raise CLIError("--spin-margin must be 0..0.002 s", exit_code=2)
     if args.rt_priority is not None:
         from hilrt.runtime.realtime import set_realtime_priority
 
