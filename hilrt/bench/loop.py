@@ -115,6 +115,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="the runtime's runtime.spin_margin, s (default: the config's; 0: timerfd wake-up without a spin)",
     )
+    p.add_argument(
+        "--thread-burst",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="also run the thread baseline with each thread busy for S after each wake-up (`thread_burst`; "
+        "0: off), e.g. the runtime's CPU per arm-tick (cpu_per_arm_pct x period): on a loaded kernel a loop's "
+        "p99 grows with its work per wake-up",
+    )
     p.add_argument("--json", action="store_true", help="print only the JSON result")
 
 
@@ -310,8 +319,9 @@ async def _naive_slice(duration: float, rate: float, acc: dict[str, Any]) -> Non
     acc["wall"] += time.monotonic() - w0
 
 
-def _thread_slice(duration: float, rate: float, acc: dict[str, Any]) -> None:
-    """Two threads sleeping with ``time.sleep`` to each deadline: the floor for a sleeping loop."""
+def _thread_slice(duration: float, rate: float, acc: dict[str, Any], burst: float = 0.0) -> None:
+    """Two threads sleeping with ``time.sleep`` to each deadline: the floor for a sleeping loop. With ``burst``
+    each thread then stays busy that long (spinning on the clock), as a loop doing its work would."""
     period = 1.0 / rate
     n = int(duration * rate)
     late: list[list[float]] = [[], []]
@@ -323,7 +333,12 @@ def _thread_slice(duration: float, rate: float, acc: dict[str, Any]) -> None:
             d = t - time.monotonic()
             if d > 0:
                 time.sleep(d)
-            out.append(time.monotonic() - t)
+            now = time.monotonic()
+            out.append(now - t)
+            if burst:
+                end = now + burst
+                while time.monotonic() < end:
+                    pass
             t += period
 
     c0, w0 = time.process_time(), time.monotonic()
@@ -486,11 +501,14 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     )
     naive: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
     thread: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
+    burst: dict[str, Any] = {"late": [], "cpu": 0.0, "wall": 0.0}
     # Interleaved slices, so that every phase meets the same (shared, changing) machine load.
     for _ in range(n_slices):
         await main_rig.run_slice(rt_slice)
         await _naive_slice(base_slice, args.rate, naive)
         _thread_slice(base_slice, args.rate, thread)
+        if args.thread_burst > 0:
+            _thread_slice(base_slice, args.rate, burst, args.thread_burst)
         if sensor_rig is not None:
             await sensor_rig.run_slice(base_slice)
         for rig in strategy_rigs:
@@ -502,6 +520,8 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "naive_asyncio": _baseline_summary(naive, period),
         "thread_sleep": _baseline_summary(thread, period),
     }
+    if args.thread_burst > 0:
+        base["thread_burst"] = _baseline_summary(burst, period) | {"burst_us": _us(args.thread_burst)}
     with_sensor = None
     if sensor_rig is not None:
         x = sensor_rig.summary()
@@ -535,6 +555,10 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "p99_lateness_thread_over_runtime": _ratio(th["p99_us"], runtime["p99_lateness_us"]),
         "p50_lateness_naive_over_runtime_first_woken": _ratio(nv["p50_us"], runtime["first_woken"]["p50_us"]),
     }
+    if "thread_burst" in base:
+        ratios["p99_lateness_thread_burst_over_runtime"] = _ratio(
+            base["thread_burst"]["p99_us"], runtime["p99_lateness_us"]
+        )
     goals["p99_thread_over_runtime_ge_1"] = (ratios["p99_lateness_thread_over_runtime"] or 0.0) >= GOALS[
         "p99_thread_over_runtime"
     ]
@@ -591,6 +615,11 @@ def _print(res: dict[str, Any]) -> None:
     print(
         f"  naive/runtime p50 {r['p50_lateness_naive_over_runtime']}x p99 {r['p99_lateness_naive_over_runtime']}x;"
         f" thread/runtime p50 {r['p50_lateness_thread_over_runtime']}x p99 {r['p99_lateness_thread_over_runtime']}x"
+        + (
+            f"; busy thread/runtime p99 {r['p99_lateness_thread_burst_over_runtime']}x"
+            if "p99_lateness_thread_burst_over_runtime" in r
+            else ""
+        )
     )
     bb = rt["barrier"]
     print(
@@ -628,6 +657,8 @@ def main(args: argparse.Namespace) -> int:
         raise CLIError("--sched-slice must be 0 (the kernel's default) or 0.0001..0.1 s", exit_code=2)
     if not 0.0 <= args.spin_margin <= 0.002:
         raise CLIError("--spin-margin must be 0..0.002 s", exit_code=2)
+    if not 0.0 <= args.thread_burst < 1.0 / args.rate:
+        raise CLIError("--thread-burst must be 0 or shorter than a period", exit_code=2)
     if args.rt_priority is not None:
         from hilrt.runtime.realtime import set_realtime_priority
 
