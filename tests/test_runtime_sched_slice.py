@@ -106,10 +106,32 @@ def test_nested_blocks_share_the_first_slice_until_the_last_closes() -> None:
 
 def test_none_yields_false_and_changes_nothing() -> None:
     default = _slice_ns()
-    with realtime.sched_slice(None) as took:
-        assert took is False
+    for seconds in (None, 0.0):
+        with realtime.sched_slice(seconds) as took:
+            assert took is False
+            assert _slice_ns() == default
         assert _slice_ns() == default
-    assert _slice_ns() == default
+
+
+def test_what_changes_inside_the_block_is_kept() -> None:
+    def nice_inside() -> tuple[int, int, int, int]:
+        tid = threading.get_native_id()
+        n0 = os.getpriority(os.PRIO_PROCESS, tid)
+        with realtime.sched_slice(1e-4):
+            os.setpriority(os.PRIO_PROCESS, tid, n0 + 3)  # raising nice needs no privileges
+        return n0, os.getpriority(os.PRIO_PROCESS, tid), _slice_ns(), _attr()[0]
+
+    def batch_inside() -> tuple[int, int]:
+        with realtime.sched_slice(1e-4):
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+            inside = _slice_ns()
+        return _attr()[0], _slice_ns() - inside
+
+    default = _slice_ns()
+    n0, n1, ns, policy = _in_thread(nice_inside)
+    assert (n1, ns, policy) == (n0 + 3, default, os.SCHED_OTHER)  # the nice set inside stays; slice restored
+    policy, change = _in_thread(batch_inside)
+    assert (policy, change) == (os.SCHED_BATCH, 0)  # moved to another policy inside: left as it is
 
 
 def test_unsupported_platform_yields_false_and_changes_nothing(monkeypatch: pytest.MonkeyPatch) -> None:

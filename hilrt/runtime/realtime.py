@@ -92,17 +92,18 @@ def sched_slice(seconds: float | None) -> Iterator[bool]:
     policy (``SCHED_OTHER``) and nice stay; the kernel clamps the slice to 0.1–100 ms. Threads under another
     policy (``SCHED_FIFO``) are left alone. Threads started inside the block inherit the slice. Blocks open at
     the same time in one thread (two executions on one loop) share the first one's slice until the last one
-    closes. ``None``, another platform, an older kernel: nothing happens (yields False).
+    closes. On the way out the thread's attributes are read again, so a nice value set inside the block stays,
+    and a thread moved to another policy inside it is left alone. ``None`` (or 0), another platform, an older
+    kernel: nothing happens (yields False).
     """
     blocks = getattr(_state, "blocks", 0)
     if blocks == 0:
-        attr = _get_attr() if seconds is not None else None
+        attr = _get_attr() if seconds is not None and seconds > 0 else None
         _state.ours = (
             attr is not None
             and attr[1] == os.SCHED_OTHER
-            and _set_runtime(attr, max(100_000, int((seconds or 0.0) * 1e9)))
+            and _set_runtime(attr, max(100_000, int(seconds * 1e9)))  # type: ignore[operator]
         )
-        _state.attr = attr
     _state.blocks = blocks + 1
     try:
         yield bool(_state.ours)
@@ -110,4 +111,6 @@ def sched_slice(seconds: float | None) -> Iterator[bool]:
         _state.blocks -= 1
         if _state.blocks == 0 and _state.ours:
             _state.ours = False
-            _set_runtime(_state.attr, 0)
+            now = _get_attr()
+            if now is not None and now[1] == os.SCHED_OTHER:
+                _set_runtime(now, 0)
