@@ -45,6 +45,13 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": [],
     },
+    "hoop_cmaes_96": {
+        # the seed's 48 iterations are a budget; stop.robust ends most runs before it, the others run out of
+        # generations with a mean that hits nominally but is not robust: this one lets them go on to 96
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, up to 96 generations (stop.robust)",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["generations=96"],
+    },
     "hoop_cmaes_robust": {
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, trained with the perturbations on (perturb.train)",
         "config": "configs/sim_hoop.yaml",
