@@ -38,6 +38,10 @@ def test_run_writes_a_run_directory(cfg_file: Path, tmp_path: Path, capsys) -> N
     assert run_dir.name.startswith("fake-")
     assert "2 generations, 6 rollouts" in out and str(run_dir) in out
     assert "gen 2/2" in err  # plain progress lines when stderr is not a terminal
+    # the summary line ends with the deployed policy as run (policy.json), which may hit where no generation's did
+    policy = json.loads((run_dir / "policy.json").read_text())
+    outcome = "a hit" if policy["success"] else "a miss"
+    assert f"its policy (policy.json) costs {policy['cost']:.4g}, {outcome}" in out
     for name in (
         "config.yaml",
         "rollouts.jsonl",

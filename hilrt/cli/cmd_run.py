@@ -11,6 +11,7 @@ import logging
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 from hilrt.cli import CLIError
 from hilrt.cli.common import add_config_args
@@ -301,8 +302,20 @@ def main(args: argparse.Namespace) -> int:
             f"; learned (the mean hits) at generation {c.learned['generation'] + 1} "
             f"(after {c.learned['rollouts']} rollouts)"
             if c.learned
-            else ("; the mean never hit" if c.mean_rollouts else "")
+            else ("; no generation's mean hit" if c.mean_rollouts else "")
         )
+        + _policy_outcome(runner.run_dir.policy())
         + f"\n{summary.path}"
     )
     return 0
+
+
+def _policy_outcome(policy: dict[str, Any] | None) -> str:
+    """The run's deployed policy (policy.json) as the summary line reports it: what it cost when it was run.
+
+    The final mean after the last generation is run once more and may hit where no generation's mean did, so the
+    line says so instead of leaving "no generation's mean hit" as the last word."""
+    if not policy or policy.get("cost") is None:
+        return ""
+    hit = "a hit" if policy.get("success") else "a miss"
+    return f"; its policy (policy.json) costs {float(policy['cost']):.4g}, {hit}"
