@@ -47,5 +47,7 @@ def test_robot_hoop_yes_runs_rollouts_through_the_cycle(
     # the camera reward: robot_hoop's Kinect is the twin's rendered camera, whose trail the reward scores
     assert "no camera is configured" not in err
     for r in executed:
-        # the camera saw the ball fly (an empty trail scores no throw distance and the empty-trail cost)
-        assert r["reward_parts"]["throw_distance"] > 0.3 and r["cost"] < 100, r
+        # the camera saw the ball (an empty trail scores exactly 0 throw distance and the empty-trail cost,
+        # ≥ 100); how far it went is the sample's physics, not the camera path's: a random sample on the
+        # wall-clock twin may lose the ball in the back-swing (0.25 m from the robot, twice this session)
+        assert r["reward_parts"]["throw_distance"] != 0.0 and r["cost"] < 100, r
