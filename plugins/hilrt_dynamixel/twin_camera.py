@@ -54,7 +54,7 @@ class TwinCameraOptions(BaseModel):
         0.15,
         gt=0.0,
         le=1.0,
-        description="colour image = 1920×1080 × this (0.15: 288×162, ≈ 14 ms to render here)",
+        description="colour image = 1920×1080 × this (0.15: 288×162, ≈ 5.4 ms to render here; docs/twin.md: cost)",
     )
     depth_scale: float = Field(
         0.3, gt=0.0, le=1.0, description="depth image = 512×424 × this (0.3: 154×127; docs/twin.md: cost)"
