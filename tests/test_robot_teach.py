@@ -3,6 +3,7 @@ emulated arms moved "by hand" along the shipped demonstration while limp; then `
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -49,8 +50,10 @@ def _config(tmp_path: Path) -> Path:
 
 
 def _lines(stream, q: queue.Queue) -> None:
-    for line in stream:
-        q.put(line)
+    # The test closes the child's pipe when it is done with it; the reader then ends like at end of file.
+    with contextlib.suppress(ValueError):
+        for line in stream:
+            q.put(line)
     q.put(None)
 
 
