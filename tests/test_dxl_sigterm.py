@@ -14,43 +14,16 @@ from pathlib import Path
 
 import pytest
 
-from hilrt_dynamixel import control_table as ct
-from hilrt_dynamixel.driver import DynamixelBus
+from tests.dxl_helpers import emulator, servo_states
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
 
-def _emulator(link: Path) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "hilrt", "dxl", "emulate", "--ids", "1-6", "--link", str(link)]
-    proc = subprocess.Popen([*cmd, "--duration", "120"], stdout=subprocess.PIPE, text=True)
-    assert proc.stdout is not None and proc.stdout.readline().strip() == str(link)
-    return proc
-
-
-async def _servo_states(port: str) -> list[tuple[int, int, int]]:
-    """(torque, goal, present) per servo, raw."""
-    bus = DynamixelBus(port, timeout=0.2)
-    await bus.open()
-    try:
-        out = []
-        for i in range(1, 7):
-            out.append(
-                (
-                    await bus.read(i, ct.TORQUE_ENABLE),
-                    await bus.read(i, ct.GOAL_POSITION, signed=True),
-                    await bus.read(i, ct.PRESENT_POSITION, signed=True),
-                )
-            )
-        return out
-    finally:
-        await bus.close()
-
-
 def test_sigterm_ends_in_hold_with_records_intact(tmp_path: Path) -> None:
     links = {s: tmp_path / f"tty-{s}" for s in ("left", "right")}
-    emus = [_emulator(p) for p in links.values()]
+    emus = [emulator(p) for p in links.values()]
     run = None
     try:
         sets = ["backend.without_ball=true", f"output.dir={tmp_path / 'runs'}", "bus.enabled=false"]
@@ -78,7 +51,7 @@ def test_sigterm_ends_in_hold_with_records_intact(tmp_path: Path) -> None:
         assert len(lines) >= 2 and all(json.loads(x)["rollout_id"] >= 0 for x in lines)
         time.sleep(0.3)  # a held servo settles on its goal
         for side, link in links.items():
-            for i, (torque, goal, present) in enumerate(asyncio.run(_servo_states(str(link))), 1):
+            for i, (torque, goal, present) in enumerate(asyncio.run(servo_states(str(link))), 1):
                 # holding: the goal is where it stands (not a point further along the swing), or torque off
                 assert torque == 0 or abs(goal - present) <= 200, (side, i, torque, goal, present)
     finally:

@@ -20,36 +20,11 @@ from pathlib import Path
 
 import pytest
 
-from hilrt_dynamixel import control_table as ct
-from hilrt_dynamixel.driver import DynamixelBus
+from tests.dxl_helpers import emulator, servo_states
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "hil_loop.yaml"
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
-
-
-def _emulator(link: Path) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "hilrt", "dxl", "emulate", "--ids", "1-6", "--link", str(link)]
-    proc = subprocess.Popen([*cmd, "--duration", "120"], stdout=subprocess.PIPE, text=True)
-    assert proc.stdout is not None and proc.stdout.readline().strip() == str(link)
-    return proc
-
-
-async def _servo_states(port: str) -> list[tuple[int, int, int]]:
-    """(torque, goal, present) per servo, raw."""
-    bus = DynamixelBus(port, timeout=0.2)
-    await bus.open()
-    try:
-        return [
-            (
-                await bus.read(i, ct.TORQUE_ENABLE),
-                await bus.read(i, ct.GOAL_POSITION, signed=True),
-                await bus.read(i, ct.PRESENT_POSITION, signed=True),
-            )
-            for i in range(1, 7)
-        ]
-    finally:
-        await bus.close()
 
 
 def _drain(fd: int, seconds: float) -> bytes:
@@ -66,7 +41,7 @@ def _drain(fd: int, seconds: float) -> bytes:
 @pytest.mark.parametrize(("key", "on_estop"), [(b" ", "hold"), (b"e", "torque_off")])
 def test_the_estop_key_works_with_yes(tmp_path: Path, key: bytes, on_estop: str) -> None:
     links = {s: tmp_path / f"tty-{s}" for s in ("left", "right")}
-    emus = [_emulator(p) for p in links.values()]
+    emus = [emulator(p) for p in links.values()]
     master, slave = pty.openpty()
     run = None
     try:
@@ -107,7 +82,7 @@ def test_the_estop_key_works_with_yes(tmp_path: Path, key: bytes, on_estop: str)
         assert max(r["generation"] for r in records) < 49  # stopped long before the last generation
         time.sleep(0.3)  # a held servo settles on its goal
         for side, link in links.items():
-            for i, (torque, goal, present) in enumerate(asyncio.run(_servo_states(str(link))), 1):
+            for i, (torque, goal, present) in enumerate(asyncio.run(servo_states(str(link))), 1):
                 if on_estop == "torque_off":
                     assert torque == 0, (side, i, torque, goal, present)
                 else:  # holding: torque on, the goal where it stands (not a point further along the swing)

@@ -49,6 +49,19 @@ def _config(tmp_path: Path) -> Path:
     return path
 
 
+def _assert_records_the_hand(rec) -> None:
+    """The recording holds the hand's motion (the shipped demonstration played into the limp joints)."""
+    ref = load_demonstration(DEMO)
+    for name in ("left_joint2", "left_joint3", "right_joint2", "right_joint3"):
+        r, d = rec.column(name), ref.column(name)
+        # the whole swing was captured: start, extreme and end angles of the hand's motion
+        assert abs(r[0] - d[0]) < 0.02 and abs(r[-1] - d[-1]) < 0.02, name
+        assert abs(r.max() - d.max()) < 0.02 and abs(r.min() - d.min()) < 0.02, name
+    # …and with the same timing: the recording's motion lasts as long as the demonstration's
+    moving = lambda demo: np.ptp(demo.t[np.abs(np.gradient(demo.column("left_joint3"), demo.t)) > 0.2])  # noqa: E731
+    assert abs(moving(rec) - moving(ref)) < 0.1
+
+
 def _lines(stream, q: queue.Queue) -> None:
     # The test closes the child's pipe when it is done with it; the reader then ends like at end of file.
     with contextlib.suppress(ValueError):
@@ -131,16 +144,8 @@ def test_record_by_hand_through_a_pty_then_show(tmp_path: Path) -> None:
     assert "● rec" in "".join(seen)  # the live joint display
 
     rec = load_demonstration(out)  # the loader reads it
-    ref = load_demonstration(DEMO)
     assert abs(rec.rate - 250.0) < 1.0
-    for name in ("left_joint2", "left_joint3", "right_joint2", "right_joint3"):
-        r, d = rec.column(name), ref.column(name)
-        # the whole swing was captured: start, extreme and end angles of the hand's motion
-        assert abs(r[0] - d[0]) < 0.02 and abs(r[-1] - d[-1]) < 0.02, name
-        assert abs(r.max() - d.max()) < 0.02 and abs(r.min() - d.min()) < 0.02, name
-    # …and with the same timing: the recording's motion lasts as long as the demonstration's
-    moving = lambda demo: np.ptp(demo.t[np.abs(np.gradient(demo.column("left_joint3"), demo.t)) > 0.2])  # noqa: E731
-    assert abs(moving(rec) - moving(ref)) < 0.1
+    _assert_records_the_hand(rec)
 
     png = tmp_path / "fit.png"
     assert cli(["demo", "show", str(out), "--out", str(png), "--json"]) == 0
@@ -187,13 +192,7 @@ def test_record_by_hand_on_the_physics_twin_then_show(tmp_path: Path, capsys) ->
             "--set", f"backend.emulator_hand={DEMO}", "--set", "backend.emulator_hand_delay=2.5",
             "--set", "backend.timeout=0.1"]  # fmt: skip
     assert cli(argv) == 0
-    rec, ref = load_demonstration(out), load_demonstration(DEMO)
-    for name in ("left_joint2", "left_joint3", "right_joint2", "right_joint3"):
-        r, d = rec.column(name), ref.column(name)
-        assert abs(r[0] - d[0]) < 0.02 and abs(r[-1] - d[-1]) < 0.02, name
-        assert abs(r.max() - d.max()) < 0.02 and abs(r.min() - d.min()) < 0.02, name
-    moving = lambda demo: np.ptp(demo.t[np.abs(np.gradient(demo.column("left_joint3"), demo.t)) > 0.2])  # noqa: E731
-    assert abs(moving(rec) - moving(ref)) < 0.1
+    _assert_records_the_hand(load_demonstration(out))
     capsys.readouterr()
     assert cli(["demo", "show", str(out), "--out", str(tmp_path / "fit.png"), "--json"]) == 0
     errors = {e["joint"]: e["rms"] for e in json.loads(capsys.readouterr().out)["errors"]}

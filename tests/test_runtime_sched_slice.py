@@ -175,6 +175,19 @@ def test_config_bounds() -> None:
             RuntimeConfig(sched_slice=bad)
 
 
+def _slice_at_each_read(arm) -> list[int]:
+    """The calling thread's slice, appended at each of ``arm``'s reads (inside the execution)."""
+    seen: list[int] = []
+    read = arm.read
+
+    async def reading():
+        seen.append(_slice_ns())
+        return await read()
+
+    arm.read = reading
+    return seen
+
+
 async def test_execute_on_the_virtual_clock_never_touches_the_slice(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[object] = []
     real = realtime._syscall
@@ -182,14 +195,7 @@ async def test_execute_on_the_virtual_clock_never_touches_the_slice(monkeypatch:
     default = _slice_ns()
     plan = swing_plan(duration=0.5)
     _clock, arms, rt = setup(plan, sched_slice=1e-4)
-    seen: list[int] = []
-    read = arms[SIDES[0]].read
-
-    async def reading():
-        seen.append(_slice_ns())
-        return await read()
-
-    arms[SIDES[0]].read = reading  # type: ignore[method-assign]
+    seen = _slice_at_each_read(arms[SIDES[0]])
     r = await rt.execute(plan)
     assert r.ok
     assert rt.sched_slice_taken is False
@@ -209,14 +215,7 @@ async def test_execute_on_the_wall_clock_holds_the_slice_while_it_runs(slice_s: 
         watchdog_missed_deadlines=10_000, barrier_timeout=2.0, goal_time_tolerance=2.0, sched_slice=slice_s
     )
     rt = Runtime(arms, clock, cfg)
-    seen: list[int] = []
-    read = arms[SIDES[0]].read
-
-    async def reading():
-        seen.append(_slice_ns())
-        return await read()
-
-    arms[SIDES[0]].read = reading  # type: ignore[method-assign]
+    seen = _slice_at_each_read(arms[SIDES[0]])
     try:
         r = await rt.execute(plan)
     finally:
