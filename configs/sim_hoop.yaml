@@ -22,6 +22,9 @@ policy:
   codec: mirrored
   n_basis: 15
   fit: lwr
+  # A sample whose plan the validation rejects (it never moves the arms) is drawn again, up to 30 times, so every
+  # sample told is a throw (docs/learning.md "Redrawing rejected plans"; measured: docs/results.md).
+  redraw_rejected: 30
 # What varies between real throws (docs/learning.md "Perturbations"; the amounts and why: docs/results.md
 # "Perturbations"): used by `hilrt evaluate --perturb`, stop.robust's replays, and the training samples (train).
 perturb:
@@ -34,6 +37,10 @@ perturb:
 optimizer:
   name: cmaes
   sigma0: 1.0
+  # Once the mean hits, σ × 0.3: the samples then search around a mean that hits instead of jumping across the
+  # region that hits (docs/optimizers.md; measured: docs/results.md). The seed's plain CMA-ES: --set
+  # optimizer.sigma_on_learned=null --set policy.redraw_rejected=0.
+  sigma_on_learned: 0.3
 evaluator:
   name: process
 backend:

@@ -300,3 +300,40 @@ def test_a_run_directory_in_use_is_refused(tmp_path: Path, pm: PluginManager) ->
     holder.unlock()
     Runner.resume(runner.run_dir.path, generations=2, manager=pm, parts=PARTS).run()
     assert len(RunDir.open(runner.run_dir.path).generations()) == 2
+
+
+def test_rejected_plans_are_redrawn_before_they_are_told(tmp_path: Path, pm: PluginManager) -> None:
+    def invalid(cfg: ExperimentConfig, out: str) -> tuple[int, list[int]]:
+        run(cfg, pm, tmp_path / out)
+        rd = RunDir.open(tmp_path / out)
+        return sum(not r["valid"] for r in rd.rollouts()), [g.get("redrawn", 0) for g in rd.generations()]
+
+    cfg = fake_cfg(tmp_path, generations=3)
+    cfg.optimizer = PluginSection(name="fake", popsize=6, sigma0=2.0)
+    told_rejected, _ = invalid(cfg, "penalties")
+    assert told_rejected > 0  # the baseline: σ 2 against the fake's |x| ≤ 3 rejects some plans
+    cfg.policy.redraw_rejected = 30
+    told_rejected, redrawn = invalid(cfg, "redrawn")
+    assert told_rejected == 0 and sum(redrawn) > 0
+
+
+def test_an_optimiser_without_redraw_tells_the_penalties_with_a_warning(
+    tmp_path: Path, pm: PluginManager, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import hilrt.testing.fakes as fakes
+
+    monkeypatch.delattr(fakes.FakeOptimizer, "redraw")
+    cfg = fake_cfg(tmp_path, generations=2)
+    cfg.optimizer = PluginSection(name="fake", popsize=6, sigma0=2.0)
+    cfg.policy.redraw_rejected = 30
+    with caplog.at_level("WARNING"):
+        run(cfg, pm, tmp_path / "r")
+    assert "cannot redraw" in caplog.text
+    assert any(not r["valid"] for r in RunDir.open(tmp_path / "r").rollouts())
+
+
+def test_the_optimiser_hears_once_that_the_mean_hit(tmp_path: Path, pm: PluginManager) -> None:
+    runner = run(fake_cfg(tmp_path, generations=12), pm, tmp_path / "r")
+    means = [g["mean_success"] for g in RunDir.open(tmp_path / "r").generations()]
+    assert runner.counters.learned is not None and sum(means) >= 2  # the mean hits more than once
+    assert getattr(runner.optimizer, "learned_calls", 0) == 1  # told once: at the first hit

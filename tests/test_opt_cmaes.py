@@ -143,3 +143,19 @@ def test_restarts_grow_the_population_when_pycma_stalls(mode):
     other = make("cmaes", {"restarts": mode, "max_restarts": 3}, seed=99)
     other.load_state_dict(restarting.state_dict())
     assert np.array_equal(other.ask(), restarting.ask())
+
+
+def test_sigma_on_learned_shrinks_sigma_once_the_mean_hits():
+    plain, shrunk = make("cmaes", d=20, seed=2), make("cmaes", {"sigma_on_learned": 0.3}, d=20, seed=2)
+    run(plain, quadratic, 3)
+    run(shrunk, quadratic, 3)
+    assert shrunk.es.sigma == plain.es.sigma
+    plain.on_learned()
+    shrunk.on_learned()
+    assert shrunk.es.sigma == pytest.approx(0.3 * plain.es.sigma)
+    # the smaller σ is the strategy's state: a resumed run samples with it
+    resumed = make("cmaes", {"sigma_on_learned": 0.3}, d=20, seed=7)
+    resumed.load_state_dict(shrunk.state_dict())
+    assert np.array_equal(resumed.ask(), shrunk.ask())
+    spread = lambda o: float(np.std(o.ask() - o.mean))  # noqa: E731
+    assert spread(shrunk) < 0.5 * spread(plain)

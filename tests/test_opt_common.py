@@ -5,12 +5,14 @@ from __future__ import annotations
 import importlib.metadata as md
 import json
 import pickle
+import warnings
 
 import numpy as np
 import pytest
 from opt_helpers import OPTIMIZERS, make, manager, quadratic, rosenbrock, run
 
 from hilrt.learn.optimizer import Optimizer
+from hilrt.learn.redraw import redraw_rejected
 from hilrt.plugins import NotBuiltError  # noqa: F401  (the plugins must not raise it any more)
 
 # Rollout budgets: roughly equal across optimisers (CMA-ES's popsize is 6 at d = 2, GrouPS's 20).
@@ -172,3 +174,28 @@ def test_extra_context_keys_are_ignored_and_scales_accepted(name):
     opt = make(name, scales=np.array([0.5, 2.0]), experiment=None, codec="whatever")
     x = opt.ask()
     assert x.shape[1] == 2
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_redrawn_rows_keep_the_search_on_the_feasible_side(name):
+    # the sphere's optimum (1.5, 1.5) is infeasible (x0 > 0 is rejected): every told row is feasible, and
+    # the optimiser takes the redrawn rows in its update without complaint
+    opt = make(name, seed=3)
+    feasible = lambda row: row[0] <= 0.0  # noqa: E731
+    redrawn = 0
+    for _ in range(6):
+        pending = opt.ask()
+        x, n = redraw_rejected(pending, feasible, opt.redraw, max_tries=50)
+        redrawn += n
+        assert all(feasible(row) for row in x)
+        assert np.all(x >= -5.0) and np.all(x <= 5.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            opt.tell(x, quadratic(x))
+    assert redrawn > 0
+
+
+def test_redraw_without_a_pending_ask_is_an_error():
+    for name in ("cmaes", "groups", "power"):
+        with pytest.raises(RuntimeError, match="pending"):
+            make(name).redraw(0)

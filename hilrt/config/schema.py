@@ -129,6 +129,12 @@ class PolicyConfig(Section):
     invalid_penalty: float = Field(
         10.0, description="cost of a rejected plan, added to a term that grows with the violation"
     )
+    redraw_rejected: int = Field(
+        0,
+        ge=0,
+        description="redraw a sample whose plan the validation rejects, up to this many times, before it is "
+        'told with its penalty (0: tell every draw; docs/learning.md "Redrawing rejected plans")',
+    )
 
 
 class RuntimeConfig(Section):

@@ -19,6 +19,14 @@ class Optimizer(Protocol):
     shape (popsize,). ``best`` is (x, cost) of the best rollout told so far. ``state_dict`` must be
     JSON/pickle-able and restore the exact random state, so a resumed run continues identically.
     ``diagnostics()`` returns per-generation values worth recording (σ, GrouPS's α matrix, …).
+
+    Optional methods the runner uses when a plugin has them:
+
+    - ``redraw(i) -> array, shape (d,)``: a new draw in place of row ``i`` of the pending ``ask()``; the runner
+      then tells the batch with it in that row (``policy.redraw_rejected``: a sample whose plan the validation
+      rejects is drawn again).
+    - ``on_learned() -> None``: called once, when the run's mean rollout first hits (the run has "learned").
+      Only the event is passed on, never the mean's cost.
     """
 
     popsize: int

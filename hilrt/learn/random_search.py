@@ -66,15 +66,22 @@ class RandomSearch:
 
     def ask(self) -> np.ndarray:
         """Array, shape (popsize, d)."""
+        return self._draw(self.popsize)
+
+    def _draw(self, n: int) -> np.ndarray:
         p, c = self.problem, self.config
         std = c.sigma * p.scales
         lo, hi = (p.lower, p.upper) if c.bounds else (np.full(p.dim, -np.inf), np.full(p.dim, np.inf))
         if c.distribution == "gaussian":
-            x = p.x0 + std * self._rng.standard_normal((self.popsize, p.dim))
+            x = p.x0 + std * self._rng.standard_normal((n, p.dim))
             return np.clip(x, lo, hi)
         half = math.sqrt(3.0) * std
         a, b = np.maximum(p.x0 - half, lo), np.minimum(p.x0 + half, hi)
-        return a + (b - a) * self._rng.random((self.popsize, p.dim))
+        return a + (b - a) * self._rng.random((n, p.dim))
+
+    def redraw(self, i: int) -> np.ndarray:
+        """A new sample in place of row ``i`` of the last ``ask()`` (its plan was rejected), shape (d,)."""
+        return self._draw(1)[0]
 
     def tell(self, x: np.ndarray, costs: np.ndarray) -> None:
         x, costs = check_tell(x, costs, self.problem.dim)

@@ -38,6 +38,7 @@ from hilrt.learn.episode import Parts, RolloutTask, make_tasks, rollout_seed
 from hilrt.learn.evaluator import Evaluator, EvaluatorError, log
 from hilrt.learn.progress import Progress
 from hilrt.learn.records import decoded_parameters, generation_record, rollout_record, to_jsonable
+from hilrt.learn.redraw import redraw_rejected
 from hilrt.learn.rundir import RunDir
 from hilrt.plugins import PluginManager
 from hilrt.types import RolloutResult
@@ -173,6 +174,9 @@ class Counters:
     robust_streak: int = 0  # generations in a row whose mean hit nominally and in stop.robust.hits replays
     robust: dict[str, Any] | None = None  # {"generation", "rollouts", "hits", "replays"}: the first such mean
     checks: int = 0  # perturbed replays of the mean run for stop.robust (not told)
+    redrawn: int = (
+        0  # samples drawn again because their plan was rejected (policy.redraw_rejected; never run)
+    )
     # the checked mean with the fewest misses so far (then the most replays): {"generation", "hits", "replays",
     # "x", "cost", "success"}; the policy of a stop.robust run that ends before a robust generation
     robust_best: dict[str, Any] | None = None
@@ -302,6 +306,16 @@ class Runner:
             raise ConfigError(
                 f"optimizer {cfg.optimizer.name!r} cannot start on this policy: {exc}"
             ) from None
+        self._redraw = None
+        if cfg.policy.redraw_rejected > 0:
+            self._redraw = getattr(self.optimizer, "redraw", None)
+            if not callable(self._redraw):
+                self._redraw = None
+                log.warning(
+                    "optimizer %r cannot redraw a sample (it has no redraw method): policy.redraw_rejected is "
+                    "ignored, rejected plans are told with their penalty",
+                    cfg.optimizer.name,
+                )
         state = self._resume_state
         if state is not None:
             if state.get("optimizer_name") != cfg.optimizer.name:
@@ -484,6 +498,15 @@ class Runner:
         c, cfg = self.counters, self.cfg
         t0 = time.perf_counter()
         x = np.asarray(self.optimizer.ask(), dtype=float)
+        redrawn = 0
+        if self._redraw is not None:
+            x, redrawn = redraw_rejected(
+                x,
+                lambda row: self.policy.plan(row).plan is not None,
+                self._redraw,
+                cfg.policy.redraw_rejected,
+            )
+            c.redrawn += redrawn
         perturb, perturb_seed = self._train_perturb(c.generation)
         tasks = make_tasks(cfg.seed, c.generation, c.rollouts, x, perturb=perturb, perturb_seed=perturb_seed)
         self._seeds = {t.rollout_id: t.seed for t in tasks}
@@ -523,6 +546,11 @@ class Runner:
                     "rollouts": c.rollouts,  # samples told before this generation: what the mean was learnt from
                     "cost": float(mean_result.cost),
                 }
+                # an optimiser may change its search once its mean hits (cmaes: sigma_on_learned); the mean's
+                # cost itself is never told
+                on_learned = getattr(self.optimizer, "on_learned", None)
+                if callable(on_learned):
+                    on_learned()
         checked: int | None = None
         replayed: int | None = None
         if cfg.stop.robust is not None and mean_result is not None and mean_task is not None:
@@ -593,6 +621,7 @@ class Runner:
         )
         rec["told_costs"] = to_jsonable(costs)
         rec["failed"] = int(sum(r.failed for r in results))
+        rec["redrawn"] = redrawn
         rec["mean_cost"] = to_jsonable(float(mean_result.cost)) if mean_result is not None else None
         rec["mean_success"] = bool(mean_result.success) if mean_result is not None else None
         rec["mean_executed"] = bool(mean_result.executed) if mean_result is not None else None
@@ -779,4 +808,5 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "robust": c.robust,
         "checks": c.checks,
         "robust_best": c.robust_best,
+        "redrawn": c.redrawn,
     }

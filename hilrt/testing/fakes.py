@@ -245,6 +245,13 @@ class FakeOptimizer:
         z = self.rng.standard_normal((self.popsize, self.mean.size))
         return np.clip(self.mean + self.sigma * z, self.lower, self.upper)
 
+    def redraw(self, i: int) -> np.ndarray:
+        z = self.rng.standard_normal(self.mean.size)
+        return np.clip(self.mean + self.sigma * z, self.lower, self.upper)
+
+    def on_learned(self) -> None:
+        self.learned_calls = getattr(self, "learned_calls", 0) + 1
+
     def tell(self, x: np.ndarray, costs: np.ndarray) -> None:
         order = np.argsort(costs)
         self.mean = x[order[: max(1, self.popsize // 2)]].mean(axis=0)

@@ -38,6 +38,13 @@ class CMAESConfig(BaseModel):
         description="when pycma signals a stall (tolfun, tolx, …): restart from x0 with a doubled population (ipop), "
         "or alternate that with small-population, small-σ runs (bipop); none: keep asking the stalled strategy",
     )
+    sigma_on_learned: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="multiply σ by this once the run's mean first hits (the runner's on_learned): from "
+        "finding the hitting region to centring the mean in it; none: pycma's σ throughout",
+    )
     max_restarts: int = Field(9, ge=0, description="restarts at most")
     incpopsize: float = Field(2.0, gt=1.0, description="population factor of each large-regime restart")
     verbose: bool = Field(False, description="print pycma's one-line progress every generation")

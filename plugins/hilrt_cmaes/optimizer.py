@@ -195,6 +195,26 @@ class CMAES:
         self._pending = len(xs)
         return np.array(xs, dtype=float)
 
+    def redraw(self, i: int) -> np.ndarray:
+        """A new sample in place of row ``i`` of the pending ``ask()`` (its plan was rejected), shape (d,); tell
+        the batch with it in row ``i``. pycma keeps every sample it handed out, so it recognises the new one,
+        as in its own rejection sampling (``ask_and_eval``)."""
+        if self._pending == 0:
+            raise RuntimeError("cmaes: redraw() without a pending ask()")
+        if not 0 <= i < self._pending:
+            raise IndexError(f"cmaes: redraw({i}) outside the pending batch of {self._pending}")
+        with _private_global_rng(self):
+            return np.asarray(self.es.ask(1)[0], dtype=float)
+
+    def on_learned(self) -> None:
+        """The run's mean hit for the first time: σ × ``sigma_on_learned`` (if set), so the later samples search
+        around a mean that hits instead of jumping across the region that hits. With σ ≈ 0.7 in 54 dimensions
+        the mean moves by σ·√(d/μ_eff) ≈ 2 units a generation and each new mean is a new point at the region's
+        edge (docs/results.md); pycma's step-size control carries on from the smaller σ."""
+        f = self.config.sigma_on_learned
+        if f is not None:
+            self.es.sigma *= f
+
     def tell(self, x: np.ndarray, costs: np.ndarray) -> None:
         """Costs of the rows of the last ``ask()`` (NaN/inf count as worse than every finite cost)."""
         x, costs = check_tell(x, costs, self.problem.dim, self._pending or None)

@@ -179,6 +179,17 @@ class GrouPS:
             x = np.clip(x, self.problem.lower, self.problem.upper)
         return x
 
+    def redraw(self, i: int) -> np.ndarray:
+        """A new sample in place of row ``i`` of the pending ``ask()`` (its plan was rejected), shape (d,): a
+        fresh latent z and noise, z kept for ``tell`` in row ``i``."""
+        if self._pending_Z is None:
+            raise RuntimeError(f"{self.name}: redraw() without a pending ask()")
+        z = self._rng.standard_normal(self.k)
+        e = self._rng.standard_normal(self.problem.dim) / np.sqrt(self.tau[self._group_of])
+        self._pending_Z[i] = z
+        x = (self.M + self.W @ z + e) * self._unit
+        return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
+
     def tell(self, x: np.ndarray, costs: np.ndarray, executed: np.ndarray | None = None) -> None:
         """Costs of the rows of the last ``ask()``, in the same order (NaN/inf rank last); ``executed`` (bool,
         shape (n,), optional) marks the rows that ran as a throw: with ``elite_pool: executed`` only those can be

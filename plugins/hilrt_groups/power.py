@@ -82,6 +82,13 @@ class PoWER:
         self._pending = len(x)
         return x
 
+    def redraw(self, i: int) -> np.ndarray:
+        """A new sample in place of row ``i`` of the pending ``ask()`` (its plan was rejected), shape (d,)."""
+        if not self._pending:
+            raise RuntimeError("power: redraw() without a pending ask()")
+        x = self.theta + self.sigma * self._rng.standard_normal(self.problem.dim)
+        return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
+
     def _weights(self, costs: np.ndarray) -> np.ndarray:
         m = len(costs)
         if self.config.weights == "rank":
