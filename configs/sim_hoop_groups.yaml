@@ -19,6 +19,8 @@ policy:
   codec: offsets
   n_basis: 15
   fit: lwr
+  # Rejected plans are drawn again (configs/sim_hoop.yaml; docs/learning.md "Redrawing rejected plans").
+  redraw_rejected: 30
 # The stop rule and perturbations of configs/sim_hoop.yaml (why: docs/results.md "Perturbations").
 stop:
   robust: {replays: 20, hits: 19, streak: 1}
@@ -38,6 +40,8 @@ optimizer:
   scale: 0.8
   init_tau: 0.667
   init_w_std: 0.3
+  # Once the mean hits, the exploration × 0.3 (as sim_hoop's sigma_on_learned; docs/optimizers.md).
+  scale_on_learned: 0.3
 evaluator:
   name: process
 backend:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -369,3 +370,21 @@ def test_a_batch_without_a_throw_is_ranked_by_its_penalties():
 
     m = mean_after("executed")
     assert np.array_equal(m, mean_after("all")) and not np.array_equal(m, make("groups", seed=3).mean)
+
+
+def test_scale_on_learned_shrinks_the_exploration_and_keeps_the_mean():
+    plain = make("groups", d=20, seed=2)
+    shrunk = make("groups", {"scale_on_learned": 0.3}, d=20, seed=2)
+    run(plain, quadratic, 3)
+    run(shrunk, quadratic, 3)
+    before = shrunk.mean.copy()
+    plain.on_learned()
+    shrunk.on_learned()
+    assert np.allclose(shrunk.mean, before) and np.allclose(plain.mean, before)
+    spread = lambda o: float(np.std(o.ask() - o.mean))  # noqa: E731
+    assert spread(shrunk) == pytest.approx(0.3 * spread(plain), rel=0.35)
+    # the smaller unit is part of the state: a resumed run samples with it
+    resumed = make("groups", {"scale_on_learned": 0.3}, d=20, seed=9)
+    resumed.load_state_dict(json.loads(json.dumps(shrunk.state_dict())))
+    x = shrunk.ask()
+    assert np.array_equal(resumed.ask(), x)

@@ -79,6 +79,13 @@ class PowerConfig(BaseModel):
         gt=0.0,
         description="unit of the space the update works in, per normalised parameter: exploration std ≈ 1.2·scale",
     )
+    scale_on_learned: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="multiply scale by this once the run's mean first hits (the runner's on_learned), keeping "
+        "the mean: the exploration shrinks by the same factor; none: the same scale throughout",
+    )
 
     @model_validator(mode="after")
     def _elites_fit(self) -> PowerConfig:
@@ -156,6 +163,7 @@ class GrouPS:
         self._rng = np.random.default_rng(problem.seed)
         d = problem.dim
         self._unit = config.scale * problem.scales  # y = x / unit is the space of the model
+        self._scale_factor = 1.0  # scale_on_learned applied (the unit is config.scale · this · scales)
         self.M = problem.x0 / self._unit
         self.W = getattr(config, "init_w_std", 0.0) * self._rng.standard_normal((d, self.k))
         self.tau = np.full(len(self.groups), float(config.init_tau))
@@ -189,6 +197,16 @@ class GrouPS:
         self._pending_Z[i] = z
         x = (self.M + self.W @ z + e) * self._unit
         return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
+
+    def on_learned(self) -> None:
+        """The run's mean hit for the first time: the update's unit × ``scale_on_learned`` (if set), M rescaled
+        so the mean stays where it is. GrouPS's exploration settles at ≈ 1.2 units whatever it starts from
+        (the priors and the anti-convergence factor), so a smaller σ must be a smaller unit."""
+        f = self.config.scale_on_learned
+        if f is not None:
+            self.M = self.M / f
+            self._scale_factor *= f
+            self._unit = self.config.scale * self.problem.scales * self._scale_factor
 
     def tell(self, x: np.ndarray, costs: np.ndarray, executed: np.ndarray | None = None) -> None:
         """Costs of the rows of the last ``ask()``, in the same order (NaN/inf rank last); ``executed`` (bool,
@@ -261,6 +279,7 @@ class GrouPS:
             "evaluations": self._evaluations,
             "alpha_history": self._alpha_history,
             "last": self._last,
+            "scale_factor": self._scale_factor,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -287,6 +306,8 @@ class GrouPS:
         self._evaluations = int(state["evaluations"])
         self._alpha_history = [list(a) for a in state["alpha_history"]]
         self._last = dict(state["last"])
+        self._scale_factor = float(state.get("scale_factor", 1.0))  # checkpoints before scale_on_learned: 1
+        self._unit = self.config.scale * self.problem.scales * self._scale_factor
 
     # -- diagnostics --------------------------------------------------------------------------------------
     def _summary(self, res: VBResult, w: np.ndarray, costs: np.ndarray, n_bad: int) -> dict[str, Any]:
@@ -316,6 +337,7 @@ class GrouPS:
             "latent_dim": self.k,
             "tau": self.tau.tolist(),
             "noise_std": noise_std,
+            "scale_factor": self._scale_factor,
             "mean": self.mean.tolist(),
             "best_cost": self._best.cost if math.isfinite(self._best.cost) else None,
             **self._last,
