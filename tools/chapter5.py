@@ -41,21 +41,16 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "replays": False,
     },
     "hoop_cmaes": {
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54)",
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, σ × 0.3 once the mean hits",
         "config": "configs/sim_hoop.yaml",
         "sets": [],
     },
-    "hoop_cmaes_96": {
-        # the seed's 48 iterations are a budget; stop.robust ends most runs before it, the others run out of
-        # generations with a mean that hits nominally but is not robust: this one lets them go on to 96
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, up to 96 generations (stop.robust)",
+    "hoop_cmaes_plain": {
+        # the seed's CMA-ES as session 3 ran it (a368429): every draw told, rejected plans with their penalty,
+        # σ left to pycma after the mean hits; the baseline of the two changes the hoop configs make
+        "label": "§5.3.2 sim hoop, plain CMA-ES σ0 1.0 (rejected draws told, σ never shrunk)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["generations=96"],
-    },
-    "hoop_cmaes_robust": {
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0, trained with the perturbations on (perturb.train)",
-        "config": "configs/sim_hoop.yaml",
-        "sets": ["perturb.train=true"],
+        "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0"],
     },
     "hoop_groups_offsets": {
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
