@@ -290,7 +290,9 @@ def main(args: argparse.Namespace) -> int:
     first = c.first_success
     print(
         f"{runner.cfg.name}: {c.generation} generations, {c.rollouts} rollouts in {summary.wall_time:.1f} s "
-        f"(stopped: {summary.stop_reason}); best cost {summary.best_cost:.4g}"
+        f"(stopped: {summary.stop_reason})"
+        + (f" ({c.redrawn} rejected draws redrawn, never run)" if c.redrawn else "")
+        + f"; best cost {summary.best_cost:.4g}"
         + (
             f"; first success at generation {first['generation'] + 1} (rollout {first['rollout_id']}, "
             f"after {first['rollout_id'] + 1} rollouts)"
