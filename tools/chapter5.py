@@ -217,6 +217,8 @@ def seed_record(run: Path) -> dict[str, Any]:
         "final_mean_success": policy.get("success"),
         "best_cost": best["cost"] if best else None,
         "invalid": sum(not r["valid"] for r in rolls),
+        # draws whose plan was rejected and drawn again (policy.redraw_rejected), never run nor told
+        "redrawn": sum(g.get("redrawn") or 0 for g in gens),
         "failed": sum(bool(r.get("failure")) for r in rolls),
         "wall_s": bench.get("wall_s"),
         "cpu_s": bench.get("cpu_s"),
@@ -429,9 +431,9 @@ def tables(runs: Path | Sequence[Path]) -> str:
         per.append(
             "| seed | learned: generation (rollouts) | first lucky: generation (rollouts) | robust: generation "
             "(rollouts), perturbed hits | demonstration's cost, m | final mean: cost, m, hit | perturbed replays: "
-            "hits | generations run | wall / CPU, s | load |"
+            "hits | generations run | rejected plans: penalised / redrawn | wall / CPU, s | load |"
         )
-        per.append("|---|---|---|---|---|---|---|---|---|---|")
+        per.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for r in s["runs"]:
             load = "–" if r["load"][0] is None else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
             wc = f"{_f(r['wall_s'], '{:.0f}')} / {_f(r['cpu_s'], '{:.0f}')}"
@@ -448,7 +450,7 @@ def tables(runs: Path | Sequence[Path]) -> str:
             fm = f"{_f(r['final_mean_cost'])}, {'hit' if r['final_mean_success'] else 'miss'}"
             rep = f"{r['replay_hits']}/{r['replay_repeats']}" if "replay_hits" in r else "–"
             per.append(
-                f"| {r['seed']} | {lg} | {fl} | {_robust_cell(r)} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {wc} | {load} |"
+                f"| {r['seed']} | {lg} | {fl} | {_robust_cell(r)} | {_f(r['demo_cost'])} | {fm} | {rep} | {r['generations']} | {r['invalid']} / {r['redrawn']} | {wc} | {load} |"
             )
     if len(lines) == 2:
         lines = []
