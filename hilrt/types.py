@@ -52,6 +52,14 @@ class JointState:
     velocity: np.ndarray
     effort: np.ndarray | None = None
 
+    def __init__(
+        self, t: float, position: np.ndarray, velocity: np.ndarray, effort: np.ndarray | None = None
+    ) -> None:
+        # Every control tick builds one per arm: filling __dict__ directly costs half the generated frozen
+        # __init__ (which goes through object.__setattr__ per field). Still frozen: setattr raises.
+        d = self.__dict__
+        d["t"], d["position"], d["velocity"], d["effort"] = t, position, velocity, effort
+
 
 @dataclass(frozen=True)
 class JointCommand:
@@ -64,6 +72,10 @@ class JointCommand:
 
     position: np.ndarray
     velocity: np.ndarray | None = None
+
+    def __init__(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        d = self.__dict__  # one per arm and control tick: see JointState.__init__
+        d["position"], d["velocity"] = position, velocity
 
 
 @dataclass(frozen=True)

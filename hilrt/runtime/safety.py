@@ -21,9 +21,10 @@ class CommandClamp:
     stale previous command can never ask for more than the rated speed), then the position is clipped into
     ``[lower, upper]``; the velocity feed-forward is clipped to ``±limits.velocity``.
 
-    Nine ufunc calls on 6-vectors (≈ 0.5 µs each; ``np.clip`` costs several µs, stacking position and
-    velocity into one 2×n array costs more per call than it saves): the step is computed again only when
-    ``dt`` changes (on the virtual clock it is almost always one period) and ``-velocity`` once.
+    Ten ufunc calls on 6-vectors (≈ 0.5 µs each; ``np.clip`` costs several µs, stacking position and
+    velocity into one 2×n array costs more per call than it saves), the bounds in preallocated buffers: the
+    step is computed again only when ``dt`` changes (on the virtual clock it is almost always one period) and
+    ``-velocity`` once.
     """
 
     def __init__(self, limits: JointLimits) -> None:
@@ -33,6 +34,8 @@ class CommandClamp:
         self._neg_v = -self._v
         self._dt = -1.0
         self._step = np.zeros_like(self._v)
+        self._lo, self._hi = np.empty_like(self._v), np.empty_like(self._v)
+        self._ne = np.empty(self._v.shape, dtype=bool)
 
     def clamp(
         self, q: np.ndarray, qd: np.ndarray | None, q_prev: np.ndarray, dt: float, inside: bool = False
@@ -59,13 +62,18 @@ class CommandClamp:
             if np.maximum.reduce(np.abs(d, out=d) - step) <= 0.0:  # every joint within its step
                 return q, qd, False
         # With q_prev inside the position limits (the runtime guarantees it), lo <= q_prev <= hi always holds.
-        lo = np.maximum(q_prev - step, self._lower)
-        hi = np.minimum(q_prev + step, self._upper)
-        qc = np.minimum(np.maximum(q, lo), hi)
-        clamped = np.count_nonzero(qc != q) > 0  # count_nonzero: no Python-level wrapper, unlike .any()
+        # The bounds go to buffers of their own; the command is a new array (the runtime records it).
+        lo, hi = self._lo, self._hi
+        np.maximum(np.subtract(q_prev, step, out=lo), self._lower, out=lo)
+        np.minimum(np.add(q_prev, step, out=hi), self._upper, out=hi)
+        qc = np.maximum(q, lo)
+        np.minimum(qc, hi, out=qc)
+        # count_nonzero: no Python-level wrapper, unlike .any()
+        clamped = np.count_nonzero(np.not_equal(qc, q, out=self._ne)) > 0
         if qd is not None:
             # Feed-forward velocity: clipped, not counted (the position command is what the servo executes).
-            qd = np.minimum(np.maximum(qd, self._neg_v), self._v)
+            qd = np.maximum(qd, self._neg_v)
+            np.minimum(qd, self._v, out=qd)
         return qc, qd, clamped
 
 
@@ -104,7 +112,7 @@ class TickGuard:
     - the segment lies within the limits (``inside``): both checks in one pass over a 2×n buffer,
       ``|[q_meas - q_des, q_des - q_prev]| <= [path_tolerance, step]``; if every joint is within both, the
       command needs no clamping;
-    - otherwise the full clamp.
+    - otherwise (the segment may leave the limits) the path check alone, then the full clamp.
 
     A NaN anywhere counts as a violation (the comparisons are ``<=``). The previous command is kept here
     (:meth:`start` sets the first).
@@ -133,6 +141,12 @@ class TickGuard:
         """The first "previous command": the measured start, clipped into the position limits."""
         self._prev[:] = q_prev
 
+    def _off_path(self, q_meas: np.ndarray, q_des: np.ndarray) -> int | None:
+        """The first joint with ``|q_meas - q_des| > path_tolerance`` (or not a number), else None."""
+        e = np.abs(np.subtract(q_meas, q_des, out=self._e), out=self._e)
+        np.less_equal(e, self._path_tol, out=self._ok1.view)
+        return None if self._ok1.all() else int(np.argmin(self._ok1.view))
+
     def check(
         self, q_meas: np.ndarray, qq: np.ndarray, dt: float, inside: bool, path: bool, follows: bool = False
     ) -> tuple[int | None, np.ndarray, np.ndarray | None, bool]:
@@ -151,10 +165,9 @@ class TickGuard:
         q_des, qd_des = qq[0], qq[1]
         if follows:
             if path:
-                e = np.abs(np.subtract(q_meas, q_des, out=self._e), out=self._e)
-                np.less_equal(e, self._path_tol, out=self._ok1.view)
-                if not self._ok1.all():
-                    return int(np.argmin(self._ok1.view)), q_des, qd_des, False
+                j = self._off_path(q_meas, q_des)
+                if j is not None:
+                    return j, q_des, qd_des, False
             self._prev[:] = q_des
             return None, q_des, qd_des, False
         # Grid times t0 + n·period differ by one period only to the last bit: compare with a tolerance so the
@@ -162,12 +175,22 @@ class TickGuard:
         if not -1e-9 <= dt - self._dt <= 1e-9:
             np.multiply(self._v, dt if dt > 0.0 else 0.0, out=self._step)
             self._dt = dt
+        if not inside:
+            # The full clamp decides the command anyway: only the path check before it (the 2×n pass below
+            # would add the step row that only the ``inside`` shortcut reads).
+            if path:
+                j = self._off_path(q_meas, q_des)
+                if j is not None:
+                    return j, q_des, qd_des, False
+            qc, qdc, clamped = self.clamp.clamp(q_des, qd_des, self._prev, dt)
+            self._prev[:] = qc
+            return None, qc, qdc, clamped
         self._meas[:] = q_meas if path else q_des
         self._des[:] = q_des
         d = np.abs(np.subtract(self._a, self._b, out=self._d), out=self._d)
         ok = self._ok2
         np.less_equal(d, self._lim, out=ok.view)
-        if inside and ok.all():
+        if ok.all():
             self._prev[:] = q_des
             return None, q_des, qd_des, False
         row = ok.view[0]
