@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import gc
 import logging
 import signal
@@ -44,10 +45,35 @@ from hilrt.runtime.sensor_tasks import SensorTask
 from hilrt.runtime.stats import LoopStats
 from hilrt.runtime.stop import StopArbiter
 from hilrt.runtime.supervisor import escalate_watchdog, finish_arms, start_actions, supervise
-from hilrt.runtime.trajectory_controller import JointTrajectoryController, Tolerances
+from hilrt.runtime.trajectory_controller import (
+    JointTrajectoryController,
+    Tolerances,
+    nominal_schedule,
+    segment_tables,
+)
 from hilrt.types import Fault, Trajectory, WaypointPlan
 
 log = logging.getLogger("hilrt.runtime")
+
+Tol = float | tuple[float, ...] | None
+
+
+def _frozen(x: float | list[float] | None) -> Tol:
+    return tuple(x) if isinstance(x, list) else x
+
+
+@functools.lru_cache(maxsize=32)
+def _tolerances(n_joints: int, path: Tol, goal: Tol, goal_time: float, waypoint: Tol) -> Tolerances:
+    """Tolerances by value, shared by every runtime (a learning run builds a runtime per rollout, and building
+    them costs ≈ 50 µs per arm). Nobody writes into their arrays."""
+    assert path is not None and goal is not None
+    return Tolerances.build(
+        n_joints,
+        list(path) if isinstance(path, tuple) else path,
+        list(goal) if isinstance(goal, tuple) else goal,
+        goal_time,
+        list(waypoint) if isinstance(waypoint, tuple) else waypoint,
+    )
 
 
 class Runtime:
@@ -177,8 +203,12 @@ class Runtime:
         tol = self._tol_cache.get(n_joints)
         if tol is None:  # the config does not change: built once per joint count
             c = self.config
-            tol = Tolerances.build(
-                n_joints, c.path_tolerance, c.goal_tolerance, c.goal_time_tolerance, c.waypoint_tolerance
+            tol = _tolerances(
+                n_joints,
+                _frozen(c.path_tolerance),
+                _frozen(c.goal_tolerance),
+                c.goal_time_tolerance,
+                _frozen(c.waypoint_tolerance),
             )
             self._tol_cache[n_joints] = tol
         return tol
@@ -267,11 +297,18 @@ class Runtime:
         # its deadline (on a virtual clock time does not pass during a tick: nothing to share).
         realtime = getattr(self.clock, "realtime", True)
         share = self.share_tick if self.share_tick is not None else realtime and len(sides) > 1
+        tables = segment_tables(plan, sides)  # both arms in one pass
+        # The nominal grid pays off where ticks land on it exactly: on a virtual clock.
+        schedule = (
+            None
+            if realtime
+            else nominal_schedule(np.diff(np.asarray(plan.t, dtype=float)).tolist(), t0, self.period)
+        )
         for s in sides:
             arm = self.arms[s]
-            ctrl = JointTrajectoryController(plan, s, self._tolerances(len(arm.joint_names)), arm.limits)
-            # The nominal grid pays off where ticks land on it exactly: on a virtual clock.
-            ctrl.begin(t0, self.period if not realtime else None)
+            tol = self._tolerances(len(arm.joint_names))
+            ctrl = JointTrajectoryController(plan, s, tol, arm.limits, tables[s])
+            ctrl.begin(t0, None if realtime else self.period, schedule)
             q_first = arm.limits.clip(q_start[s])  # the clamp's first q_prev: inside the position limits
             ex.tasks[s] = ControlTask(
                 s, arm, self.clock, ex, ctrl, q_first, self.config, self.estop, self.observers

@@ -15,7 +15,7 @@ import math
 from collections.abc import Mapping
 
 from hilrt.config.schema import RuntimeConfig
-from hilrt.runtime.aio import bounded, catching, wait_on_clock
+from hilrt.runtime.aio import bounded, catching, wait_on_clock, yield_until_done
 from hilrt.runtime.clock import Clock
 from hilrt.runtime.estop import EStop
 from hilrt.runtime.execution import Execution
@@ -101,6 +101,7 @@ async def finish_arms(
     todo = {s: a for s, a in actions.items() if s not in started}
     jobs = {**start_actions(arms, todo, clock, arbiter), **{s: started[s] for s in actions if s in started}}
     until = clock.now() + max(0.5, 10 * period)
+    await yield_until_done(jobs.values())
     while any(not j.done() for j in jobs.values()) and clock.now() < until:
         await wait_on_clock(clock, [j for j in jobs.values() if not j.done()], until)
     for s, j in jobs.items():

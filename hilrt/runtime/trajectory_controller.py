@@ -8,12 +8,90 @@ the start time of the next segment, so the two arms stay synchronised per waypoi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from hilrt.motion.hermite import hermite_coefficients, segment_bounds
 from hilrt.types import JointLimits, WaypointPlan
+
+
+@dataclass(frozen=True)
+class SegmentTable:
+    """One arm's segments: coefficients, shape (n_segments, 4, n_joints), and their exact position range and
+    top speed, shape (n_segments, n_joints) each (:func:`hilrt.motion.hermite.segment_bounds`)."""
+
+    coeffs: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    speed: np.ndarray
+
+
+def segment_tables(plan: WaypointPlan, sides: Sequence[str]) -> dict[str, SegmentTable]:
+    """Every arm's :class:`SegmentTable` from one vectorised pass over all arms' joints.
+
+    An execution's set-up is a few dozen numpy calls on arrays of a few hundred values, so their per-call cost
+    is what it costs: one pass for both arms halves it. Every operation is per element (the arms' columns
+    side by side), so each arm's table has the bits it would have on its own.
+    """
+    qs = [np.asarray(plan.q[s], dtype=float) for s in sides]
+    cols = np.cumsum([0] + [q.shape[1] for q in qs]).tolist()
+    q = np.concatenate(qs, axis=1)
+    qd = np.concatenate([np.asarray(plan.qd[s], dtype=float) for s in sides], axis=1)
+    c = hermite_coefficients(plan.t, q, qd)
+    lo, hi, speed = segment_bounds(c, np.diff(np.asarray(plan.t, dtype=float)))
+    out = {}
+    for i, side in enumerate(sides):
+        a, b = cols[i], cols[i + 1]
+        out[side] = SegmentTable(
+            np.ascontiguousarray(c[:, :, a:b]),
+            np.ascontiguousarray(lo[:, a:b]),
+            np.ascontiguousarray(hi[:, a:b]),
+            np.ascontiguousarray(speed[:, a:b]),
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class NominalSchedule:
+    """The part of the nominal grid (see :meth:`JointTrajectoryController.begin`) that every arm shares: it
+    depends on the waypoint times, ``t0`` and the period only.
+
+    Attributes:
+        t0, period: the grid ``t0 + n·period``. starts: list, the segments' nominal start times (as
+        ``release`` computes them on time). k: array, shape (n,), the segment of each grid tick (clipped).
+        settle: array, shape (n,), bool: the tick is at or after the last waypoint. basis: array, shape
+        (n, 2, 4), the rows ``[[1, τ, τ², τ³], [0, 1, 2τ, 3τ²]]`` at each tick's local segment time.
+    """
+
+    t0: float
+    period: float
+    starts: list[float]
+    k: np.ndarray
+    settle: np.ndarray
+    basis: np.ndarray
+
+
+def nominal_schedule(h: Sequence[float], t0: float, period: float) -> NominalSchedule:
+    """The :class:`NominalSchedule` of segments of durations ``h`` started at ``t0`` on a grid of ``period``."""
+    # Segment starts exactly as release() computes them on time (seg_start + h, bit for bit).
+    starts = [t0]
+    for dh in h:
+        starts.append(starts[-1] + dh)
+    n = int((starts[-1] - t0) / period) + 2
+    t = np.array([t0 + i * period for i in range(n)])  # the control tasks' deadlines, bit for bit
+    s = np.asarray(starts)
+    k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, len(h) - 1)
+    settle = t >= s[-1]
+    tau = np.clip(t - s[k], 0.0, np.asarray(h)[k])
+    # The same basis as desired_stack() fills per tick, batched.
+    t2 = tau * tau
+    basis = np.zeros((n, 2, 4))
+    basis[:, 0, 0] = basis[:, 1, 1] = 1.0
+    basis[:, 0, 1], basis[:, 0, 2], basis[:, 0, 3] = tau, t2, t2 * tau
+    basis[:, 1, 2], basis[:, 1, 3] = 2.0 * tau, 3.0 * t2
+    return NominalSchedule(t0, period, starts, k, settle, basis)
 
 
 @dataclass(frozen=True)
@@ -67,12 +145,19 @@ class JointTrajectoryController:
     """
 
     def __init__(
-        self, plan: WaypointPlan, side: str, tolerances: Tolerances, limits: JointLimits | None = None
+        self,
+        plan: WaypointPlan,
+        side: str,
+        tolerances: Tolerances,
+        limits: JointLimits | None = None,
+        table: SegmentTable | None = None,
     ) -> None:
         self.side = side
         self.tol = tolerances
         self.q_wp = np.asarray(plan.q[side], dtype=float)
-        self.coeffs = hermite_coefficients(plan.t, self.q_wp, plan.qd[side])
+        if table is None:
+            table = segment_tables(plan, (side,))[side]
+        self.coeffs = table.coeffs
         self._segments = [np.ascontiguousarray(c) for c in self.coeffs]  # (4, n_joints) each
         self.h = np.diff(np.asarray(plan.t, dtype=float)).tolist()
         self.n_segments = len(self.h)
@@ -85,7 +170,7 @@ class JointTrajectoryController:
         self._seg_inside = [False] * self.n_segments
         self._wp_inside = [False] * self.q_wp.shape[0]
         if limits is not None:
-            lo, hi, speed = segment_bounds(self.coeffs, np.asarray(self.h))
+            lo, hi, speed = table.lo, table.hi, table.speed
             lower, upper, v = limits.lower, limits.upper, limits.velocity
             self._seg_inside = (
                 np.all(lo >= lower, axis=1) & np.all(hi <= upper, axis=1) & np.all(speed <= v, axis=1)
@@ -107,42 +192,32 @@ class JointTrajectoryController:
         self.settling = False
         self.t_end: float | None = None
 
-    def begin(self, t0: float, period: float | None = None) -> None:
+    def begin(self, t0: float, period: float | None = None, schedule: NominalSchedule | None = None) -> None:
         """Start segment 0 at clock time ``t0``.
 
         With ``period``, the desired states at the control grid ``t0 + n·period`` are precomputed for the
         nominal schedule (every waypoint released on time, as on a virtual clock), in one vectorised pass:
         :meth:`desired_stack` then looks a grid tick up instead of evaluating it, whenever the controller's
         state is the nominal one at that tick (else, e.g. after a late release or off the grid on the wall
-        clock, it evaluates the segment as usual).
+        clock, it evaluates the segment as usual). ``schedule``: the arms' shared part of it, if the caller
+        computed it once for all arms (:func:`nominal_schedule` of this plan, ``t0`` and ``period``).
         """
         self.k, self.seg_start, self.waiting, self.settling, self.t_end = 0, float(t0), False, False, None
         self.seg_end = self.seg_start + self.h[0]
         self._grid = None
         if period is not None and self.tol.waypoint is None:
-            self._grid = self._nominal_grid(float(t0), float(period))
+            if schedule is None:
+                schedule = nominal_schedule(self.h, float(t0), float(period))
+            self._grid = self._nominal_grid(schedule)
 
     def _nominal_grid(
-        self, t0: float, period: float
-    ) -> tuple[float, float, list[int], list[float], np.ndarray, list[bool]]:
-        # Segment starts exactly as release() computes them on time (seg_start + h, bit for bit).
-        starts = [t0]
-        for h in self.h:
-            starts.append(starts[-1] + h)
-        n = int((starts[-1] - t0) / period) + 2
-        t = np.array([t0 + i * period for i in range(n)])  # the control tasks' deadlines, bit for bit
-        s = np.asarray(starts)
-        k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, self.n_segments - 1)
-        settle = t >= s[-1]
-        tau = np.clip(t - s[k], 0.0, np.asarray(self.h)[k])
+        self, sched: NominalSchedule
+    ) -> tuple[float, float, list[int], list[float], np.ndarray, list[bool], list[bool]]:
+        t0, period, starts, k, settle = sched.t0, sched.period, sched.starts, sched.k, sched.settle
+        n = k.shape[0]
         # The same basis and the same product as desired_stack() evaluates per tick, batched: bit-identical
         # samples (a simulated throw is chaotic enough that the last bit of a command moves the ball).
-        t2 = tau * tau
-        basis = np.zeros((n, 2, 4))
-        basis[:, 0, 0] = basis[:, 1, 1] = 1.0
-        basis[:, 0, 1], basis[:, 0, 2], basis[:, 0, 3] = tau, t2, t2 * tau
-        basis[:, 1, 2], basis[:, 1, 3] = 2.0 * tau, 3.0 * t2
-        qq = np.matmul(basis, self.coeffs[k])  # (n, 2, n_joints)
+        qq = np.matmul(sched.basis, self.coeffs[k])  # (n, 2, n_joints)
         qq[settle, 0], qq[settle, 1] = self.q_wp[-1], 0.0
         q = qq[:, 0]
         qq.flags.writeable = False  # handed out as views: nobody may change them
