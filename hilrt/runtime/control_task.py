@@ -105,7 +105,7 @@ class ControlTask:
     async def _loop(self) -> None:
         side, arm, clock, ex, ctrl, cfg = self.side, self.arm, self.clock, self.ex, self.ctrl, self.config
         period, t0, arbiter, estop = self.period, ex.t0, ex.stop, self.estop
-        st, observers, check = self.stats, self.observers, self.guard.check
+        st, observers, check, follow = self.stats, self.observers, self.guard.check, self.guard.follow
         now, sleep_until, perf = clock.now, clock.sleep_until, time.perf_counter
         wake_l, late_l, read_l, write_l, busy_l = st.wake, st.lateness, st.read, st.write, st.busy
         rec_t, rec_q, cmd_t, cmd_q = self.rec_t, self.rec_q, self.cmd_t, self.cmd_q
@@ -186,8 +186,12 @@ class ControlTask:
                     return
             # -- safety: path tolerance and the clamp -----------------------------------------------------
             gi = ctrl.grid_index
-            follows = gi > 0 and gi == last_grid + 1 and ctrl.grid_smooth
-            j, qc, qdc, clamped = check(q_meas, qq, t_cmd - t_prev, ctrl.inside_limits, not settling, follows)
+            if gi > 0 and gi == last_grid + 1 and ctrl.grid_smooth:
+                # The command is the schedule's sample, unchanged: only the path check (on floats).
+                _k, _qq, qc, qdc, q_list, _s, _i = ctrl.grid_row
+                j, clamped = follow(q_meas, q_list, qc, not settling), False
+            else:
+                j, qc, qdc, clamped = check(q_meas, qq, t_cmd - t_prev, ctrl.inside_limits, not settling)
             if j is not None:
                 self.stop(
                     "path_tolerance",

@@ -9,6 +9,8 @@ and the hung-I/O supervisor :mod:`hilrt.runtime.supervisor`; this module holds w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hilrt.types import JointLimits
@@ -88,7 +90,7 @@ class _AllTrue:
     """
 
     def __init__(self, shape: tuple[int, ...]) -> None:
-        size = int(np.prod(shape))
+        size = math.prod(shape)  # np.prod costs ≈ 5 µs on a tuple
         self._buf = np.ones(-(-size // 8) * 8, dtype=bool)
         self.view = self._buf[:size].reshape(shape)
         self._words = self._buf.view(np.uint64)
@@ -106,9 +108,11 @@ class TickGuard:
     Every numpy call costs ≈ 0.5-1 µs on a control tick whatever the size of its 6-vectors, so the common
     cases take fewer of them (the result is always that of the full clamp; a test checks it):
 
-    - the command follows a precomputed schedule (``follows``: the previous command was its previous sample,
-      unclamped, and this sample is within the limits and one period's step from it): only the path check,
-      ``|q_meas - q_des| <= path_tolerance`` (three ufuncs and a word compare);
+    - the command follows a precomputed schedule (the previous command was its previous sample, unclamped,
+      and this sample is within the limits and one period's step from it): only the path check,
+      ``|q_meas - q_des| <= path_tolerance``, on Python floats (:meth:`follow`: the same IEEE operations
+      and so the same verdict; in a tick a numpy call costs 1-2 µs, a joint's three float operations
+      ≈ 0.1 µs), and the previous command is kept by reference until a tick needs it as an array;
     - the segment lies within the limits (``inside``): both checks in one pass over a 2×n buffer,
       ``|[q_meas - q_des, q_des - q_prev]| <= [path_tolerance, step]``; if every joint is within both, the
       command needs no clamping;
@@ -136,10 +140,29 @@ class TickGuard:
         self._e = np.empty(n)
         self._ok2 = _AllTrue((2, n))
         self._ok1 = _AllTrue((n,))
+        self._tol_list: list[float] = self._path_tol.tolist()
+        self._pending: np.ndarray | None = None  # the previous command, if not copied into _prev yet
 
     def start(self, q_prev: np.ndarray) -> None:
         """The first "previous command": the measured start, clipped into the position limits."""
         self._prev[:] = q_prev
+        self._pending = None
+
+    def follow(self, q_meas: np.ndarray, q_des: list[float], q_cmd: np.ndarray, path: bool) -> int | None:
+        """The tick of a command that follows the precomputed schedule (see the class doc): the first joint
+        off the path (or not a number), else None, and ``q_cmd`` is the previous command from now on.
+
+        Args:
+            q_meas: array, shape (n_joints,): the reading. q_des: the desired position as floats (the
+                schedule's). q_cmd: the same position as the array written (kept, not copied: the schedule's
+                rows are read-only). path: check the path tolerance (not while settling at the goal).
+        """
+        if path:
+            for j, (a, b, tol) in enumerate(zip(q_meas.tolist(), q_des, self._tol_list, strict=True)):
+                if not abs(a - b) <= tol:  # not <=, so a NaN is a violation, as with numpy's less_equal
+                    return j
+        self._pending = q_cmd
+        return None
 
     def _off_path(self, q_meas: np.ndarray, q_des: np.ndarray) -> int | None:
         """The first joint with ``|q_meas - q_des| > path_tolerance`` (or not a number), else None."""
@@ -169,7 +192,11 @@ class TickGuard:
                 if j is not None:
                     return j, q_des, qd_des, False
             self._prev[:] = q_des
+            self._pending = None
             return None, q_des, qd_des, False
+        if self._pending is not None:  # the last command came through follow(): the clamp needs it now
+            self._prev[:] = self._pending
+            self._pending = None
         # Grid times t0 + n·period differ by one period only to the last bit: compare with a tolerance so the
         # step is not recomputed every tick (1 ns is a step of nanoradians, far below any servo's resolution).
         if not -1e-9 <= dt - self._dt <= 1e-9:

@@ -22,28 +22,27 @@ def percentiles(sorted_a: np.ndarray, qs: tuple[float, ...]) -> list[float]:
     """
     n = sorted_a.shape[0]
     out = []
+    item = sorted_a.item  # a Python float without a numpy scalar in between
     for q in qs:
         pos = (n - 1) * q / 100.0
         lo = int(pos)
         hi = lo + 1 if lo + 1 < n else lo
-        a_lo, a_hi = float(sorted_a[lo]), float(sorted_a[hi])
+        a_lo, a_hi = item(lo), item(hi)
         out.append(a_lo + (a_hi - a_lo) * (pos - lo))
     return out
 
 
 def summarize(x: list[float] | array[float] | np.ndarray) -> dict[str, float]:
     """p50/p99/max/mean of a sample (zeros for an empty one)."""
-    a = np.sort(np.array(x, dtype=float))  # a copy: never a view that pins an array.array being appended to
-    if a.size == 0:
+    if len(x) == 0:
         return {"n": 0, "p50": 0.0, "p99": 0.0, "max": 0.0, "mean": 0.0}
+    a = np.array(x, dtype=float)  # a copy: never a view that pins an array.array being appended to
+    a.sort()
+    n = a.shape[0]
     p50, p99 = percentiles(a, (50.0, 99.0))
-    return {
-        "n": int(a.size),
-        "p50": p50,
-        "p99": p99,
-        "max": float(a[-1]),
-        "mean": float(a.mean()),
-    }
+    # add.reduce / n is what ndarray.mean computes, without its Python-level wrapper (≈ 5 µs a call, and an
+    # execution's summary makes a dozen).
+    return {"n": n, "p50": p50, "p99": p99, "max": a.item(n - 1), "mean": float(np.add.reduce(a)) / n}
 
 
 class LoopStats:
@@ -77,7 +76,7 @@ class LoopStats:
     def summary(self, start: int = 0) -> dict[str, Any]:
         """Statistics of ticks ``start:`` (all by default)."""
         wake = np.array(self.wake[start:], dtype=float)
-        period = np.diff(wake) if wake.size > 1 else np.zeros(0)
+        period = wake[1:] - wake[:-1]  # np.diff, without its Python-level wrapper
         dev = period - self.period
         return {
             "ticks": int(wake.size),

@@ -73,6 +73,25 @@ class NominalSchedule:
     basis: np.ndarray
 
 
+GridRow = tuple[int, np.ndarray, np.ndarray, np.ndarray, list[float], bool, bool]
+"""One grid tick: (segment or -1 when settling, desired (2, n) — position and velocity, read-only —, its
+position row, its velocity row, the position as a list of floats, ``smooth``, ``inside``). ``smooth``: within
+the limits and less than a period's step at the velocity limit from the previous tick's position;
+``inside``: the segment (or the held goal) lies within the limits."""
+
+
+@dataclass(frozen=True)
+class NominalGrid:
+    """One arm's desired states at the control grid ``t0 + i·period`` for the nominal schedule, one
+    :data:`GridRow` per tick: everything a control tick that lands on it needs, looked up, not computed."""
+
+    t0: float
+    period: float
+    n: int
+    starts: list[float]
+    rows: list[GridRow]
+
+
 def nominal_schedule(h: Sequence[float], t0: float, period: float) -> NominalSchedule:
     """The :class:`NominalSchedule` of segments of durations ``h`` started at ``t0`` on a grid of ``period``."""
     # Segment starts exactly as release() computes them on time (seg_start + h, bit for bit).
@@ -176,9 +195,9 @@ class JointTrajectoryController:
                 np.all(lo >= lower, axis=1) & np.all(hi <= upper, axis=1) & np.all(speed <= v, axis=1)
             ).tolist()
             self._wp_inside = np.all((self.q_wp >= lower) & (self.q_wp <= upper), axis=1).tolist()
-        self._grid: tuple[float, float, list[int], list[float], np.ndarray, list[bool], list[bool]] | None = (
-            None
-        )
+        self._grid: NominalGrid | None = None
+        self.grid_row: GridRow | None = None
+        """The grid tick the last :meth:`desired_stack` sample was looked up at (see :class:`NominalGrid`)."""
         self.grid_index = -1
         """The grid tick the last :meth:`desired_stack` sample was looked up at, or -1 (evaluated)."""
         self.grid_smooth = False
@@ -210,10 +229,8 @@ class JointTrajectoryController:
                 schedule = nominal_schedule(self.h, float(t0), float(period))
             self._grid = self._nominal_grid(schedule)
 
-    def _nominal_grid(
-        self, sched: NominalSchedule
-    ) -> tuple[float, float, list[int], list[float], np.ndarray, list[bool], list[bool]]:
-        t0, period, starts, k, settle = sched.t0, sched.period, sched.starts, sched.k, sched.settle
+    def _nominal_grid(self, sched: NominalSchedule) -> NominalGrid:
+        k, settle = sched.k, sched.settle
         n = k.shape[0]
         # The same basis and the same product as desired_stack() evaluates per tick, batched: bit-identical
         # samples (a simulated throw is chaotic enough that the last bit of a command moves the ball).
@@ -227,16 +244,20 @@ class JointTrajectoryController:
         smooth = np.zeros(n, dtype=bool)
         if self._v is not None and n > 1:
             step = np.abs(np.diff(q, axis=0))
-            smooth[1:] = np.all(step <= self._v * period * (1.0 - 1e-6), axis=1)
-        return (
-            t0,
-            period,
-            np.where(settle, -1, k).tolist(),
-            starts,
-            qq,
-            (inside & smooth).tolist(),
-            inside.tolist(),
+            smooth[1:] = np.all(step <= self._v * sched.period * (1.0 - 1e-6), axis=1)
+        rows = list(
+            zip(
+                np.where(settle, -1, k).tolist(),
+                list(qq),
+                list(q),
+                list(qq[:, 1]),
+                q.tolist(),
+                (inside & smooth).tolist(),
+                inside.tolist(),
+                strict=True,
+            )
         )
+        return NominalGrid(sched.t0, sched.period, n, sched.starts, rows)
 
     @property
     def next_waypoint(self) -> int:
@@ -283,17 +304,19 @@ class JointTrajectoryController:
         One 2×4 @ 4×n product from the segment's precomputed coefficients (the basis is filled in place);
         while waiting or settling the held waypoint with zero velocity.
         """
-        grid = self._grid
-        if grid is not None and not self.waiting:
-            t0, period, ks, starts, qq, smooth, inside = grid
+        g = self._grid
+        if g is not None and not self.waiting:
+            t0, period = g.t0, g.period
             i = int((t - t0) / period + 0.5)
-            if 0 <= i < len(ks) and t == t0 + i * period:
-                k = ks[i]
-                if (k == -1) if self.settling else (k == self.k and self.seg_start == starts[k]):
-                    self.inside_limits = inside[i]
+            if 0 <= i < g.n and t == t0 + i * period:
+                row = g.rows[i]
+                k = row[0]
+                if (k == -1) if self.settling else (k == self.k and self.seg_start == g.starts[k]):
+                    self.grid_row = row
+                    self.inside_limits = row[6]
                     self.grid_index = i
-                    self.grid_smooth = smooth[i]
-                    return qq[i]
+                    self.grid_smooth = row[5]
+                    return row[1]
         self.grid_index = -1
         if self.settling or self.waiting:
             i = -1 if self.settling else self.k + 1
