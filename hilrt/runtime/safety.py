@@ -1,15 +1,14 @@
 """The per-tick safety of one arm: :class:`TickGuard` (path tolerance + command clamp), :class:`CommandClamp`.
 
-Every command written goes through :class:`CommandClamp` (:func:`clamp_command` once); every measurement is
-checked against the path tolerance. :class:`TickGuard` does both in one vector pass in the common case.
+Every command written goes through the clamp's law: :class:`CommandClamp` (:func:`clamp_command` once), or
+:class:`TickGuard`'s float form of it on the control tick (tested equal); every measurement is checked against
+the path tolerance.
 
 The e-stop latch is :mod:`hilrt.runtime.estop`, the stop arbitration :mod:`hilrt.runtime.stop`, the watchdog
 and the hung-I/O supervisor :mod:`hilrt.runtime.supervisor`; this module holds what acts on one arm's numbers.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -79,46 +78,27 @@ class CommandClamp:
         return qc, qd, clamped
 
 
-_ALL_TRUE = int(np.ones(8, dtype=bool).view(np.uint64)[0])
-"""Eight ``True`` bytes read as one 64-bit word."""
-
-
-class _AllTrue:
-    """A bool buffer of shape ``shape`` whose "all true?" is one word compare (``.all()`` costs ≈ 1.5 µs).
-
-    The buffer is padded to whole 64-bit words with ``True``; a comparison ufunc writes into :attr:`view`.
-    """
-
-    def __init__(self, shape: tuple[int, ...]) -> None:
-        size = math.prod(shape)  # np.prod costs ≈ 5 µs on a tuple
-        self._buf = np.ones(-(-size // 8) * 8, dtype=bool)
-        self.view = self._buf[:size].reshape(shape)
-        self._words = self._buf.view(np.uint64)
-        self._one = self._words.shape[0] == 1
-
-    def all(self) -> bool:
-        w = self._words
-        return w[0] == _ALL_TRUE if self._one else bool(np.all(w == _ALL_TRUE))
-
-
 class TickGuard:
     """One arm's per-tick safety: the measured position within the path tolerance of the desired one, and the
-    command clamped (:class:`CommandClamp`).
+    command clamped by :class:`CommandClamp`'s law.
 
-    Every numpy call costs ≈ 0.5-1 µs on a control tick whatever the size of its 6-vectors, so the common
-    cases take fewer of them (the result is always that of the full clamp; a test checks it):
+    It works on Python floats, joint by joint: in a control tick a numpy call on a 6-vector costs 1-2 µs
+    (its dispatch, on caches the event loop has just used for other things), a joint's few float operations
+    ≈ 0.1 µs. Every operation is the IEEE one numpy does (subtraction, ``abs``, product, comparisons; min and
+    max pick an operand), so each verdict and each command has the bits :class:`CommandClamp` gives (a test
+    checks it against :func:`clamp_command`). The cases:
 
     - the command follows a precomputed schedule (the previous command was its previous sample, unclamped,
-      and this sample is within the limits and one period's step from it): only the path check,
-      ``|q_meas - q_des| <= path_tolerance``, on Python floats (:meth:`follow`: the same IEEE operations
-      and so the same verdict; in a tick a numpy call costs 1-2 µs, a joint's three float operations
-      ≈ 0.1 µs), and the previous command is kept by reference until a tick needs it as an array;
-    - the segment lies within the limits (``inside``): both checks in one pass over a 2×n buffer,
-      ``|[q_meas - q_des, q_des - q_prev]| <= [path_tolerance, step]``; if every joint is within both, the
-      command needs no clamping;
-    - otherwise (the segment may leave the limits) the path check alone, then the full clamp.
+      and this sample is within the limits and one period's step from it; :meth:`follow`): only the path
+      check, ``|q_meas - q_des| <= path_tolerance``, and the previous command is kept by reference until a
+      tick needs its values;
+    - the segment lies within the limits (``inside``): per joint both the path check and the step from the
+      previous command, ``|q_des - q_prev| <= step``; if every joint is within both, the command needs no
+      clamping and is the sample itself;
+    - otherwise the path check, then the full clamp.
 
-    A NaN anywhere counts as a violation (the comparisons are ``<=``). The previous command is kept here
+    A NaN reading counts as a violation (the comparisons are ``<=``). The plan's samples are finite (the
+    runtime validates the plan), so the clamp never meets a NaN. The previous command is kept here
     (:meth:`start` sets the first).
 
     Args:
@@ -126,27 +106,32 @@ class TickGuard:
     """
 
     def __init__(self, limits: JointLimits, path_tolerance: np.ndarray) -> None:
-        self.clamp = CommandClamp(limits)
-        self._v = np.asarray(limits.velocity, dtype=float)
-        n = self._v.shape[0]
-        self._m = np.zeros((3, n))  # rows: measured, desired, previous command
-        self._meas, self._des, self._prev = self._m[0], self._m[1], self._m[2]
-        self._a, self._b = self._m[:2], self._m[1:]  # (measured, desired) - (desired, previous)
-        self._lim = np.zeros((2, n))  # rows: path tolerance, step allowed in dt
-        self._lim[0] = path_tolerance
-        self._path_tol, self._step = self._lim[0], self._lim[1]
-        self._dt = -1.0
-        self._d = np.empty((2, n))
-        self._e = np.empty(n)
-        self._ok2 = _AllTrue((2, n))
-        self._ok1 = _AllTrue((n,))
-        self._tol_list: list[float] = self._path_tol.tolist()
-        self._pending: np.ndarray | None = None  # the previous command, if not copied into _prev yet
+        self.clamp = CommandClamp(limits)  # the reference law (and what a direct caller uses)
+        v = np.asarray(limits.velocity, dtype=float)
+        self._v: list[float] = v.tolist()
+        self._neg_v: list[float] = (-v).tolist()
+        self._lower: list[float] = np.asarray(limits.lower, dtype=float).tolist()
+        self._upper: list[float] = np.asarray(limits.upper, dtype=float).tolist()
+        self._tol: list[float] = np.asarray(path_tolerance, dtype=float).tolist()
+        n = len(self._v)
+        # Two step caches, as the guard and CommandClamp each kept one: the inside shortcut's, renewed on
+        # every tick that is not a follow, and the clamp's, renewed when the clamp runs.
+        self._dt, self._step = -1.0, [0.0] * n
+        self._cdt, self._cstep = -1.0, [0.0] * n
+        self._prev: list[float] = [0.0] * n
+        self._pending: np.ndarray | None = None  # the previous command, if its values are not in _prev yet
 
     def start(self, q_prev: np.ndarray) -> None:
         """The first "previous command": the measured start, clipped into the position limits."""
-        self._prev[:] = q_prev
+        self._prev = np.asarray(q_prev, dtype=float).tolist()
         self._pending = None
+
+    def _off_path(self, q_meas: np.ndarray, q_des: list[float]) -> int | None:
+        """The first joint with ``|q_meas - q_des| > path_tolerance`` (or not a number), else None."""
+        for j, (a, b, tol) in enumerate(zip(q_meas.tolist(), q_des, self._tol, strict=True)):
+            if not abs(a - b) <= tol:  # not <=, so a NaN is a violation, as with numpy's less_equal
+                return j
+        return None
 
     def follow(self, q_meas: np.ndarray, q_des: list[float], q_cmd: np.ndarray, path: bool) -> int | None:
         """The tick of a command that follows the precomputed schedule (see the class doc): the first joint
@@ -158,17 +143,11 @@ class TickGuard:
                 rows are read-only). path: check the path tolerance (not while settling at the goal).
         """
         if path:
-            for j, (a, b, tol) in enumerate(zip(q_meas.tolist(), q_des, self._tol_list, strict=True)):
-                if not abs(a - b) <= tol:  # not <=, so a NaN is a violation, as with numpy's less_equal
-                    return j
+            j = self._off_path(q_meas, q_des)
+            if j is not None:
+                return j
         self._pending = q_cmd
         return None
-
-    def _off_path(self, q_meas: np.ndarray, q_des: np.ndarray) -> int | None:
-        """The first joint with ``|q_meas - q_des| > path_tolerance`` (or not a number), else None."""
-        e = np.abs(np.subtract(q_meas, q_des, out=self._e), out=self._e)
-        np.less_equal(e, self._path_tol, out=self._ok1.view)
-        return None if self._ok1.all() else int(np.argmin(self._ok1.view))
 
     def check(
         self, q_meas: np.ndarray, qq: np.ndarray, dt: float, inside: bool, path: bool, follows: bool = False
@@ -179,53 +158,72 @@ class TickGuard:
             q_meas: array, shape (n_joints,): the reading. qq: array, shape (2, n_joints): desired position
                 and velocity. dt: time since the previous command, s. inside: the controller's word that the
                 segment lies within the position and velocity limits. path: check the path tolerance (not
-                while settling at the goal). follows: see the class doc (the controller's nominal grid).
+                while settling at the goal). follows: the command follows the schedule (:meth:`follow`).
 
         Returns:
             ``bad_joint``: the first joint outside the path tolerance (or not a number), else None — then
             nothing is to be written; otherwise the safe command and whether it had to be clamped.
         """
         q_des, qd_des = qq[0], qq[1]
+        q = q_des.tolist()
         if follows:
-            if path:
-                j = self._off_path(q_meas, q_des)
-                if j is not None:
-                    return j, q_des, qd_des, False
-            self._prev[:] = q_des
+            j = self.follow(q_meas, q, q_des, path)
+            return j, q_des, qd_des, False
+        if self._pending is not None:  # the last command came through follow(): its values are needed now
+            self._prev = self._pending.tolist()
             self._pending = None
-            return None, q_des, qd_des, False
-        if self._pending is not None:  # the last command came through follow(): the clamp needs it now
-            self._prev[:] = self._pending
-            self._pending = None
+        prev = self._prev
         # Grid times t0 + n·period differ by one period only to the last bit: compare with a tolerance so the
         # step is not recomputed every tick (1 ns is a step of nanoradians, far below any servo's resolution).
         if not -1e-9 <= dt - self._dt <= 1e-9:
-            np.multiply(self._v, dt if dt > 0.0 else 0.0, out=self._step)
+            f = dt if dt > 0.0 else 0.0
+            self._step = [v * f for v in self._v]
             self._dt = dt
-        if not inside:
-            # The full clamp decides the command anyway: only the path check before it (the 2×n pass below
-            # would add the step row that only the ``inside`` shortcut reads).
-            if path:
-                j = self._off_path(q_meas, q_des)
-                if j is not None:
-                    return j, q_des, qd_des, False
-            qc, qdc, clamped = self.clamp.clamp(q_des, qd_des, self._prev, dt)
-            self._prev[:] = qc
-            return None, qc, qdc, clamped
-        self._meas[:] = q_meas if path else q_des
-        self._des[:] = q_des
-        d = np.abs(np.subtract(self._a, self._b, out=self._d), out=self._d)
-        ok = self._ok2
-        np.less_equal(d, self._lim, out=ok.view)
-        if ok.all():
-            self._prev[:] = q_des
-            return None, q_des, qd_des, False
-        row = ok.view[0]
-        if path and np.count_nonzero(row) < row.shape[0]:
-            return int(np.argmin(row)), q_des, qd_des, False
-        qc, qdc, clamped = self.clamp.clamp(q_des, qd_des, self._prev, dt)
-        self._prev[:] = qc
-        return None, qc, qdc, clamped
+        if inside:
+            meas = q_meas.tolist() if path else q
+            bad = -1
+            for j, (m, d, p, tol, st) in enumerate(zip(meas, q, prev, self._tol, self._step, strict=True)):
+                if not abs(m - d) <= tol:
+                    return j, q_des, qd_des, False  # the path row is checked before the step row
+                if not abs(d - p) <= st and bad < 0:
+                    bad = j
+            if bad < 0:
+                self._prev = q
+                return None, q_des, qd_des, False
+        elif path:
+            j = self._off_path(q_meas, q)
+            if j is not None:
+                return j, q_des, qd_des, False
+        qc, qdc, clamped = self._clamp(q, qd_des, prev, dt)
+        self._prev = qc
+        return None, np.array(qc), qdc, clamped
+
+    def _clamp(
+        self, q: list[float], qd: np.ndarray | None, prev: list[float], dt: float
+    ) -> tuple[list[float], np.ndarray | None, bool]:
+        """:meth:`CommandClamp.clamp` (``inside=False``) on floats: the same bits (see the class doc)."""
+        if not -1e-9 <= dt - self._cdt <= 1e-9:
+            f = dt if dt > 0.0 else 0.0
+            self._cstep = [v * f for v in self._v]
+            self._cdt = dt
+        qc = []
+        clamped = False
+        for x, p, st, lo_lim, hi_lim in zip(q, prev, self._cstep, self._lower, self._upper, strict=True):
+            lo = p - st
+            lo = lo if lo >= lo_lim else lo_lim  # np.maximum(a, b): a if a >= b else b
+            hi = p + st
+            hi = hi if hi <= hi_lim else hi_lim  # np.minimum(a, b): a if a <= b else b
+            c = x if x >= lo else lo
+            c = c if c <= hi else hi
+            clamped = clamped or c != x
+            qc.append(c)
+        if qd is not None:  # the feed-forward: clipped to the velocity limits, not counted
+            qdc = []
+            for w, lo, hi in zip(qd.tolist(), self._neg_v, self._v, strict=True):
+                w = w if w >= lo else lo
+                qdc.append(w if w <= hi else hi)
+            qd = np.array(qdc)
+        return qc, qd, clamped
 
 
 def clamp_command(

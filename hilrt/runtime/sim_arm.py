@@ -20,7 +20,8 @@ from hilrt.types import Fault, JointCommand, JointState
 
 class ServoArrays(Protocol):
     """What a :class:`SimArm` views: both arms' servo state, arrays of shape (12,) (left then right), and the
-    clock. The backend provides it; the arm does not know the backend."""
+    clock. The backend provides it; the arm does not know the backend. The backend updates the arrays in place
+    (an arm keeps views on its slice of them, and takes new views if one is replaced)."""
 
     clock: Clock
     q: np.ndarray
@@ -77,26 +78,46 @@ class SimArm:
         self.side = side
         self.joint_names = rm.joint_names(side)
         self.limits = rm.joint_limits()
+        self._lower, self._upper = self.limits.lower, self.limits.upper
         self._b = backend
         self._sl = sl
         self._faults: list[Fault] = []
         self._last_write_t: float | None = None
         self.writes = 0
+        self._view()
+
+    def _view(self) -> None:
+        """Views on this arm's slice of the backend's arrays (every tick reads three and writes two: slicing
+        them anew each time costs as much as the copies)."""
+        b, sl = self._b, self._sl
+        self._arrays = (b.q, b.qd, b.tau, b.target, b.ff)
+        self._q, self._qd, self._tau, self._target, self._ff = (a[sl] for a in self._arrays)
+
+    def _viewing(self) -> bool:
+        b, (q, qd, tau, target, ff) = self._b, self._arrays
+        return b.q is q and b.qd is qd and b.tau is tau and b.target is target and b.ff is ff
 
     async def read(self) -> JointState:
-        b, sl = self._b, self._sl
-        return JointState(
-            t=b.clock.now(), position=b.q[sl].copy(), velocity=b.qd[sl].copy(), effort=b.tau[sl].copy()
-        )
+        if not self._viewing():
+            self._view()
+        return JointState(self._b.clock.now(), self._q.copy(), self._qd.copy(), self._tau.copy())
 
     async def write(self, command: JointCommand) -> None:
         b, sl = self._b, self._sl
-        # The runtime has clamped already; clamp again (cheaply) so a direct caller cannot break a joint.
-        target = np.minimum(np.maximum(command.position, self.limits.lower), self.limits.upper)
+        if not self._viewing():
+            self._view()
         t = b.clock.now()
         if command.velocity is not None:
-            b.ff[sl] = command.velocity
-        elif self._last_write_t is not None and t > self._last_write_t:
+            # The runtime has clamped already; clamp again (cheaply) so a direct caller cannot break a joint.
+            target = self._target
+            np.maximum(command.position, self._lower, out=target)
+            np.minimum(target, self._upper, out=target)
+            self._ff[:] = command.velocity
+            self._last_write_t = t
+            self.writes += 1
+            return
+        target = np.minimum(np.maximum(command.position, self._lower), self._upper)
+        if self._last_write_t is not None and t > self._last_write_t:
             # No feed-forward given: the servo sees the command's own rate, as a profile does.
             b.ff[sl] = (target - b.target[sl]) / (t - self._last_write_t)
         else:
