@@ -175,6 +175,8 @@ class MuJoCoBackend:
         self.ff = np.zeros(12)
         self.torque = np.ones(12, dtype=bool)
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
+        self._v_min = -self.v_max  # the servo law's lower clip, once (not a negation per tick)
+        self._v = np.empty(12)  # the servo law's output buffer (copied into ctrl and the motor log)
         self._torque_key = np.ones(12, dtype=bool).tobytes()
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
@@ -401,7 +403,9 @@ class MuJoCoBackend:
         else:
             sc = self.scene
             m, d = sc.model, sc.data
-            v = servo_velocity(self.q, self.target, self.ff, self.options.servo_kp, self.v_max)
+            v = servo_velocity(
+                self.q, self.target, self.ff, self.options.servo_kp, self.v_max, self._v, self._v_min
+            )
             if self.motor_log is not None:
                 self.motor_log.append((v.tolist(), n))
             d.ctrl[sc.asl] = v
