@@ -204,3 +204,152 @@ def test_the_nominal_grid_gives_the_evaluated_samples_bit_for_bit() -> None:
     assert (
         hits >= int(plan.t[-1] / period) + 1
     )  # every tick of the plan was a lookup (settling past it: evaluated)
+
+
+def test_segment_tables_for_both_arms_are_each_arms_own_to_the_bit() -> None:
+    """The runtime computes both arms' segment coefficients and bounds in one pass; each arm gets the bits it
+    would get alone (every operation is per element)."""
+    from hilrt.motion.hermite import segment_bounds
+    from hilrt.runtime.trajectory_controller import segment_tables
+
+    plan = swing_plan(duration=0.8, dt=0.013, joints=(0, 1, 2, 4))
+    both = segment_tables(plan, ("left", "right"))
+    for side in ("left", "right"):
+        c = hermite_coefficients(plan.t, plan.q[side], plan.qd[side])
+        lo, hi, speed = segment_bounds(c, np.diff(plan.t))
+        alone = segment_tables(plan, (side,))[side]
+        for got in (both[side], alone):
+            for a, b in ((got.coeffs, c), (got.lo, lo), (got.hi, hi), (got.speed, speed)):
+                assert a.tobytes() == b.tobytes()
+
+
+def test_a_shared_nominal_schedule_gives_each_arm_its_own_grid() -> None:
+    """The runtime computes the grid's shared part (segment, local time, basis per tick) once for both arms."""
+    from hilrt.runtime import JointTrajectoryController, Tolerances, manipulator_h_limits
+    from hilrt.runtime.trajectory_controller import nominal_schedule
+
+    plan = swing_plan(duration=0.8, dt=0.013)
+    tol, lim = Tolerances.build(6, 0.5, 0.05, 0.5), manipulator_h_limits()
+    t0, period = 1.3, 1 / 250
+    shared = nominal_schedule(np.diff(plan.t).tolist(), t0, period)
+    for side in ("left", "right"):
+        a = JointTrajectoryController(plan, side, tol, lim)
+        b = JointTrajectoryController(plan, side, tol, lim)
+        a.begin(t0, period, shared)
+        b.begin(t0, period)
+        ga, gb = a._grid, b._grid
+        assert ga is not None and gb is not None and ga.starts == gb.starts and ga.n == gb.n
+        for ra, rb in zip(ga.rows, gb.rows, strict=True):
+            assert ra[0] == rb[0] and ra[4] == rb[4] and ra[5:] == rb[5:]
+            assert ra[1].tobytes() == rb[1].tobytes()
+            assert not ra[1].flags.writeable  # handed out as views: read-only
+
+
+def test_the_tick_guards_float_law_is_commandclamps_at_the_edges() -> None:
+    """TickGuard's float form of the clamp against CommandClamp where it matters: steps at and just past the
+    limit, positions at the joint limits, signed zeros, read-only views of a schedule as input."""
+    from hilrt.runtime.safety import TickGuard, clamp_command
+    from hilrt.types import JointLimits
+
+    rng = np.random.default_rng(5)
+    lim = JointLimits(np.full(6, -1.0), np.full(6, 1.0), np.full(6, 2.0), np.ones(6))
+    guard = TickGuard(lim, np.full(6, 10.0))
+    q_prev = np.zeros(6)
+    guard.start(q_prev)
+    dt = 0.004
+    step = 2.0 * dt
+    for i in range(2000):
+        kind = i % 4
+        if kind == 0:  # exactly one step (and the next float either side) away
+            d = np.array([step, -step, np.nextafter(step, 1.0), -np.nextafter(step, 1.0), 0.0, -0.0])
+        elif kind == 1:  # at and beyond the position limits
+            d = np.array([1.0, -1.0, 1.5, -1.5, 0.0, 0.0]) - q_prev
+        else:
+            d = rng.normal(0.0, step, 6)
+        q_des = q_prev + d
+        qd_des = rng.normal(0.0, 2.5, 6) * rng.choice([0.5, 1.0])
+        qq = np.stack([q_des, qd_des])
+        qq.flags.writeable = False
+        inside = bool(np.all(np.abs(q_des) <= 1.0) and np.all(np.abs(qd_des) <= 2.0))
+        bad, qc, qdc, clamped = guard.check(q_des, qq, dt, inside, True)
+        assert bad is None
+        ref_q, ref_qd, ref_clamped = clamp_command(q_des, qd_des, q_prev, dt, lim)
+        assert qc.tobytes() == ref_q.tobytes() and qdc.tobytes() == ref_qd.tobytes()
+        assert clamped == ref_clamped
+        q_prev = qc
+    # follow(): the path verdict and the kept command.
+    qq = np.stack([np.full(6, 0.2), np.zeros(6)])
+    meas = qq[0].copy()
+    meas[2] = np.nan
+    assert guard.follow(meas, qq[0].tolist(), qq[0], True) == 2
+    assert guard.follow(meas, qq[0].tolist(), qq[0], False) is None  # settling: no path check
+    # The next clamp steps from the followed command.
+    _, qc, _, clamped = guard.check(qq[0], np.stack([np.full(6, 0.9), np.zeros(6)]), dt, False, True)
+    assert clamped and np.allclose(qc, 0.2 + step)
+
+
+def test_summaries_are_numpys() -> None:
+    from hilrt.runtime.stats import summarize
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 500):
+        x = rng.exponential(1e-4, n)
+        s = summarize(x)
+        assert s["n"] == n and s["max"] == x.max()
+        assert s["p50"] == pytest.approx(np.percentile(x, 50), rel=1e-12)
+        assert s["p99"] == pytest.approx(np.percentile(x, 99), rel=1e-12)
+        assert s["mean"] == pytest.approx(x.mean(), rel=1e-12)
+    assert summarize([]) == {"n": 0, "p50": 0.0, "p99": 0.0, "max": 0.0, "mean": 0.0}
+
+
+def test_tick_objects_are_still_frozen_dataclasses() -> None:
+    """JointState and JointCommand build faster (their __init__ fills __dict__) and stay frozen dataclasses."""
+    import dataclasses
+
+    from hilrt.types import JointState
+
+    q = np.zeros(2)
+    s = JointState(1.0, q, q)
+    assert s == JointState(t=1.0, position=q, velocity=q, effort=None) and s.effort is None
+    assert dataclasses.replace(s, t=2.0).t == 2.0 and dataclasses.fields(s)[0].name == "t"
+    c = JointCommand(q)
+    assert c.velocity is None and dataclasses.astuple(c)[0] is not None
+    for obj, name in ((s, "t"), (c, "position")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, name, 0.0)
+
+
+def test_a_sim_arm_views_its_slice_and_follows_a_replaced_array() -> None:
+    from types import SimpleNamespace
+
+    from hilrt.runtime.sim_arm import SimArm
+
+    clock = VirtualClock()
+    b = SimpleNamespace(
+        clock=clock,
+        q=np.arange(12.0) * 0.1,
+        qd=np.zeros(12),
+        tau=np.ones(12),
+        target=np.zeros(12),
+        ff=np.zeros(12),
+        torque=np.ones(12, dtype=bool),
+    )
+    arm = SimArm(b, "right", slice(6, 12))
+
+    async def go() -> None:
+        st = await arm.read()
+        np.testing.assert_array_equal(st.position, b.q[6:])
+        assert not np.shares_memory(st.position, b.q)  # the runtime keeps readings: copies
+        await arm.write(JointCommand(np.full(6, 9.0), np.full(6, 0.5)))
+        np.testing.assert_array_equal(b.target[6:], arm.limits.upper)  # clipped into the limits
+        np.testing.assert_array_equal(b.ff[6:], 0.5)
+        assert not b.target[:6].any()
+        b.q = np.full(12, 0.3)  # a backend that replaces an array: the arm takes new views
+        b.target = np.zeros(12)
+        assert (await arm.read()).position.tolist() == [0.3] * 6
+        await arm.write(JointCommand(np.full(6, 0.1), np.zeros(6)))
+        assert b.target[6:].tolist() == [0.1] * 6
+
+    from hilrt.runtime.virtual_loop import run
+
+    run(go())
