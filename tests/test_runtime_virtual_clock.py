@@ -217,3 +217,32 @@ def test_finished_clocks_leave_the_loops_idle_hooks():
         assert loop.run_until_complete(rollouts(6)) <= 1
     finally:
         loop.close()
+
+
+def test_a_signal_reaches_its_handler_while_virtual_time_runs() -> None:
+    """The loop polls its file descriptors only every few instants while virtual time moves on; a signal
+    handler (the self-pipe) still runs within those few instants, not after the simulation ends."""
+    import os
+    import signal
+
+    from hilrt.runtime.virtual_loop import run
+
+    clock = VirtualClock()
+    got: list[float] = []
+
+    async def main() -> int:
+        loop = asyncio.get_running_loop()
+        loop.add_signal_handler(signal.SIGUSR1, lambda: got.append(clock.now()))
+        try:
+            n = 0
+            while not got and n < 10_000:
+                n += 1
+                if n == 100:
+                    os.kill(os.getpid(), signal.SIGUSR1)
+                await clock.sleep_until(n * 0.004)
+            return n
+        finally:
+            loop.remove_signal_handler(signal.SIGUSR1)
+
+    n = run(main())
+    assert got and n - 100 <= 2 * 16

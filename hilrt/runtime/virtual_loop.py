@@ -30,9 +30,16 @@ IdleHook = Callable[[], bool]
 class _IdleSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
     """The default selector, calling the idle hooks before it would block."""
 
+    POLL_EVERY = 16
+    """After a hook woke someone, the file descriptors are polled only every this many times: the poll (a
+    syscall and the selector's Python) costs about as much as a control tick's wake-up, and virtual time moves
+    on at every instant of a simulation. Signals and sockets then wait at most that many instants (well
+    under a millisecond); callbacks from threads do not wait (they are ready work, not I/O)."""
+
     def __init__(self) -> None:
         super().__init__()
         self.hooks: list[IdleHook] = []
+        self._skipped = 0
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         if self.hooks and (timeout is None or timeout > 0):
@@ -40,7 +47,11 @@ class _IdleSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
             for hook in tuple(self.hooks):
                 woke = hook() or woke
             if woke:
+                self._skipped += 1
+                if self._skipped < self.POLL_EVERY:
+                    return []
                 timeout = 0
+        self._skipped = 0
         return super().select(timeout)
 
 
