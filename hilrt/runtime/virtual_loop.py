@@ -31,10 +31,12 @@ class _IdleSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
     """The default selector, calling the idle hooks before it would block."""
 
     POLL_EVERY = 16
-    """After a hook woke someone, the file descriptors are polled only every this many times: the poll (a
-    syscall and the selector's Python) costs about as much as a control tick's wake-up, and virtual time moves
-    on at every instant of a simulation. Signals and sockets then wait at most that many instants (well
-    under a millisecond); callbacks from threads do not wait (they are ready work, not I/O)."""
+    """While a virtual clock is in use (a hook is registered) and the loop does not block, the file
+    descriptors are polled only every this many rounds: the poll (a syscall and the selector's Python) costs
+    about as much as a control tick's wake-up, and in a simulation the loop never blocks (virtual time moves
+    on at every instant, a waypoint's barrier yields within a tick). Signals and sockets then wait at most
+    that many rounds (well under a millisecond); callbacks from threads do not wait (they are ready work, not
+    I/O), and a loop that waits for real (nobody can advance) blocks in its selector as before."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -42,17 +44,20 @@ class _IdleSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
         self._skipped = 0
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
-        if self.hooks and (timeout is None or timeout > 0):
+        if not self.hooks:
+            return super().select(timeout)
+        if timeout is None or timeout > 0:
             woke = False
             for hook in tuple(self.hooks):
                 woke = hook() or woke
-            if woke:
-                self._skipped += 1
-                if self._skipped < self.POLL_EVERY:
-                    return []
-                timeout = 0
+            if not woke:  # nothing can move: wait for real I/O, a thread or a timer
+                self._skipped = 0
+                return super().select(timeout)
+        self._skipped += 1
+        if self._skipped < self.POLL_EVERY:
+            return []
         self._skipped = 0
-        return super().select(timeout)
+        return super().select(0)
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
