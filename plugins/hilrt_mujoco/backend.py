@@ -84,6 +84,17 @@ class Scene:
         self.qsl = _as_slice(self.qadr)
         self.dsl = _as_slice(self.dadr)
         self.asl = _as_slice(self.act)
+        d = self.data
+        self.arm_views: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        """Views on the arms' part of qpos, qvel, actuator_force and ctrl (the data's buffers live as long
+        as it does), when the addresses are slices: every tick reads three and writes one."""
+        if all(isinstance(x, slice) for x in (self.qsl, self.dsl, self.asl)):
+            self.arm_views = (
+                d.qpos[self.qsl],
+                d.qvel[self.dsl],
+                d.actuator_force[self.asl],
+                d.ctrl[self.asl],
+            )
 
     def reset(self, q: np.ndarray, ball_xyz: np.ndarray, ball_vel: np.ndarray | None = None) -> None:
         """Arms at ``q`` (12,) at rest, the ball at ``ball_xyz`` with ``ball_vel``; nothing kept from before."""
@@ -408,7 +419,11 @@ class MuJoCoBackend:
             )
             if self.motor_log is not None:
                 self.motor_log.append((v.tolist(), n))
-            d.ctrl[sc.asl] = v
+            views = sc.arm_views
+            if views is not None:
+                views[3][:] = v
+            else:
+                d.ctrl[sc.asl] = v
             key = self.torque.tobytes()
             if key != self._torque_key:  # a disabled (limp) joint: no torque from its servo
                 self._torque_key = key
@@ -429,13 +444,14 @@ class MuJoCoBackend:
                     self._record()
         self.stepped_total += n
         if not self._flying:
-            sc = self.scene
-            self.q[:] = d.qpos[sc.qsl]
-            self.qd[:] = d.qvel[sc.dsl]
-            self.tau[:] = d.actuator_force[sc.asl]
+            self._read_joints()
 
     def _read_joints(self) -> None:
         sc = self.scene
+        views = sc.arm_views
+        if views is not None:
+            self.q[:], self.qd[:], self.tau[:] = views[0], views[1], views[2]
+            return
         d = sc.data
         self.q[:] = d.qpos[sc.qsl]
         self.qd[:] = d.qvel[sc.dsl]
