@@ -65,15 +65,19 @@ def _frozen(x: float | list[float] | None) -> Tol:
 @functools.lru_cache(maxsize=32)
 def _tolerances(n_joints: int, path: Tol, goal: Tol, goal_time: float, waypoint: Tol) -> Tolerances:
     """Tolerances by value, shared by every runtime (a learning run builds a runtime per rollout, and building
-    them costs ≈ 50 µs per arm). Nobody writes into their arrays."""
+    them costs ≈ 50 µs per arm); their arrays are read-only."""
     assert path is not None and goal is not None
-    return Tolerances.build(
+    tol = Tolerances.build(
         n_joints,
         list(path) if isinstance(path, tuple) else path,
         list(goal) if isinstance(goal, tuple) else goal,
         goal_time,
         list(waypoint) if isinstance(waypoint, tuple) else waypoint,
     )
+    for a in (tol.path, tol.goal, tol.waypoint):
+        if a is not None:
+            a.flags.writeable = False  # shared: a write would change every runtime's tolerances
+    return tol
 
 
 class Runtime:
