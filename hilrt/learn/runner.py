@@ -174,9 +174,8 @@ class Counters:
     robust_streak: int = 0  # generations in a row whose mean hit nominally and in stop.robust.hits replays
     robust: dict[str, Any] | None = None  # {"generation", "rollouts", "hits", "replays"}: the first such mean
     checks: int = 0  # perturbed replays of the mean run for stop.robust (not told)
-    redrawn: int = (
-        0  # samples drawn again because their plan was rejected (policy.redraw_rejected; never run)
-    )
+    # samples drawn again because their plan was rejected (policy.redraw_rejected; never run)
+    redrawn: int = 0
     # the checked mean with the fewest misses so far (then the most replays): {"generation", "hits", "replays",
     # "x", "cost", "success"}; the policy of a stop.robust run that ends before a robust generation
     robust_best: dict[str, Any] | None = None
@@ -306,16 +305,14 @@ class Runner:
             raise ConfigError(
                 f"optimizer {cfg.optimizer.name!r} cannot start on this policy: {exc}"
             ) from None
-        self._redraw = None
-        if cfg.policy.redraw_rejected > 0:
-            self._redraw = getattr(self.optimizer, "redraw", None)
-            if not callable(self._redraw):
-                self._redraw = None
-                log.warning(
-                    "optimizer %r cannot redraw a sample (it has no redraw method): policy.redraw_rejected is "
-                    "ignored, rejected plans are told with their penalty",
-                    cfg.optimizer.name,
-                )
+        redraw = getattr(self.optimizer, "redraw", None) if cfg.policy.redraw_rejected > 0 else None
+        self._redraw = redraw if callable(redraw) else None
+        if cfg.policy.redraw_rejected > 0 and self._redraw is None:
+            log.warning(
+                "optimizer %r cannot redraw a sample (it has no redraw method): policy.redraw_rejected is "
+                "ignored, rejected plans are told with their penalty",
+                cfg.optimizer.name,
+            )
         state = self._resume_state
         if state is not None:
             if state.get("optimizer_name") != cfg.optimizer.name:

@@ -242,11 +242,13 @@ class FakeOptimizer:
         self._best: tuple[np.ndarray, float] = (self.mean.copy(), float("inf"))
 
     def ask(self) -> np.ndarray:
-        z = self.rng.standard_normal((self.popsize, self.mean.size))
-        return np.clip(self.mean + self.sigma * z, self.lower, self.upper)
+        return self._draw(self.popsize)
 
     def redraw(self, i: int) -> np.ndarray:
-        z = self.rng.standard_normal(self.mean.size)
+        return self._draw(1)[0]
+
+    def _draw(self, n: int) -> np.ndarray:
+        z = self.rng.standard_normal((n, self.mean.size))
         return np.clip(self.mean + self.sigma * z, self.lower, self.upper)
 
     def on_learned(self) -> None:

@@ -162,8 +162,8 @@ class GrouPS:
         )
         self._rng = np.random.default_rng(problem.seed)
         d = problem.dim
-        self._unit = config.scale * problem.scales  # y = x / unit is the space of the model
-        self._scale_factor = 1.0  # scale_on_learned applied (the unit is config.scale · this · scales)
+        self._scale_factor = 1.0  # scale_on_learned applied so far
+        self._unit = self._unit_now()  # y = x / unit is the space of the model
         self.M = problem.x0 / self._unit
         self.W = getattr(config, "init_w_std", 0.0) * self._rng.standard_normal((d, self.k))
         self.tau = np.full(len(self.groups), float(config.init_tau))
@@ -177,26 +177,30 @@ class GrouPS:
     # -- ask / tell -------------------------------------------------------------------------------------
     def ask(self) -> np.ndarray:
         """Array, shape (rollouts, d). Each row's latent is kept for the matching ``tell``."""
-        n, d = self.popsize, self.problem.dim
+        self._pending_Z, x = self._draw(self.popsize)
+        return x
+
+    def _draw(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n samples θ = M + W z + e in the codec's space: (Z, shape (n, k); x, shape (n, d))."""
         Z = self._rng.standard_normal((n, self.k))
-        E = self._rng.standard_normal((n, d)) / np.sqrt(self.tau[self._group_of])
-        y = self.M + Z @ self.W.T + E
-        self._pending_Z = Z
-        x = y * self._unit
+        E = self._rng.standard_normal((n, self.problem.dim)) / np.sqrt(self.tau[self._group_of])
+        x = (self.M + Z @ self.W.T + E) * self._unit
         if self.config.bounds:
             x = np.clip(x, self.problem.lower, self.problem.upper)
-        return x
+        return Z, x
 
     def redraw(self, i: int) -> np.ndarray:
         """A new sample in place of row ``i`` of the pending ``ask()`` (its plan was rejected), shape (d,): a
         fresh latent z and noise, z kept for ``tell`` in row ``i``."""
         if self._pending_Z is None:
             raise RuntimeError(f"{self.name}: redraw() without a pending ask()")
-        z = self._rng.standard_normal(self.k)
-        e = self._rng.standard_normal(self.problem.dim) / np.sqrt(self.tau[self._group_of])
-        self._pending_Z[i] = z
-        x = (self.M + self.W @ z + e) * self._unit
-        return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
+        Z, x = self._draw(1)
+        self._pending_Z[i] = Z[0]
+        return x[0]
+
+    def _unit_now(self) -> np.ndarray:
+        """The unit of the model's space per codec parameter, shape (d,): scale · scale_factor · scales."""
+        return self.config.scale * self.problem.scales * self._scale_factor
 
     def on_learned(self) -> None:
         """The run's mean hit for the first time: the update's unit × ``scale_on_learned`` (if set), M rescaled
@@ -206,7 +210,7 @@ class GrouPS:
         if f is not None:
             self.M = self.M / f
             self._scale_factor *= f
-            self._unit = self.config.scale * self.problem.scales * self._scale_factor
+            self._unit = self._unit_now()
 
     def tell(self, x: np.ndarray, costs: np.ndarray, executed: np.ndarray | None = None) -> None:
         """Costs of the rows of the last ``ask()``, in the same order (NaN/inf rank last); ``executed`` (bool,
@@ -307,7 +311,7 @@ class GrouPS:
         self._alpha_history = [list(a) for a in state["alpha_history"]]
         self._last = dict(state["last"])
         self._scale_factor = float(state.get("scale_factor", 1.0))  # checkpoints before scale_on_learned: 1
-        self._unit = self.config.scale * self.problem.scales * self._scale_factor
+        self._unit = self._unit_now()
 
     # -- diagnostics --------------------------------------------------------------------------------------
     def _summary(self, res: VBResult, w: np.ndarray, costs: np.ndarray, n_bad: int) -> dict[str, Any]:

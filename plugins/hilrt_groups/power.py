@@ -76,18 +76,19 @@ class PoWER:
 
     def ask(self) -> np.ndarray:
         """Array, shape (rollouts, d)."""
-        x = self.theta + self.sigma * self._rng.standard_normal((self.popsize, self.problem.dim))
-        if self.config.bounds:
-            x = np.clip(x, self.problem.lower, self.problem.upper)
+        x = self._draw(self.popsize)
         self._pending = len(x)
         return x
+
+    def _draw(self, n: int) -> np.ndarray:
+        x = self.theta + self.sigma * self._rng.standard_normal((n, self.problem.dim))
+        return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
 
     def redraw(self, i: int) -> np.ndarray:
         """A new sample in place of row ``i`` of the pending ``ask()`` (its plan was rejected), shape (d,)."""
         if not self._pending:
             raise RuntimeError("power: redraw() without a pending ask()")
-        x = self.theta + self.sigma * self._rng.standard_normal(self.problem.dim)
-        return np.clip(x, self.problem.lower, self.problem.upper) if self.config.bounds else x
+        return self._draw(1)[0]
 
     def _weights(self, costs: np.ndarray) -> np.ndarray:
         m = len(costs)
