@@ -193,6 +193,25 @@ def test_ask_samples_theta_as_m_plus_wz_plus_noise():
     assert np.cov(x.T) == pytest.approx(expected, abs=0.15 * np.abs(expected).max())
 
 
+def test_a_redrawn_row_keeps_its_own_latent_for_tell():
+    # with the noise switched off (τ huge), a row is M + W z exactly: the z kept for row i is the redrawn one's
+    d = 6
+    opt = make(
+        "groups",
+        {"rollouts": 5, "elites": 2, "latent_dim": 2, "bounds": False, "init_tau": 1e16, "init_w_std": 1.0},
+        d=d,
+        x0=np.zeros(d),
+        lower=None,
+        upper=None,
+        seed=4,
+    )
+    x = opt.ask()
+    row = opt.redraw(1)
+    assert not np.allclose(row, x[1])
+    assert opt.W @ opt._pending_Z[1] == pytest.approx(row / opt._unit - opt.M, abs=1e-6)
+    assert opt.W @ opt._pending_Z[0] == pytest.approx(x[0] / opt._unit - opt.M, abs=1e-6)
+
+
 def test_copy_back_applies_the_anti_convergence_factor():
     opt = make("groups", {"anti_convergence": 2.0, "latent_dim": 2, "weights": "reward"}, seed=5)
     x = opt.ask()
