@@ -194,7 +194,11 @@ class TickGuard:
             j = self._off_path(q_meas, q)
             if j is not None:
                 return j, q_des, qd_des, False
-        qc, qdc, clamped = self._clamp(q, qd_des, prev, dt)
+        # Inside the limits the feed-forward is within its clip already (the segment's exact velocity bounds):
+        # the clip would give back the same values.
+        qc, qdc, clamped = self._clamp(q, qd_des if not inside else None, prev, dt)
+        if inside:
+            qdc = qd_des
         self._prev = qc
         return None, np.array(qc), qdc, clamped
 

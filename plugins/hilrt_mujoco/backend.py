@@ -95,6 +95,9 @@ class Scene:
                 d.actuator_force[self.asl],
                 d.ctrl[self.asl],
             )
+        self.ball_views = (d.qpos[self.ball_q : self.ball_q + 3], d.qvel[self.ball_v : self.ball_v + 3])
+        """Views on the ball's position and linear velocity, read at every trail sample (each access to a data
+        field builds a new array: ≈ 1 µs)."""
 
     def reset(self, q: np.ndarray, ball_xyz: np.ndarray, ball_vel: np.ndarray | None = None) -> None:
         """Arms at ``q`` (12,) at rest, the ball at ``ball_xyz`` with ``ball_vel``; nothing kept from before."""
@@ -136,6 +139,9 @@ class FlightScene:
     def __init__(self, experiment: ExperimentConfig, options: MuJoCoOptions) -> None:
         self.model = build_flight_model(experiment, options)
         self.data = mujoco.MjData(self.model)
+        # Views on the ball's position and linear velocity: every flight tick samples them, and each access
+        # to a data field builds a new array.
+        self.ball_views = (self.data.qpos[0:3], self.data.qvel[0:3])
 
     def take(self, scene: Scene) -> None:
         """The ball as it is in ``scene`` now (position, orientation, velocities)."""
@@ -286,6 +292,10 @@ class MuJoCoBackend:
         n = self.substeps
         tick = n / self.hz
         fast = n == self.trail_every  # a flight tick is one mj_step call and one trail sample
+        # The flight tick's objects, fetched once (MuJoCo's data arrays are views on buffers that stay put).
+        fm, fd = (self.flight.model, self.flight.data) if flight else (None, None)
+        f_pos, f_vel = self.flight.ball_views if flight else (None, None)
+        step, record, hz = mujoco.mj_step, rec.record, self.hz
         while rec.landing is None:
             t = self.steps / self.hz
             released = not rec.contact[-1]
@@ -309,12 +319,11 @@ class MuJoCoBackend:
             if self._flying and fast:  # the flight tick of _tick, inlined
                 if self.motor_log is not None:
                     self.motor_log.append((None, n))
-                fd = self.flight.data
-                mujoco.mj_step(self.flight.model, fd, n)
+                step(fm, fd, n)
                 self.steps += n
                 self.stepped_total += n
                 self.flight_steps += n
-                rec.record(self.steps / self.hz, fd.qpos[0:3].tolist(), fd.qvel[0:3].tolist(), False)
+                record(self.steps / hz, f_pos.tolist(), f_vel.tolist(), False)
             else:
                 self._tick(n, record=True)
         if self._flying:  # the ball back in the robot's model, where it ended
@@ -374,9 +383,8 @@ class MuJoCoBackend:
         m, d, ball = sc.model, sc.data, sc.ball_geom
         d.geom_xpos[ball] = p  # a sphere: its centre is all mj_geomDistance needs (every step recomputes it)
         ids = sc.robot_ids[close]
-        return min(
-            mujoco.mj_geomDistance(m, d, ball, int(g), within + 0.01, None) - m.geom_margin[g] for g in ids
-        )
+        margin = m.geom_margin  # once: each access to a model field builds a new array
+        return min(mujoco.mj_geomDistance(m, d, ball, int(g), within + 0.01, None) - margin[g] for g in ids)
 
     def close(self) -> None:
         """Nothing to disconnect (MuJoCo's model and data are plain objects); for ``with`` and symmetry."""
@@ -414,15 +422,20 @@ class MuJoCoBackend:
         else:
             sc = self.scene
             m, d = sc.model, sc.data
+            views = sc.arm_views
+            # The servo law straight into the actuators' controls where they are one slice (else via a buffer).
             v = servo_velocity(
-                self.q, self.target, self.ff, self.options.servo_kp, self.v_max, self._v, self._v_min
+                self.q,
+                self.target,
+                self.ff,
+                self.options.servo_kp,
+                self.v_max,
+                self._v if views is None else views[3],
+                self._v_min,
             )
             if self.motor_log is not None:
                 self.motor_log.append((v.tolist(), n))
-            views = sc.arm_views
-            if views is not None:
-                views[3][:] = v
-            else:
+            if views is None:
                 d.ctrl[sc.asl] = v
             key = self.torque.tobytes()
             if key != self._torque_key:  # a disabled (limp) joint: no torque from its servo
@@ -460,14 +473,13 @@ class MuJoCoBackend:
     def _record(self) -> None:
         t = self.steps / self.hz
         if self._flying:
-            d = self.flight.data
-            self._rec.record(t, d.qpos[0:3].tolist(), d.qvel[0:3].tolist(), False)
+            pos, vel = self.flight.ball_views
+            self._rec.record(t, pos.tolist(), vel.tolist(), False)
             return
         sc = self.scene
-        d = sc.data
-        q, v = sc.ball_q, sc.ball_v
-        at = d.qpos[q : q + 3].tolist()
-        self._rec.record(t, at, d.qvel[v : v + 3].tolist(), sc.touching(at))
+        pos, vel = sc.ball_views
+        at = pos.tolist()
+        self._rec.record(t, at, vel.tolist(), sc.touching(at))
 
 
 def make_backend(options: MuJoCoOptions, *, experiment: ExperimentConfig, seed: int = 0) -> MuJoCoBackend:
