@@ -187,7 +187,7 @@ class _Rig:
         strategy: str,
         sensor_hz: float = 0.0,
         sched_slice: float | None = 1e-4,
-        spin_margin: float = 1e-4,
+        spin_margin: float = RuntimeConfig().spin_margin,
     ) -> None:
         self.rate, self.period = rate, 1.0 / rate
         self.clock = WallClock(strategy, spin_margin=spin_margin)

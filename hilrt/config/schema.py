@@ -174,7 +174,11 @@ class RuntimeConfig(Section):
         "auto", description="wall-clock wake-up strategy (see docs/runtime.md)"
     )
     spin_margin: float = Field(
-        0.0001, ge=0.0, le=0.002, description="s before a deadline the spin/auto strategies stop sleeping"
+        0.0002,
+        ge=0.0,
+        le=0.002,
+        description="s before a deadline the spin/auto strategies stop sleeping (0.2 ms: a dedicated machine's "
+        "timer wake-up p99; 0.1 ms may do better on a loaded shared one, docs/runtime.md)",
     )
     sched_slice: float | None = Field(
         0.0001,

@@ -14,9 +14,9 @@ The strategies, measured by ``hilrt bench loop`` (docs/runtime.md has the figure
     no timerfd), then spin on ``time.monotonic()`` to the deadline: ≈ 1 µs late, and the spin costs CPU
     only for the part of the margin the wake-up latency did not eat.
 ``auto``
-    ``spin`` over timerfd with a 0.1 ms margin (median lateness of microseconds; a 0.2 ms margin gave the same
-    median under load for five times the spin, and CPU per wake-up is what the scheduler makes a loop pay
-    for: docs/runtime.md), falling back to the coarse sleep + spin without timerfd.
+    ``spin`` over timerfd with a 0.2 ms margin (median lateness of microseconds; the margin covers the timer's
+    wake-up latency at p99 on an idle machine, ≈ 130-170 µs here, so the first arm woken is on time in the tail
+    too; docs/runtime.md has the trade-off under load), falling back to the coarse sleep + spin without timerfd.
 
 All tasks sleeping on one clock share one timer: the earliest deadline is armed, and every task due at the
 same time wakes in the same loop iteration (so two arms on the same deadline start their ticks together). The
@@ -57,7 +57,7 @@ class WallClock:
     realtime = True
 
     def __init__(
-        self, strategy: str = "auto", spin_margin: float = 0.0001, coarse_margin: float = 0.0015
+        self, strategy: str = "auto", spin_margin: float = 0.0002, coarse_margin: float = 0.0015
     ) -> None:
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown timing strategy {strategy!r}; use one of {', '.join(STRATEGIES)}")
@@ -88,7 +88,7 @@ class WallClock:
         """A clock for a :class:`~hilrt.config.schema.RuntimeConfig` (its ``timing`` and ``spin_margin``)."""
         return cls(
             strategy=getattr(runtime_config, "timing", "auto"),
-            spin_margin=getattr(runtime_config, "spin_margin", 0.0001),
+            spin_margin=getattr(runtime_config, "spin_margin", 0.0002),
         )
 
     def now(self) -> float:
