@@ -208,7 +208,9 @@ class CMAES:
 
     def on_learned(self) -> None:
         """The run's mean hit for the first time: σ × ``sigma_on_learned`` (if set), so the later samples search
-        around a mean that hits instead of jumping across the region that hits. With σ ≈ 0.7 in 54 dimensions
+        near a mean that hits instead of jumping across the region that hits. The runner calls it after that
+        generation's ``tell``: σ shrinks around the new mean, one recombination step from the one that hit (putting
+        the hitting mean back measured worse: docs/learning.md). With σ ≈ 0.7 in 54 dimensions
         the mean moves by σ·√(d/μ_eff) ≈ 2 units a generation and each new mean is a new point at the region's
         edge (docs/results.md); pycma's step-size control carries on from the smaller σ."""
         f = self.config.sigma_on_learned
