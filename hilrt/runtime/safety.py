@@ -194,18 +194,15 @@ class TickGuard:
             j = self._off_path(q_meas, q)
             if j is not None:
                 return j, q_des, qd_des, False
+        qc, clamped = self._clamp(q, prev, dt)
+        self._prev = qc
         # Inside the limits the feed-forward is within its clip already (the segment's exact velocity bounds):
         # the clip would give back the same values.
-        qc, qdc, clamped = self._clamp(q, qd_des if not inside else None, prev, dt)
-        if inside:
-            qdc = qd_des
-        self._prev = qc
-        return None, np.array(qc), qdc, clamped
+        return None, np.array(qc), qd_des if inside else self._clip_velocity(qd_des), clamped
 
-    def _clamp(
-        self, q: list[float], qd: np.ndarray | None, prev: list[float], dt: float
-    ) -> tuple[list[float], np.ndarray | None, bool]:
-        """:meth:`CommandClamp.clamp` (``inside=False``) on floats: the same bits (see the class doc)."""
+    def _clamp(self, q: list[float], prev: list[float], dt: float) -> tuple[list[float], bool]:
+        """The position part of :meth:`CommandClamp.clamp` (``inside=False``) on floats: the same bits (see the
+        class doc); ``(command, clamped)``."""
         if not -1e-9 <= dt - self._cdt <= 1e-9:
             f = dt if dt > 0.0 else 0.0
             self._cstep = [v * f for v in self._v]
@@ -221,13 +218,16 @@ class TickGuard:
             c = c if c <= hi else hi
             clamped = clamped or c != x
             qc.append(c)
-        if qd is not None:  # the feed-forward: clipped to the velocity limits, not counted
-            qdc = []
-            for w, lo, hi in zip(qd.tolist(), self._neg_v, self._v, strict=True):
-                w = w if w >= lo else lo
-                qdc.append(w if w <= hi else hi)
-            qd = np.array(qdc)
-        return qc, qd, clamped
+        return qc, clamped
+
+    def _clip_velocity(self, qd: np.ndarray) -> np.ndarray:
+        """The feed-forward of :meth:`CommandClamp.clamp` on floats: clipped to the velocity limits (not
+        counted as clamping)."""
+        qdc = []
+        for w, lo, hi in zip(qd.tolist(), self._neg_v, self._v, strict=True):
+            w = w if w >= lo else lo
+            qdc.append(w if w <= hi else hi)
+        return np.array(qdc)
 
 
 def clamp_command(
