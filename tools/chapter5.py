@@ -45,6 +45,15 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": [],
     },
+    "hoop_cmaes_worlds": {
+        # session 5's best variant for the seeds that end without a robust mean, as config options: once the
+        # mean hits, each sample is told its mean cost over 3 shared perturbed worlds, and σ shrinks only once a
+        # hitting mean hits 4 of its first 5 perturbed checks (docs/results.md "What was tried for the last seeds")
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, 3 shared perturbed worlds "
+        "per sample once the mean hits, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["perturb.worlds=3", "on_learned.after=robust_checks"],
+    },
     "hoop_cmaes_plain": {
         # the seed's CMA-ES as session 3 ran it (a368429): every draw told, rejected plans with their penalty,
         # σ left to pycma after the mean hits; the baseline of the two changes the hoop configs make

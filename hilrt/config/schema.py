@@ -278,6 +278,13 @@ class PerturbConfig(Section):
         description="with train: one perturbation per generation shared by all its samples (common random "
         "numbers: the samples are ranked in the same world), else one per rollout",
     )
+    worlds: int = Field(
+        1,
+        ge=1,
+        description="with train and common: each sample of a perturbed generation runs in this many shared "
+        "worlds (the generation's own and worlds - 1 more, each shared by all samples) and is told its mean "
+        "cost over them; the further runs go to worlds.jsonl",
+    )
     ball_offset: float = Field(
         0.0,
         ge=0.0,
@@ -304,6 +311,33 @@ class PerturbConfig(Section):
     def active(self) -> bool:
         """True when any amount is non-zero."""
         return any(getattr(self, k) > 0 for k in PERTURB_KEYS)
+
+    @model_validator(mode="after")
+    def _worlds_shared(self) -> PerturbConfig:
+        if self.worlds > 1 and not self.common:
+            raise ValueError(
+                f"worlds: {self.worlds} needs common: true (the further worlds are shared by a generation's "
+                "samples, so their mean cost ranks them in the same worlds)"
+            )
+        return self
+
+
+class OnLearnedConfig(Section):
+    """When the runner tells the optimiser the run has learned (its ``on_learned()``: CMA-ES's
+    ``sigma_on_learned``, GrouPS's ``scale_on_learned``); docs/learning.md "Once the mean hits"."""
+
+    after: Literal["mean_hit", "robust_checks"] = Field(
+        "mean_hit",
+        description="mean_hit: at the first generation whose nominal mean hits; robust_checks: at the first "
+        "whose nominal mean hits and whose stop.robust checks hit at least check_hits times (so the search "
+        "does not narrow around a mean that only hits in the nominal world)",
+    )
+    check_hits: int = Field(
+        4,
+        ge=1,
+        description="with robust_checks: the checks of the mean that must hit (4: 4 of its first 5, the checks' "
+        "first batch)",
+    )
 
 
 class SensorsConfig(Section):
@@ -399,6 +433,7 @@ class ExperimentConfig(Section):
     )
     failures: FailuresConfig = Field(default_factory=FailuresConfig)
     perturb: PerturbConfig = Field(default_factory=PerturbConfig)
+    on_learned: OnLearnedConfig = Field(default_factory=OnLearnedConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     init: InitConfig = Field(default_factory=InitConfig)
     bus: BusConfig = Field(default_factory=BusConfig)
@@ -420,3 +455,18 @@ class ExperimentConfig(Section):
         if p.is_absolute() or self.source is None:
             return p
         return (self.source.parent / p).resolve()
+
+    @model_validator(mode="after")
+    def _on_learned_needs_checks(self) -> ExperimentConfig:
+        if self.on_learned.after == "robust_checks":
+            if self.stop.robust is None:
+                raise ValueError(
+                    "on_learned.after: robust_checks needs stop.robust (its perturbed checks of the mean); "
+                    "set stop.robust or on_learned.after: mean_hit"
+                )
+            if self.on_learned.check_hits > self.stop.robust.replays:
+                raise ValueError(
+                    f"on_learned.check_hits ({self.on_learned.check_hits}) cannot exceed stop.robust.replays "
+                    f"({self.stop.robust.replays})"
+                )
+        return self

@@ -9,6 +9,8 @@ Layout (fields in docs/learning.md)::
     best.json           the best executed rollout so far
     means.jsonl         one line per mean rollout (the optimiser's mean each generation, never told)
     checks.jsonl        perturbed replays of a generation's mean (``stop.robust``, never told)
+    worlds.jsonl        the samples' runs in a perturbed generation's further worlds (``perturb.worlds``; their
+                        mean cost over the worlds is what is told)
     policy.json         the run's policy: the optimiser's mean after the last finished generation (+ its rollout)
     failed_attempts.jsonl  failed rollouts that were run again (the attempt that counted is in rollouts.jsonl)
     status.json         running | finished | interrupted | failed, with the reason
@@ -123,6 +125,10 @@ class RunDir:
         return self.path / "checks.jsonl"
 
     @property
+    def worlds_path(self) -> Path:
+        return self.path / "worlds.jsonl"
+
+    @property
     def policy_path(self) -> Path:
         return self.path / "policy.json"
 
@@ -156,6 +162,9 @@ class RunDir:
 
     def append_check(self, record: dict[str, Any]) -> None:
         self._append(self.checks_path, record)
+
+    def append_world(self, record: dict[str, Any]) -> None:
+        self._append(self.worlds_path, record)
 
     def append_failed_attempt(self, record: dict[str, Any]) -> None:
         self._append(self.failed_attempts_path, record)
@@ -240,6 +249,7 @@ class RunDir:
             self.generations_path,
             self.means_path,
             self.checks_path,
+            self.worlds_path,
             self.failed_attempts_path,
         ):
             if not path.exists():

@@ -66,6 +66,12 @@ CHECK_CHUNK = 5
 """The robust stop's replays run in batches of this many; the next batch only when the hits needed are still
 reachable (a mean that misses early costs a few rollouts, not ``stop.robust.replays``)."""
 """Check rollout ids: replay j (< CHECK_SPAN) of generation g is ``-(CHECK_SPAN * (g + 1) + j) - 10**6``."""
+WORLD_SPAN = 31
+"""Seeds of a perturbed generation's further worlds (``perturb.worlds``): world j (1 ≤ j < WORLD_SPAN) of
+generation g is ``rollout_seed(run_seed, WORLD_SPAN * g + j, COMMON_STREAM + j)``; world 0 is the generation's
+own (``COMMON_STREAM``)."""
+_WORLD_IDS = 10**12
+"""World rollout ids: sample i of generation g in world j is ``-(_WORLD_IDS + 10**6 * g + 1000 * j + i)``."""
 
 
 def mean_rollout_id(generation: int) -> int:
@@ -80,7 +86,17 @@ def check_rollout_id(generation: int, j: int) -> int:
 
 
 def is_check_id(rollout_id: int) -> bool:
-    return rollout_id <= -(10**6)
+    return -_WORLD_IDS < rollout_id <= -(10**6)
+
+
+def world_rollout_id(generation: int, world: int, i: int) -> int:
+    """The (negative, below every check's) id of sample ``i`` of generation ``generation`` run in its further
+    world ``world`` (``perturb.worlds``; 1 ≤ world)."""
+    return -(_WORLD_IDS + 10**6 * int(generation) + 1000 * int(world) + int(i))
+
+
+def is_world_id(rollout_id: int) -> bool:
+    return rollout_id <= -_WORLD_IDS
 
 
 def optimizer_mean(optimizer: Any, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
@@ -179,6 +195,9 @@ class Counters:
     # the checked mean with the fewest misses so far (then the most replays): {"generation", "hits", "replays",
     # "x", "cost", "success"}; the policy of a stop.robust run that ends before a robust generation
     robust_best: dict[str, Any] | None = None
+    world_rollouts: int = 0  # the samples' runs in further worlds (perturb.worlds; told as their mean cost)
+    # {"generation", "rollouts"}: when the optimiser was told the run has learned (on_learned.after)
+    narrowed: dict[str, Any] | None = None
 
 
 @dataclass
@@ -381,6 +400,9 @@ class Runner:
     def _on_result(self, result: RolloutResult, attempts: int) -> None:
         params = decoded_parameters(self.policy, result.x)
         rec = rollout_record(result, self._seeds.get(result.rollout_id, 0), params, attempts)
+        if is_world_id(result.rollout_id):  # a sample in a further world (perturb.worlds)
+            self.run_dir.append_world(rec)
+            return
         if is_check_id(result.rollout_id):  # a perturbed replay of the mean (stop.robust), never told
             self.run_dir.append_check(rec)
             return
@@ -489,6 +511,47 @@ class Runner:
         self.counters.checks += run
         return hits, run
 
+    def _world_costs(self, generation: int, tasks: list[RolloutTask], costs: np.ndarray) -> np.ndarray | None:
+        """The told costs of a perturbed generation's samples over ``perturb.worlds`` shared worlds: ``costs``
+        (array, shape (n,): world 0, the generation's own) averaged with the samples run in worlds 1 … k-1
+        (one batch; records in worlds.jsonl). None when a rollout's fault stops the run."""
+        k, n = self.cfg.perturb.worlds, len(tasks)
+        world_tasks = []
+        for j in range(1, k):
+            perturb_seed = rollout_seed(self.cfg.seed, WORLD_SPAN * generation + j, COMMON_STREAM + j)
+            for i, t in enumerate(tasks):
+                rid = world_rollout_id(generation, j, i)
+                self._seeds[rid] = t.seed
+                world_tasks.append(RolloutTask(rid, generation, t.x, t.seed, True, perturb_seed))
+        results = self._evaluate(world_tasks)
+        self.counters.world_rollouts += len(results)
+        if self._stops(results, generation):
+            return None
+        per_world = [costs] + [told_costs(results[(j - 1) * n : j * n]) for j in range(1, k)]
+        return np.mean(np.array(per_world), axis=0)
+
+    def _stops(self, results: list[RolloutResult], generation: int) -> bool:
+        """True (and the reason in ``_halt``) when one of ``results`` failed with a fault that stops the run."""
+        for r in results:
+            why = self._stopping_fault(r)
+            if why is not None:
+                # An operator's stop or a servo in hardware error: nothing of this generation is told; the run
+                # ends here (its finished generations are kept; the records of this one go on resume).
+                log.warning(
+                    "rollout %d (generation %d): %s; the run stops", r.rollout_id, generation + 1, why
+                )
+                self._halt = f"rollout {r.rollout_id} failed ({why})"
+                return True
+        return False
+
+    def _narrow(self) -> None:
+        """Tell the optimiser the run has learned (``on_learned()``, once; cmaes: sigma_on_learned)."""
+        c = self.counters
+        c.narrowed = {"generation": c.generation, "rollouts": c.rollouts}
+        on_learned = getattr(self.optimizer, "on_learned", None)
+        if callable(on_learned):
+            on_learned()
+
     _halt: str | None = None
 
     def _generation(self) -> dict[str, Any] | None:
@@ -514,18 +577,16 @@ class Runner:
         everything = self._evaluate(tasks + ([mean_task] if mean_task is not None else []))
         results = [r for r in everything if r.rollout_id >= 0]
         mean_result = next((r for r in everything if r.rollout_id < 0), None)
-        for r in results:
-            why = self._stopping_fault(r)
-            if why is not None:
-                # An operator's stop or a servo in hardware error: nothing of this generation is told; the run
-                # ends here (its finished generations are kept; the records of this one go on resume).
-                log.warning(
-                    "rollout %d (generation %d): %s; the run stops", r.rollout_id, c.generation + 1, why
-                )
-                self._halt = f"rollout {r.rollout_id} failed ({why})"
-                return None
+        if self._stops(results, c.generation):
+            return None
         self._check_failures(c.generation, results)
         costs = told_costs(results)
+        worlds_before = c.world_rollouts
+        if perturb_seed is not None and cfg.perturb.worlds > 1:
+            world_costs = self._world_costs(c.generation, tasks, costs)
+            if world_costs is None:
+                return None
+            costs = world_costs
         if _takes_executed(self.optimizer):
             # which rows ran as a throw (GrouPS picks its elites among those only; others rank by the told cost)
             self.optimizer.tell(x, costs, executed=np.array([bool(r.executed) for r in results]))
@@ -545,9 +606,8 @@ class Runner:
                 }
                 # an optimiser may change its search once its mean hits (cmaes: sigma_on_learned); the mean's
                 # cost itself is never told
-                on_learned = getattr(self.optimizer, "on_learned", None)
-                if callable(on_learned):
-                    on_learned()
+                if cfg.on_learned.after == "mean_hit":
+                    self._narrow()
         checked: int | None = None
         replayed: int | None = None
         if cfg.stop.robust is not None and mean_result is not None and mean_task is not None:
@@ -556,6 +616,13 @@ class Runner:
                 checked, replayed = self._robust_checks(c.generation, mean_task.x)
                 robust_hit = checked >= cfg.stop.robust.hits
             c.robust_streak = c.robust_streak + 1 if robust_hit else 0
+            if (
+                cfg.on_learned.after == "robust_checks"
+                and c.narrowed is None
+                and checked is not None
+                and checked >= cfg.on_learned.check_hits
+            ):
+                self._narrow()  # after tell, as for mean_hit: the optimiser narrows around its new mean
             if checked is not None and replayed is not None:
                 prev = c.robust_best
                 key = (replayed - checked, -replayed)
@@ -575,6 +642,7 @@ class Runner:
                     "rollouts": c.rollouts,
                     "hits": checked,
                     "replays": replayed,
+                    "world_rollouts": c.world_rollouts,
                 }
         for r in sorted(results, key=lambda r: r.rollout_id):
             c.streak = c.streak + 1 if r.success else 0
@@ -619,6 +687,8 @@ class Runner:
         rec["told_costs"] = to_jsonable(costs)
         rec["failed"] = int(sum(r.failed for r in results))
         rec["redrawn"] = redrawn
+        rec["world_rollouts"] = c.world_rollouts - worlds_before
+        rec["narrowed"] = c.narrowed
         rec["mean_cost"] = to_jsonable(float(mean_result.cost)) if mean_result is not None else None
         rec["mean_success"] = bool(mean_result.success) if mean_result is not None else None
         rec["mean_executed"] = bool(mean_result.executed) if mean_result is not None else None
@@ -806,4 +876,6 @@ def to_jsonable_counters(c: Counters) -> dict[str, Any]:
         "checks": c.checks,
         "robust_best": c.robust_best,
         "redrawn": c.redrawn,
+        "world_rollouts": c.world_rollouts,
+        "narrowed": c.narrowed,
     }
