@@ -6,9 +6,11 @@ seed: 1
 generations: 48
 # The run ends once its mean (the deployed policy) hits nominally AND in 19 of 20 perturbed replays (never told to
 # the optimiser; docs/learning.md "Robust stop"); it keeps that mean as its policy. After the first generation whose
-# mean hits (learned), the samples are perturbed, one world per generation shared by its samples, so CMA-ES moves
-# the mean towards throws that hit whatever the ball's place and the contact. Why: docs/results.md "Perturbations".
-# The seed's 48 iterations without the stop rule: --set stop.robust=null (and --set perturb.train=false: nominal).
+# mean hits (learned), the samples are perturbed: each is told its mean cost over 3 worlds shared by the
+# generation's samples, so CMA-ES moves the mean towards throws that hit whatever the ball's place and the contact.
+# Why: docs/results.md "Perturbations" and "What was tried for the last seeds".
+# The seed's 48 iterations without the stop rule: --set stop.robust=null --set on_learned.after=mean_hit (and
+# --set perturb.train=false: nominal).
 stop:
   success_streak: null
   robust: {replays: 20, hits: 19, streak: 1}
@@ -30,6 +32,7 @@ policy:
 perturb:
   train: after_learned
   common: true
+  worlds: 3
   ball_offset: 0.003
   servo_gain: 0.1
   latency: 0.008
@@ -37,10 +40,16 @@ perturb:
 optimizer:
   name: cmaes
   sigma0: 1.0
-  # Once the mean hits, σ × 0.3: the samples then search around a mean that hits instead of jumping across the
-  # region that hits (docs/optimizers.md; measured: docs/results.md). The seed's plain CMA-ES: --set
-  # optimizer.sigma_on_learned=null --set policy.redraw_rejected=0.
+  # Once a mean hits and passes its first perturbed checks (on_learned below), σ × 0.3: the samples then search
+  # around a mean that hits instead of jumping across the region that hits (docs/optimizers.md; measured:
+  # docs/results.md). The seed's plain CMA-ES: --set optimizer.sigma_on_learned=null --set
+  # policy.redraw_rejected=0 --set perturb.worlds=1 --set on_learned.after=mean_hit.
   sigma_on_learned: 0.3
+# The optimiser narrows its search (sigma_on_learned) at the first mean that hits nominally and in 4 of its first 5
+# perturbed checks, not at the first nominal hit (docs/learning.md "Once the mean hits").
+on_learned:
+  after: robust_checks
+  check_hits: 4
 evaluator:
   name: process
 backend:

@@ -13,7 +13,7 @@ Each run does, one after another (so the three runs interleave, and a noisy mome
    ≤ 30 are the goals; CPU-time figures beside them);
 2. ``hilrt bench evaluators configs/sim_hoop.yaml --rollouts 60 --workers 2 --evaluators inline process``:
    the same 60 rollouts inline and in the 2-worker pool (pool/inline ≥ 1.9; costs must agree to the bit);
-3. ``hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set perturb.train=false``: the seed's
+3. ``hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set on_learned.after=mean_hit --set perturb.train=false``: the seed's
    48 generations, nominal (the issue's run; the config's robust stop rule would end it early or add replays):
    wall time of the command (≤ 20 s), CPU of it and its workers, hoops, best cost.
 
@@ -37,7 +37,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- bench_speed:begin -->", "<!-- bench_speed:end -->"
-HOOP_48 = ("--set", "stop.robust=null", "--set", "perturb.train=false")
+HOOP_48 = ("--set", "stop.robust=null", "--set", "on_learned.after=mean_hit", "--set", "perturb.train=false")
 """The seed's 48 iterations, nominal (configs/sim_hoop.yaml's own stop rule would end a run early, or add replays)."""
 DOCS = (ROOT / "docs" / "simulation.md", ROOT / "docs" / "results.md")
 
@@ -175,7 +175,7 @@ def tables(res: dict[str, Any]) -> str:
         "",
         "| figure (goal) | " + " / ".join(f"run {i + 1}" for i in range(len(runs))) + " |",
         "|---|---|",
-        "| `hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set perturb.train=false` "
+        "| `hilrt run configs/sim_hoop.yaml --workers 2 --set stop.robust=null --set on_learned.after=mean_hit --set perturb.train=false` "
         f"(48 generations), wall s (≤ 20) | {_three(hoop, 'wall_s')} |",
         f"| its CPU s (command + workers) | {_three(hoop, 'cpu_s')} |",
         f"| rollouts (samples + one mean per generation) | {_three(hoop, 'rollouts')} |",

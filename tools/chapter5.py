@@ -33,6 +33,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # below runs its config's rule unchanged. Session 1's runs stopped at 3 nominal hits of the mean in a row
 # (stop.mean_success_streak=3, since dropped: it would end a run before the robust rule can).
 
+ONE_WORLD = ["perturb.worlds=1", "on_learned.after=mean_hit"]
+"""The hoop config's robust training before session 6 (one perturbed world per generation, σ narrowed at the first
+nominal hit): the experiments below that were run with it keep it, so their commands give their recorded runs."""
+
 EXPERIMENTS: dict[str, dict[str, Any]] = {
     "distance_cmaes": {
         "label": "§5.3.1 sim distance, CMA-ES σ0 0.85, 130 iterations",
@@ -41,25 +45,25 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "replays": False,
     },
     "hoop_cmaes": {
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, σ × 0.3 once the mean hits",
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: 3 shared "
+        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
         "config": "configs/sim_hoop.yaml",
         "sets": [],
     },
-    "hoop_cmaes_worlds": {
-        # session 5's best variant for the seeds that end without a robust mean, as config options: once the
-        # mean hits, each sample is told its mean cost over 3 shared perturbed worlds, and σ shrinks only once a
-        # hitting mean hits 4 of its first 5 perturbed checks (docs/results.md "What was tried for the last seeds")
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, 3 shared perturbed worlds "
-        "per sample once the mean hits, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
+    "hoop_cmaes_1world": {
+        # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
+        # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: one "
+        "perturbed world per generation, σ × 0.3",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["perturb.worlds=3", "on_learned.after=robust_checks"],
+        "sets": ONE_WORLD,
     },
     "hoop_cmaes_plain": {
         # the seed's CMA-ES as session 3 ran it (a368429): every draw told, rejected plans with their penalty,
-        # σ left to pycma after the mean hits; the baseline of the two changes the hoop configs make
+        # σ left to pycma after the mean hits; the baseline of the changes the hoop configs make
         "label": "§5.3.2 sim hoop, plain CMA-ES σ0 1.0 (rejected draws told, σ never shrunk)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0"],
+        "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0", *ONE_WORLD],
     },
     "hoop_groups_offsets": {
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
@@ -74,24 +78,24 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_power": {
         "label": "floor: sim hoop, PoWER (memory of the best rollouts, adaptive per-parameter σ; mirrored 54)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer={name: power}"],
+        "sets": ["optimizer={name: power}", *ONE_WORLD],
     },
     "hoop_random": {
         "label": "floor: sim hoop, random search σ 1 around the demonstration, 12 generations (192 rollouts)",
         "config": "configs/sim_hoop.yaml",
         # 12 generations: about the budget after which CMA-ES's mean has learnt (its median learned rollouts)
-        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1"],
+        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1", *ONE_WORLD],
         "replays": False,
     },
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["task.hoop.center=[1.2, 0.0, 1.5]"],
+        "sets": ["task.hoop.center=[1.2, 0.0, 1.5]", *ONE_WORLD],
     },
     "hoop_far_cmaes": {
         "label": "sim hoop 2.0 m away, 1.9 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["task.hoop.center=[2.0, 0.0, 1.9]"],
+        "sets": ["task.hoop.center=[2.0, 0.0, 1.9]", *ONE_WORLD],
     },
 }
 
@@ -253,7 +257,9 @@ def seed_record(run: Path) -> dict[str, Any]:
     robust = policy.get("robust") or next((g["robust"] for g in reversed(gens) if g.get("robust")), None)
     rec["robust_checked"] = any("robust" in g for g in gens)
     rec["robust_generation"] = robust["generation"] + 1 if robust else None
-    rec["robust_rollouts"] = robust["rollouts"] if robust else None
+    # perturb.worlds: the samples' runs in further worlds cost rollouts too, so they count here
+    rec["robust_world_rollouts"] = int(robust.get("world_rollouts", 0)) if robust else 0
+    rec["robust_rollouts"] = robust["rollouts"] + rec["robust_world_rollouts"] if robust else None
     rec["robust_hits"] = f"{robust['hits']}/{robust['replays']}" if robust else None
     rec["checks"] = len(_jsonl(run / "checks.jsonl"))
     if (run / "release.json").exists():
@@ -389,7 +395,9 @@ def _robust_cell(r: dict[str, Any]) -> str:
         return "not checked"
     if r["robust_generation"] is None:
         return "–"
-    return f"{r['robust_generation']} ({r['robust_rollouts']}), {r['robust_hits']}"
+    w = r.get("robust_world_rollouts", 0)
+    worlds = f", {w} of them in further worlds" if w else ""
+    return f"{r['robust_generation']} ({r['robust_rollouts']}{worlds}), {r['robust_hits']}"
 
 
 def _release_cell(d: dict[str, Any] | None) -> str:
