@@ -25,8 +25,9 @@ class Optimizer(Protocol):
     - ``redraw(i) -> array, shape (d,)``: a new draw in place of row ``i`` of the pending ``ask()``; the runner
       then tells the batch with it in that row (``policy.redraw_rejected``: a sample whose plan the validation
       rejects is drawn again).
-    - ``on_learned() -> None``: called once, when the run's mean rollout first hits (the run has "learned").
-      Only the event is passed on, never the mean's cost.
+    - ``on_learned() -> None``: called once, when the run's mean rollout first hits (the run has "learned"), or
+      with ``on_learned.after: robust_checks`` when a hitting mean first passes its perturbed checks. Only the
+      event is passed on, never the mean's cost.
     """
 
     popsize: int

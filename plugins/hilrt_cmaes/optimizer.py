@@ -207,7 +207,8 @@ class CMAES:
             return np.asarray(self.es.ask(1)[0], dtype=float)
 
     def on_learned(self) -> None:
-        """The run's mean hit for the first time: σ × ``sigma_on_learned`` (if set), so the later samples search
+        """The run has learned (its mean hit, or hit and passed its first perturbed checks: the experiment's
+        ``on_learned.after``): σ × ``sigma_on_learned`` (if set), so the later samples search
         near a mean that hits instead of jumping across the region that hits. The runner calls it after that
         generation's ``tell``: σ shrinks around the new mean, one recombination step from the one that hit (putting
         the hitting mean back measured worse: docs/learning.md). With σ ≈ 0.7 in 54 dimensions
