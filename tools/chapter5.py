@@ -44,6 +44,13 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": [],
         "replays": False,
     },
+    "hoop_cmaes_worlds": {
+        # configs/sim_hoop.yaml as it is (session 6): the two options measured as session 5's best variant
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: 3 shared "
+        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
+        "config": "configs/sim_hoop.yaml",
+        "sets": [],
+    },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
         # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets
@@ -51,13 +58,6 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "perturbed world per generation, σ × 0.3",
         "config": "configs/sim_hoop.yaml",
         "sets": ONE_WORLD,
-    },
-    "hoop_cmaes_worlds": {
-        # configs/sim_hoop.yaml as it is (session 6): the two options measured as session 5's best variant
-        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: 3 shared "
-        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
-        "config": "configs/sim_hoop.yaml",
-        "sets": [],
     },
     "hoop_cmaes_plain": {
         # the seed's CMA-ES as session 3 ran it (a368429): every draw told, rejected plans with their penalty,
