@@ -122,3 +122,20 @@ def test_the_options_refuse_what_they_cannot_do() -> None:
         load_config(cfg, ["on_learned.after=robust_checks", "on_learned.check_hits=21"])
     ok = load_config(cfg, ["perturb.worlds=3", "on_learned.after=robust_checks"])
     assert ok.perturb.worlds == 3 and ok.on_learned.after == "robust_checks"
+
+
+def test_a_process_pool_tells_the_same_world_costs_as_inline(tmp_path: Path, pm: PluginManager) -> None:
+    inline = run(_worlds_cfg(tmp_path, worlds=2, generations=12), pm, tmp_path / "i")
+    cfg = _worlds_cfg(tmp_path, worlds=2, generations=12)
+    cfg.evaluator = cfg.evaluator.model_copy(update={"name": "process"})
+    pool = run(cfg, pm, tmp_path / "p")
+    assert (
+        inline.counters.world_rollouts > 0 and pool.counters.world_rollouts == inline.counters.world_rollouts
+    )
+    a, b = RunDir.open(tmp_path / "i"), RunDir.open(tmp_path / "p")
+    assert [g["told_costs"] for g in a.generations()] == [g["told_costs"] for g in b.generations()]
+
+    def ids_costs(rd: RunDir) -> list[tuple[int, float]]:
+        return sorted((w["rollout_id"], w["cost"]) for w in read_jsonl(rd.worlds_path))
+
+    assert ids_costs(a) == ids_costs(b)
