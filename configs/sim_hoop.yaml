@@ -5,7 +5,7 @@ description: Throw the ball into the hoop (simulation, CMA-ES, seed §5.3.2)
 seed: 1
 generations: 48
 # The run ends once its mean (the deployed policy) hits nominally AND in 19 of 20 perturbed replays (never told to
-# the optimiser; docs/learning.md "Robust stop"); it keeps that mean as its policy. After the first generation whose
+# the optimiser; docs/learning.md "Robust stop") in two generations in a row; it keeps the second as its policy. After the first generation whose
 # mean hits (learned), the samples are perturbed: each is told its mean cost over 3 worlds shared by the
 # generation's samples, so CMA-ES moves the mean towards throws that hit whatever the ball's place and the contact.
 # Why: docs/results.md "Perturbations" and "What was tried for the last seeds".
@@ -13,7 +13,9 @@ generations: 48
 # --set perturb.train=false: nominal).
 stop:
   success_streak: null
-  robust: {replays: 20, hits: 19, streak: 1}
+  # streak 2: two means in a row must pass, and the second is deployed (a mean picked for 19 of 20 checks hits
+  # ≈ 91 % of fresh replays, one whose predecessor passed too ≈ 95 %: docs/results.md).
+  robust: {replays: 20, hits: 19, streak: 2}
 task:
   kind: hoop
   hoop: {center: [1.5, 0.0, 1.7], radius: 0.25}

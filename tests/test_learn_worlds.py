@@ -139,3 +139,21 @@ def test_a_process_pool_tells_the_same_world_costs_as_inline(tmp_path: Path, pm:
         return sorted((w["rollout_id"], w["cost"]) for w in read_jsonl(rd.worlds_path))
 
     assert ids_costs(a) == ids_costs(b)
+
+
+def test_a_robust_streak_of_two_deploys_the_mean_that_completes_it(tmp_path: Path, pm: PluginManager) -> None:
+    cfg = fake_cfg(tmp_path, generations=40)
+    cfg.perturb.ball_offset = 0.02
+    cfg.stop.robust = RobustStopConfig(replays=4, hits=4, streak=2)
+    r = run(cfg, pm, tmp_path / "s2")
+    rd = RunDir.open(tmp_path / "s2")
+    gens = rd.generations()
+    robust = [g["generation"] for g in gens if (g["mean_perturbed_hits"] or 0) >= 4]
+    done = next(g for g in robust if g - 1 in robust)
+    assert rd.status()["reason"] == "robust" and gens[-1]["generation"] == done
+    # the generation reported robust is the one that completed the streak, the deployed mean
+    assert r.counters.robust["generation"] == done and rd.policy()["x"] == gens[-1]["x_mean_policy"]
+    # with a streak of 1 the first robust mean ends the run, and is the one reported
+    cfg.stop.robust = RobustStopConfig(replays=4, hits=4, streak=1)
+    one = run(cfg, pm, tmp_path / "s1")
+    assert one.counters.robust["generation"] == robust[0] < done

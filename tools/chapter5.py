@@ -33,9 +33,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # below runs its config's rule unchanged. Session 1's runs stopped at 3 nominal hits of the mean in a row
 # (stop.mean_success_streak=3, since dropped: it would end a run before the robust rule can).
 
-ONE_WORLD = ["perturb.worlds=1", "on_learned.after=mean_hit"]
-"""The hoop config's robust training before session 6 (one perturbed world per generation, σ narrowed at the first
-nominal hit): the experiments below that were run with it keep it, so their commands give their recorded runs."""
+SESSION5_HOOP = ["perturb.worlds=1", "on_learned.after=mean_hit", "stop.robust.streak=1"]
+"""The hoop config's robust training and stop before session 6 (one perturbed world per generation, σ narrowed at
+the first nominal hit, the first robust mean deployed): the experiments below that were run with it keep it, so
+their commands give their recorded runs."""
 
 EXPERIMENTS: dict[str, dict[str, Any]] = {
     "distance_cmaes": {
@@ -45,11 +46,22 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "replays": False,
     },
     "hoop_cmaes_worlds": {
-        # configs/sim_hoop.yaml as it is (session 6): the two options measured as session 5's best variant
+        # configs/sim_hoop.yaml as it is (session 6): the two options measured as session 5's best variant, and
+        # the robust stop's streak of 2
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: 3 shared "
-        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks",
+        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks; two robust means in "
+        "a row, the second deployed",
         "config": "configs/sim_hoop.yaml",
         "sets": [],
+    },
+    "hoop_cmaes_worlds_streak1": {
+        # the same with the first robust mean deployed (stop.robust.streak 1): session 6's held-out check of the
+        # two options, before the streak of 2
+        "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: 3 shared "
+        "perturbed worlds per sample, σ × 0.3 once a hitting mean hits 4 of 5 perturbed checks; the first robust "
+        "mean deployed",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["stop.robust.streak=1"],
     },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
@@ -57,14 +69,14 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "label": "§5.3.2 sim hoop, CMA-ES σ0 1.0 (mirrored 54), rejected draws redrawn, once the mean hits: one "
         "perturbed world per generation, σ × 0.3",
         "config": "configs/sim_hoop.yaml",
-        "sets": ONE_WORLD,
+        "sets": SESSION5_HOOP,
     },
     "hoop_cmaes_plain": {
         # the seed's CMA-ES as session 3 ran it (a368429): every draw told, rejected plans with their penalty,
         # σ left to pycma after the mean hits; the baseline of the changes the hoop configs make
         "label": "§5.3.2 sim hoop, plain CMA-ES σ0 1.0 (rejected draws told, σ never shrunk)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0", *ONE_WORLD],
+        "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0", *SESSION5_HOOP],
     },
     "hoop_groups_offsets": {
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
@@ -79,24 +91,24 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_power": {
         "label": "floor: sim hoop, PoWER (memory of the best rollouts, adaptive per-parameter σ; mirrored 54)",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["optimizer={name: power}", *ONE_WORLD],
+        "sets": ["optimizer={name: power}", *SESSION5_HOOP],
     },
     "hoop_random": {
         "label": "floor: sim hoop, random search σ 1 around the demonstration, 12 generations (192 rollouts)",
         "config": "configs/sim_hoop.yaml",
         # 12 generations: about the budget after which CMA-ES's mean has learnt (its median learned rollouts)
-        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1", *ONE_WORLD],
+        "sets": ["optimizer={name: random}", "generations=12", "stop.success_streak=1", *SESSION5_HOOP],
         "replays": False,
     },
     "hoop_near_cmaes": {
         "label": "sim hoop 1.2 m away, 1.5 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["task.hoop.center=[1.2, 0.0, 1.5]", *ONE_WORLD],
+        "sets": ["task.hoop.center=[1.2, 0.0, 1.5]", *SESSION5_HOOP],
     },
     "hoop_far_cmaes": {
         "label": "sim hoop 2.0 m away, 1.9 m high, CMA-ES σ0 1.0, same demonstration",
         "config": "configs/sim_hoop.yaml",
-        "sets": ["task.hoop.center=[2.0, 0.0, 1.9]", *ONE_WORLD],
+        "sets": ["task.hoop.center=[2.0, 0.0, 1.9]", *SESSION5_HOOP],
     },
 }
 

@@ -188,7 +188,8 @@ class Counters:
     learned: dict[str, Any] | None = None  # {"generation", "rollouts", "cost"}: the first mean that succeeded
     mean_rollouts: int = 0  # mean rollouts run (not told to the optimiser)
     robust_streak: int = 0  # generations in a row whose mean hit nominally and in stop.robust.hits replays
-    robust: dict[str, Any] | None = None  # {"generation", "rollouts", "hits", "replays"}: the first such mean
+    # {"generation", "rollouts", "hits", "replays", "world_rollouts"}: the mean that completed the streak
+    robust: dict[str, Any] | None = None
     checks: int = 0  # perturbed replays of the mean run for stop.robust (not told)
     # samples drawn again because their plan was rejected (policy.redraw_rejected; never run)
     redrawn: int = 0
@@ -636,7 +637,9 @@ class Runner:
                         "success": bool(mean_result.success),
                         "reward_parts": to_jsonable(mean_result.reward_parts),
                     }
-            if robust_hit and c.robust is None:
+            # robust = the generation whose mean completes stop.robust's streak (the mean the run deploys), with
+            # the checks of that mean; with streak 1 the first robust mean
+            if c.robust is None and c.robust_streak >= cfg.stop.robust.streak:
                 c.robust = {
                     "generation": c.generation,
                     "rollouts": c.rollouts,
