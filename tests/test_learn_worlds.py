@@ -116,8 +116,9 @@ def test_the_options_refuse_what_they_cannot_do() -> None:
     cfg = ROOT / "configs/sim_hoop.yaml"
     with pytest.raises(ConfigError, match="common: true"):
         load_config(cfg, ["perturb.common=false", "perturb.worlds=3"])
-    with pytest.raises(ConfigError, match=r"needs stop\.robust"):
+    with pytest.raises(ConfigError, match=r"needs stop\.robust") as err:
         load_config(cfg, ["on_learned.after=robust_checks", "stop.robust=null"])
+    assert "found {" not in str(err.value)  # the message names the fields; the whole config is not repeated
     with pytest.raises(ConfigError, match="cannot exceed"):
         load_config(cfg, ["on_learned.after=robust_checks", "on_learned.check_hits=21"])
     ok = load_config(cfg, ["perturb.worlds=3", "on_learned.after=robust_checks"])

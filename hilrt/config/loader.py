@@ -92,6 +92,9 @@ def format_validation_error(
             msg = f"unknown key {loc[-1]!r}" + (f"; expected one of: {', '.join(keys)}" if keys else "")
         elif kind == "missing":
             msg = "required field is missing"
+        elif kind == "value_error" and isinstance(found, dict):
+            # a section's own check (its fields together): the message names them; the section itself is noise
+            msg = f"expected {e['msg'].removeprefix('Value error, ').lower()}"
         else:
             shown = repr(found)
             if len(shown) > 80:
