@@ -281,6 +281,7 @@ class PerturbConfig(Section):
     worlds: int = Field(
         1,
         ge=1,
+        le=30,  # the runner draws world j of generation g from 31·g + j: more would reuse the next one's
         description="with train and common: each sample of a perturbed generation runs in this many shared "
         "worlds (the generation's own and worlds - 1 more, each shared by all samples) and is told its mean "
         "cost over them; the further runs go to worlds.jsonl",
