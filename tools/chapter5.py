@@ -54,6 +54,14 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": [],
     },
+    "hoop_cmaes_worlds_96": {
+        # not the seed's budget: the config as it is with up to 96 generations instead of 48 (a run that stops
+        # robust before 48 is the same run; session 6 resumed the nine others to 96, exact)
+        "label": "§5.3.2 sim hoop, the config as it is (3 shared perturbed worlds, later σ shrink, two robust means "
+        "in a row) with up to 96 generations, not the seed's 48",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["generations=96"],
+    },
     "hoop_cmaes_worlds_streak1": {
         # the same with the first robust mean deployed (stop.robust.streak 1): session 6's held-out check of the
         # two options, before the streak of 2
