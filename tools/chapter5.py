@@ -91,6 +91,19 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop_groups.yaml",
         "sets": ["policy.codec=offsets", "optimizer.groups=given"],
     },
+    "hoop_groups_offsets_worlds": {
+        # measured, not the GrouPS config's settings: the three options of sim_hoop.yaml on GrouPS
+        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), with sim_hoop's 3 shared worlds, later "
+        "exploration shrink and two robust means in a row",
+        "config": "configs/sim_hoop_groups.yaml",
+        "sets": [
+            "policy.codec=offsets",
+            "optimizer.groups=given",
+            "perturb.worlds=3",
+            "on_learned.after=robust_checks",
+            "stop.robust.streak=2",
+        ],
+    },
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
