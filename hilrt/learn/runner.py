@@ -548,6 +548,8 @@ class Runner:
     def _narrow(self) -> None:
         """Tell the optimiser the run has learned (``on_learned()``, once; cmaes: sigma_on_learned)."""
         c = self.counters
+        if c.narrowed is not None:
+            return
         c.narrowed = {"generation": c.generation, "rollouts": c.rollouts}
         on_learned = getattr(self.optimizer, "on_learned", None)
         if callable(on_learned):
@@ -619,7 +621,6 @@ class Runner:
             c.robust_streak = c.robust_streak + 1 if robust_hit else 0
             if (
                 cfg.on_learned.after == "robust_checks"
-                and c.narrowed is None
                 and checked is not None
                 and checked >= cfg.on_learned.check_hits
             ):
