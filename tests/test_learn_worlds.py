@@ -26,15 +26,19 @@ def _worlds_cfg(tmp_path: Path, worlds: int, generations: int = 12) -> Experimen
     return cfg
 
 
-def test_each_perturbed_sample_is_told_its_mean_cost_over_shared_worlds(
-    tmp_path: Path, pm: PluginManager
+@pytest.mark.parametrize("aggregate", ["mean", "worst"])
+def test_each_perturbed_sample_is_told_its_mean_or_worst_cost_over_shared_worlds(
+    tmp_path: Path, pm: PluginManager, aggregate: str
 ) -> None:
-    r = run(_worlds_cfg(tmp_path, worlds=3), pm, tmp_path / "w")
+    cfg = _worlds_cfg(tmp_path, worlds=3)
+    cfg.perturb.aggregate = aggregate
+    r = run(cfg, pm, tmp_path / "w")
     rd = RunDir.open(tmp_path / "w")
     learned = r.counters.learned["generation"]
     assert 0 <= learned < 10
     rolls = {(x["generation"], x["rollout_id"]): x for x in rd.rollouts()}
     worlds = list(read_jsonl(rd.worlds_path))
+    changed = 0
     assert r.counters.world_rollouts == len(worlds) and all(is_world_id(w["rollout_id"]) for w in worlds)
     for g in rd.generations():
         gen, n = g["generation"], len(g["told_costs"])
@@ -54,8 +58,10 @@ def test_each_perturbed_sample_is_told_its_mean_cost_over_shared_worlds(
             costs.append([w["cost"] for w in ws])
         # one perturbation per world, shared by the generation's samples; three different worlds
         assert all(len(set(ps)) == 1 for ps in by_world) and len({ps[0] for ps in by_world}) == 3
-        assert g["told_costs"] == pytest.approx(np.mean(costs, axis=0).tolist(), rel=0, abs=1e-15)
-        assert g["told_costs"] != pytest.approx(costs[0])  # the further worlds changed what was told
+        told = np.mean(costs, axis=0) if aggregate == "mean" else np.max(costs, axis=0)
+        assert g["told_costs"] == pytest.approx(told.tolist(), rel=0, abs=1e-15)
+        changed += g["told_costs"] != pytest.approx(costs[0])
+    assert changed  # the further worlds changed what was told
     # world rollouts never count as samples nor as checks
     assert r.counters.rollouts == len(rd.rollouts()) and not any(is_check_id(w["rollout_id"]) for w in worlds)
     # one world: what perturb.train gives without the option (the same first perturbed generation's costs)

@@ -71,6 +71,19 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": ["stop.robust.streak=1"],
     },
+    "hoop_cmaes_worlds_worst": {
+        # measured (session 7), not the config: each perturbed sample told its worst cost over the 3 worlds
+        "label": "§5.3.2 sim hoop, the config as it is, each perturbed sample told its worst cost over the 3 "
+        "worlds instead of its mean",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["perturb.aggregate=worst"],
+    },
+    "hoop_cmaes_worlds5": {
+        # measured (session 7), not the config: 5 shared worlds per perturbed sample instead of 3
+        "label": "§5.3.2 sim hoop, the config as it is with 5 shared perturbed worlds per sample instead of 3",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["perturb.worlds=5"],
+    },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
         # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets

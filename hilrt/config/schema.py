@@ -286,6 +286,11 @@ class PerturbConfig(Section):
         "worlds (the generation's own and worlds - 1 more, each shared by all samples) and is told its mean "
         "cost over them; the further runs go to worlds.jsonl",
     )
+    aggregate: Literal["mean", "worst"] = Field(
+        "mean",
+        description="with worlds > 1, the cost each sample is told: its mean over the worlds, or its worst (highest) "
+        "cost in any of them",
+    )
     ball_offset: float = Field(
         0.0,
         ge=0.0,

@@ -514,8 +514,9 @@ class Runner:
 
     def _world_costs(self, generation: int, tasks: list[RolloutTask], costs: np.ndarray) -> np.ndarray | None:
         """The told costs of a perturbed generation's samples over ``perturb.worlds`` shared worlds: ``costs``
-        (array, shape (n,): world 0, the generation's own) averaged with the samples run in worlds 1 … k-1
-        (one batch; records in worlds.jsonl). None when a rollout's fault stops the run."""
+        (array, shape (n,): world 0, the generation's own) with the samples run in worlds 1 … k-1 (one batch;
+        records in worlds.jsonl), averaged or their worst (``perturb.aggregate``). None when a rollout's fault
+        stops the run."""
         k, n = self.cfg.perturb.worlds, len(tasks)
         world_tasks = []
         for j in range(1, k):
@@ -528,8 +529,10 @@ class Runner:
         self.counters.world_rollouts += len(results)
         if self._stops(results, generation):
             return None
-        per_world = [costs] + [told_costs(results[(j - 1) * n : j * n]) for j in range(1, k)]
-        return np.mean(np.array(per_world), axis=0)
+        per_world = np.array([costs] + [told_costs(results[(j - 1) * n : j * n]) for j in range(1, k)])
+        if self.cfg.perturb.aggregate == "worst":
+            return per_world.max(axis=0)
+        return per_world.mean(axis=0)
 
     def _stops(self, results: list[RolloutResult], generation: int) -> bool:
         """True (and the reason in ``_halt``) when one of ``results`` failed with a fault that stops the run."""
