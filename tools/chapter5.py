@@ -117,6 +117,21 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
             "stop.robust.streak=2",
         ],
     },
+    "hoop_groups_offsets_worlds_n15": {
+        # measured (session 7), not the spec's N / K = 20 / 10: as many rollouts a generation as CMA-ES draws
+        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), with sim_hoop's three options, N / K = 15 / 7 "
+        "(CMA-ES's λ / μ) instead of the spec's 20 / 10",
+        "config": "configs/sim_hoop_groups.yaml",
+        "sets": [
+            "policy.codec=offsets",
+            "optimizer.groups=given",
+            "perturb.worlds=3",
+            "on_learned.after=robust_checks",
+            "stop.robust.streak=2",
+            "optimizer.rollouts=15",
+            "optimizer.elites=7",
+        ],
+    },
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
