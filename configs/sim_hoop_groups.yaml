@@ -21,12 +21,15 @@ policy:
   fit: lwr
   # Rejected plans are drawn again (configs/sim_hoop.yaml; docs/learning.md "Redrawing rejected plans").
   redraw_rejected: 30
-# The stop rule and perturbations of configs/sim_hoop.yaml (why: docs/results.md "Perturbations").
+# The stop rule, perturbations and robust training of configs/sim_hoop.yaml (why: docs/results.md "Perturbations";
+# on GrouPS: docs/results.md §5.5, 20 seeds 364/400 perturbed replays against 321/400 without the three options).
+# Without them (the settings before): --set perturb.worlds=1 --set on_learned.after=mean_hit --set stop.robust.streak=1
 stop:
-  robust: {replays: 20, hits: 19, streak: 1}
+  robust: {replays: 20, hits: 19, streak: 2}
 perturb:
   train: after_learned
   common: true
+  worlds: 3
   ball_offset: 0.003
   servo_gain: 0.1
   latency: 0.008
@@ -40,8 +43,12 @@ optimizer:
   scale: 0.8
   init_tau: 0.667
   init_w_std: 0.3
-  # Once the mean hits, the exploration × 0.3 (as sim_hoop's sigma_on_learned; docs/optimizers.md).
+  # Once a mean hits and passes its first perturbed checks (on_learned), the exploration × 0.3 (as sim_hoop's
+  # sigma_on_learned; docs/optimizers.md).
   scale_on_learned: 0.3
+on_learned:
+  after: robust_checks
+  check_hits: 4
 evaluator:
   name: process
 backend:

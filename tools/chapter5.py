@@ -34,9 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # (stop.mean_success_streak=3, since dropped: it would end a run before the robust rule can).
 
 SESSION5_HOOP = ["perturb.worlds=1", "on_learned.after=mean_hit", "stop.robust.streak=1"]
-"""The hoop config's robust training and stop before session 6 (one perturbed world per generation, σ narrowed at
-the first nominal hit, the first robust mean deployed): the experiments below that were run with it keep it, so
-their commands give their recorded runs."""
+"""The hoop configs' robust training and stop before session 6 (sim_hoop.yaml) and session 7 (sim_hoop_groups.yaml):
+one perturbed world per generation, σ narrowed at the first nominal hit, the first robust mean deployed. The
+experiments below that were run with it keep it, so their commands give their recorded runs."""
 
 EXPERIMENTS: dict[str, dict[str, Any]] = {
     "distance_cmaes": {
@@ -100,12 +100,15 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": ["optimizer.sigma_on_learned=null", "policy.redraw_rejected=0", *SESSION5_HOOP],
     },
     "hoop_groups_offsets": {
+        # the GrouPS config before session 7 (one perturbed world, exploration shrunk at the first nominal hit,
+        # the first robust mean deployed): the baseline of the three options it now sets
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": ["policy.codec=offsets", "optimizer.groups=given"],
+        "sets": ["policy.codec=offsets", "optimizer.groups=given", *SESSION5_HOOP],
     },
     "hoop_groups_offsets_worlds": {
-        # measured, not the GrouPS config's settings: the three options of sim_hoop.yaml on GrouPS
+        # configs/sim_hoop_groups.yaml as it is (session 7): sim_hoop.yaml's three options on GrouPS (the sets
+        # below were run at fc804a5 on the config of then; they are the config's values now)
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), with sim_hoop's 3 shared worlds, later "
         "exploration shrink and two robust means in a row",
         "config": "configs/sim_hoop_groups.yaml",
@@ -135,7 +138,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": ["policy.codec=mirrored", "optimizer.groups=joint"],
+        "sets": ["policy.codec=mirrored", "optimizer.groups=joint", *SESSION5_HOOP],
     },
     "hoop_power": {
         "label": "floor: sim hoop, PoWER (memory of the best rollouts, adaptive per-parameter σ; mirrored 54)",
