@@ -97,6 +97,8 @@ def repeat_record(i: int, seed: int, r: RolloutResult) -> dict[str, Any]:
         "release_velocity": to_jsonable(trail.release_velocity) if trail is not None else None,
         "perturbation": to_jsonable(r.perturbation),
         "wall_time": round(float(r.wall_time), 4),
+        # the loop's statistics (per arm: period, lateness, overruns, …): on the wall clock, what a miss may owe
+        "timing": to_jsonable(r.timing),
     }
 
 
