@@ -36,7 +36,7 @@ def test_evaluate_replays_the_final_mean_and_the_best(cfg_file: Path, run_dir: P
     assert len(out["repeats"]) == 3 and len({r["seed"] for r in out["repeats"]}) == 3
     for r in out["repeats"]:
         assert r["executed"] and r["cost"] == pytest.approx(policy["cost"])  # noise 0: the same throw
-        assert r["timing"]["arms"]["left"]["ticks"] > 0  # the loop's statistics of each repeat
+        assert r["timing"]["arms"]["left"]["period"]["p50"] == 0.004  # the loop's statistics of each repeat
     assert out["success_rate"] == (1.0 if policy["success"] else 0.0)
     assert out["cost_median"] == pytest.approx(policy["cost"])
     out = _evaluate(capsys, str(cfg_file), "--run", str(run_dir), "--which", "best")
