@@ -102,15 +102,17 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     "hoop_groups_offsets": {
         # the GrouPS config before session 7 (one perturbed world, exploration shrunk at the first nominal hit,
         # the first robust mean deployed): the baseline of the three options it now sets
-        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint",
+        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), groups by arm and joint, the config before "
+        "session 7: once the mean hits, one perturbed world per generation, exploration × 0.3; the first robust "
+        "mean deployed",
         "config": "configs/sim_hoop_groups.yaml",
         "sets": ["policy.codec=offsets", "optimizer.groups=given", *SESSION5_HOOP],
     },
     "hoop_groups_offsets_worlds": {
         # configs/sim_hoop_groups.yaml as it is (session 7): sim_hoop.yaml's three options on GrouPS (the sets
         # below were run at fc804a5 on the config of then; they are the config's values now)
-        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), with sim_hoop's 3 shared worlds, later "
-        "exploration shrink and two robust means in a row",
+        "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), the config as it is: sim_hoop's 3 shared "
+        "worlds, later exploration shrink and two robust means in a row",
         "config": "configs/sim_hoop_groups.yaml",
         "sets": [
             "policy.codec=offsets",
