@@ -186,6 +186,9 @@ class Perturbation:
         latency: extra command latency, s.
         contact_stiffness, contact_damping, friction: factors on the ball's contact parameters.
         camera_noise: std of extra noise on each camera-measured ball position, per axis, m.
+        missed_ticks: probability that a control tick's command does not reach an arm's servos (per arm, per
+            tick; a missed deadline on a loaded host), drawn from ``tick_seed``'s stream.
+        tick_seed: seed of the per-tick draws of ``missed_ticks``.
     """
 
     ball_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -195,6 +198,8 @@ class Perturbation:
     contact_damping: float = 1.0
     friction: float = 1.0
     camera_noise: float = 0.0
+    missed_ticks: float = 0.0
+    tick_seed: int = 0
 
     @property
     def is_identity(self) -> bool:

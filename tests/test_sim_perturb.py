@@ -47,3 +47,27 @@ def test_perturbations_change_the_throw_and_are_seeded(episode: Episode) -> None
     assert np.array_equal(_landing(episode, 5, perturb=True), a)  # same seed, same perturbed throw
     # an unperturbed rollout after perturbed ones is the unperturbed throw again (contact, gain, latency undone)
     assert np.array_equal(_landing(episode, 5, perturb=False), plain)
+
+
+def test_missed_ticks_hold_an_arms_last_command_and_are_seeded() -> None:
+    from hilrt.runtime.sim_arm import hold_missed
+
+    acted = (np.zeros(12), np.full(12, -1.0))
+    t, f = hold_missed(np.ones(12), np.ones(12), acted, np.array([False, True]))
+    assert t.tolist() == [1.0] * 6 + [0.0] * 6 and f.tolist() == [1.0] * 6 + [-1.0] * 6
+    t, f = hold_missed(np.ones(12), np.ones(12), acted, np.array([False, False]))
+    assert t.tolist() == f.tolist() == [1.0] * 12
+
+    cfg = prepare_config(
+        load_config(CONFIGS / "sim_hoop.yaml", ["bus.enabled=false", "perturb.missed_ticks=0.3"])
+    )
+    cfg.perturb.ball_offset = cfg.perturb.servo_gain = cfg.perturb.latency = cfg.perturb.contact = 0.0
+    ep = Episode.from_config(cfg, PluginManager.default())
+    try:
+        plain = _landing(ep, 5, perturb=False)
+        a, b = _landing(ep, 5, perturb=True), _landing(ep, 6, perturb=True)
+        assert np.linalg.norm(a - plain) > 1e-3 and np.linalg.norm(a - b) > 1e-3  # the throw changes per seed
+        assert np.array_equal(_landing(ep, 5, perturb=True), a)
+        assert np.array_equal(_landing(ep, 5, perturb=False), plain)  # undone for the next rollout
+    finally:
+        ep.close()

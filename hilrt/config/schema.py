@@ -256,7 +256,7 @@ class FailuresConfig(Section):
     )
 
 
-PERTURB_KEYS = ("ball_offset", "servo_gain", "latency", "contact", "camera_noise")
+PERTURB_KEYS = ("ball_offset", "servo_gain", "latency", "contact", "camera_noise", "missed_ticks")
 """The perturbation amounts of :class:`PerturbConfig`, in the order they are drawn."""
 
 
@@ -311,6 +311,13 @@ class PerturbConfig(Section):
     )
     camera_noise: float = Field(
         0.0, ge=0.0, description="std of extra noise on each camera-measured ball position, per axis, m"
+    )
+    missed_ticks: float = Field(
+        0.0,
+        ge=0.0,
+        lt=1.0,
+        description="probability that a control tick's command does not reach an arm's servos (a missed "
+        "deadline: they act on the one before), drawn per arm and tick",
     )
 
     @property

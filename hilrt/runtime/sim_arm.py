@@ -32,6 +32,26 @@ class ServoArrays(Protocol):
     torque: np.ndarray
 
 
+def hold_missed(
+    target: np.ndarray, ff: np.ndarray, acted: tuple[np.ndarray, np.ndarray], drop: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The command the servos act on when some arms' command missed its deadline: ``target`` and ``ff``
+    (arrays, shape (12,): left joints 1-6, right 1-6) with arm i's six entries taken from ``acted`` (the
+    (target, ff) acted on the tick before) where ``drop[i]`` (array of bool, shape (2,): left, right).
+
+    >>> t, f = hold_missed(np.ones(12), np.ones(12), (np.zeros(12), np.zeros(12)), np.array([True, False]))
+    >>> t.tolist() == [0.0] * 6 + [1.0] * 6, f.tolist() == t.tolist()
+    (True, True)
+    """
+    if not drop.any():
+        return target, ff
+    target, ff = target.copy(), ff.copy()
+    for i in np.flatnonzero(drop):
+        part = slice(6 * i, 6 * i + 6)
+        target[part], ff[part] = acted[0][part], acted[1][part]
+    return target, ff
+
+
 def servo_velocity(
     q: np.ndarray,
     target: np.ndarray,

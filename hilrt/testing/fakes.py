@@ -168,7 +168,8 @@ class FakeBackend:
         self._offset = np.zeros(3) if p is None else np.asarray(p.ball_offset, dtype=float)
 
     def perturb_ignored(self, cfg: Any) -> list[str]:
-        return [k for k in ("servo_gain", "latency", "contact", "camera_noise") if getattr(cfg, k) > 0]
+        keys = ("servo_gain", "latency", "contact", "camera_noise", "missed_ticks")
+        return [k for k in keys if getattr(cfg, k) > 0]
 
     _offset = np.zeros(3)
 

@@ -390,10 +390,13 @@ class DynamixelBackend(Closes):
             )
 
     def perturb_ignored(self, cfg: object) -> list[str]:
-        """The ``perturb:`` keys this backend does not model (real servos: everything but camera noise)."""
-        if self.twin is not None:
-            return []
-        keys = ("ball_offset", "servo_gain", "latency", "contact_stiffness", "contact_damping", "friction")
+        """The ``perturb:`` keys this backend does not model (real servos: everything but camera noise; the
+        twin: missed ticks, which its wall clock makes itself)."""
+        keys = (
+            ("missed_ticks",)
+            if self.twin is not None
+            else ("ball_offset", "servo_gain", "latency", "contact", "missed_ticks")
+        )
         return [k for k in keys if getattr(cfg, k, 0.0)]
 
     def rollout_failure(self) -> Fault | None:

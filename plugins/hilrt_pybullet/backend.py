@@ -24,7 +24,7 @@ import pybullet as p
 from hilrt.config import ConfigError, ExperimentConfig
 from hilrt.motion import robot_model as rm
 from hilrt.runtime.ball_trail import TrailRecorder
-from hilrt.runtime.sim_arm import SimArm, servo_velocity
+from hilrt.runtime.sim_arm import SimArm, hold_missed, servo_velocity
 from hilrt.types import SIDES, BallTrail, Perturbation, WaypointPlan
 from hilrt_pybullet.bare import BareReplay
 from hilrt_pybullet.options import PyBulletOptions
@@ -117,8 +117,9 @@ class PyBulletBackend:
     def perturb(self, perturbation: Perturbation | None) -> None:
         """Vary the next rollout (None: as configured): the ball's spawn point between the grippers, the servos'
         position gain, a command latency (whole control ticks: the servos act on the target of that many ticks
-        before) and the ball's contact stiffness, damping and friction. Camera noise is not modelled here (the
-        reward uses the simulator's trail)."""
+        before), missed ticks (per arm and tick, with probability ``missed_ticks``, the servos keep the command
+        they acted on the tick before) and the ball's contact stiffness, damping and friction. Camera noise is
+        not modelled here (the reward uses the simulator's trail)."""
         self._perturbation = perturbation
         o = self.options
         f = perturbation or Perturbation()
@@ -135,6 +136,8 @@ class PyBulletBackend:
         self._kp = o.servo_kp * f.servo_gain
         self._latency_ticks = round(f.latency * self.experiment.runtime.rate_hz)
         self._delayed = deque(maxlen=self._latency_ticks + 1)
+        self._missed = f.missed_ticks
+        self._tick_rng = np.random.default_rng(f.tick_seed) if f.missed_ticks > 0 else None
 
     @staticmethod
     def perturb_ignored(cfg: object) -> list[str]:
@@ -142,6 +145,9 @@ class PyBulletBackend:
         return ["camera_noise"] if getattr(cfg, "camera_noise", 0.0) > 0 else []
 
     _latency_ticks = 0
+    _missed = 0.0
+    _tick_rng: np.random.Generator | None = None
+    _acted: tuple[np.ndarray, np.ndarray] | None = None  # the command the servos acted on last (missed_ticks)
 
     # -- the Backend protocol ------------------------------------------------------------------------------
     def reseed(self, seed: int) -> None:
@@ -171,6 +177,7 @@ class PyBulletBackend:
         if self._perturbation is not None:
             spawn = spawn + np.asarray(self._perturbation.ball_offset, dtype=float)
         self._delayed.clear()
+        self._acted = None
         w.place_ball(spawn)
         self.spawn_point = spawn
         self._read_joints()
@@ -321,6 +328,15 @@ class PyBulletBackend:
             self._tick(k, record=True)
             n -= k
 
+    def _miss_ticks(self, target: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """This tick's command after ``missed_ticks``: each arm misses with that probability, independently (so
+        the arms also drift apart, as a loaded host's do)."""
+        if self._acted is not None:
+            drop = self._tick_rng.random(2) < self._missed  # type: ignore[union-attr]
+            target, ff = hold_missed(target, ff, self._acted, drop)
+        self._acted = (target.copy(), ff.copy())
+        return target, ff
+
     def _tick(self, n: int, record: bool) -> None:
         """One servo update, then ``n`` physics steps (of the flight world, without servos, while the ball
         flies there)."""
@@ -346,6 +362,8 @@ class PyBulletBackend:
                 # The servos act on the command of _latency_ticks control ticks before (bus latency).
                 self._delayed.append((target.copy(), ff.copy()))
                 target, ff = self._delayed[0]
+            if self._tick_rng is not None:
+                target, ff = self._miss_ticks(target, ff)
             v = servo_velocity(self.q, target, ff, self._kp, self.v_max, self._v, self._v_min).tolist()
             if self.motor_log is not None:
                 self.motor_log.append((v, n))
