@@ -109,33 +109,20 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": ["policy.codec=offsets", "optimizer.groups=given", *SESSION5_HOOP],
     },
     "hoop_groups_offsets_worlds": {
-        # configs/sim_hoop_groups.yaml as it is (session 7): sim_hoop.yaml's three options on GrouPS (the sets
-        # below were run at fc804a5 on the config of then; they are the config's values now)
+        # configs/sim_hoop_groups.yaml as it is (session 7): sim_hoop.yaml's three options on GrouPS (run at
+        # fc804a5 as `--set perturb.worlds=3 --set on_learned.after=robust_checks --set stop.robust.streak=2` on
+        # the config of then: the same resolved config)
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), the config as it is: sim_hoop's 3 shared "
         "worlds, later exploration shrink and two robust means in a row",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": [
-            "policy.codec=offsets",
-            "optimizer.groups=given",
-            "perturb.worlds=3",
-            "on_learned.after=robust_checks",
-            "stop.robust.streak=2",
-        ],
+        "sets": [],
     },
     "hoop_groups_offsets_worlds_n15": {
         # measured (session 7), not the spec's N / K = 20 / 10: as many rollouts a generation as CMA-ES draws
         "label": "§5.5 sim hoop, GrouPS, per-arm offsets codec (162), with sim_hoop's three options, N / K = 15 / 7 "
         "(CMA-ES's λ / μ) instead of the spec's 20 / 10",
         "config": "configs/sim_hoop_groups.yaml",
-        "sets": [
-            "policy.codec=offsets",
-            "optimizer.groups=given",
-            "perturb.worlds=3",
-            "on_learned.after=robust_checks",
-            "stop.robust.streak=2",
-            "optimizer.rollouts=15",
-            "optimizer.elites=7",
-        ],
+        "sets": ["optimizer.rollouts=15", "optimizer.elites=7"],
     },
     "hoop_groups_mirrored": {
         "label": "§5.5 sim hoop, GrouPS, mirrored codec (54), groups by joint",
