@@ -206,12 +206,12 @@ class DMP:
         ridge: regularisation of the ridge fit, relative to the mean diagonal of ΦᵀΦ.
         scaling: ``"auto"``, ``"goal"`` (f ∝ g − y0, Ijspeert) or ``"unit"`` (f not scaled); see the module doc.
 
-    Example:
+    Example (a DMP starts and ends at rest, so the demonstration here does too):
         >>> import numpy as np
         >>> t = np.linspace(0, 1, 251)
-        >>> y = np.sin(np.pi * t) + t
+        >>> y = np.sin(np.pi * t) ** 2 + t**3 * (10 - 15 * t + 6 * t**2)
         >>> d = DMP(n_basis=15, method="ridge").fit(t, y)
-        >>> float(np.abs(d.rollout(t) - y).max()) < 0.02
+        >>> float(np.abs(d.rollout(t) - y).max()) < 0.005
         True
     """
 
