@@ -700,13 +700,11 @@ def run_experiment(name: str, args: Any, runs: Path, replays: int) -> dict[str, 
     """``args.seeds`` seeds of one experiment (kept, resumed or run), each with ``replays`` perturbed replays."""
     extra = list(args.set or [])
     for seed in range(args.first_seed, args.first_seed + args.seeds):
-        status = runs / name / f"s{seed}" / "status.json"
-        kept = status.exists() and json.loads(status.read_text()).get("status") == "finished"
+        kept = _finished(runs / name / f"s{seed}")
         run = run_seed(name, seed, runs, extra)
         rec = seed_record(run)
-        bench = json.loads((run / "bench.json").read_text()) if (run / "bench.json").exists() else {}
         # a kept run's wall time is that of the run that made it, not of this call
-        took = f"kept (run at {bench.get('commit', '?')})" if kept else f"{_f(rec['wall_s'], '{:.0f}')} s"
+        took = f"kept (run at {rec['commit'] or '?'})" if kept else f"{_f(rec['wall_s'], '{:.0f}')} s"
         if name.startswith("distance"):
             msg = (
                 f"{name} seed {seed}: best throw {_f(rec.get('best_distance'))} m at "

@@ -26,16 +26,15 @@ STREAM = 0x5E7B
 def draw(cfg: PerturbConfig, seed: int) -> Perturbation:
     """The perturbation of the rollout with ``seed``: ball offset ~ N(0, ball_offset²) per axis, gain and contact
     factors exp(N(0, amount²)) (log-normal, so a factor and its inverse are as likely), latency ~ U(0, latency),
-    camera noise and the missed ticks' probability as configured (with a seed for the backend's per-tick draws). Every amount is drawn even when 0, so switching one off leaves the others'
-    values unchanged."""
+    camera noise and the missed ticks' probability as configured (with a seed for the backend's per-tick draws).
+    Every amount is drawn even when 0, so switching one off leaves the others' values unchanged."""
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, STREAM]))
     offset = rng.standard_normal(3) * cfg.ball_offset
     gain = float(np.exp(rng.standard_normal() * cfg.servo_gain))
     latency = float(rng.uniform(0.0, 1.0) * cfg.latency)
     k, d, mu = (float(v) for v in np.exp(rng.standard_normal(3) * cfg.contact))
-    tick_seed = int(
-        rng.integers(0, 2**32)
-    )  # drawn last: the amounts above keep the values they had before it
+    # drawn last, so the amounts above keep the values they had before missed_ticks existed
+    tick_seed = int(rng.integers(0, 2**32))
     return Perturbation(
         ball_offset=offset,
         servo_gain=gain,
