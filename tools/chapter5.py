@@ -84,6 +84,14 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": ["perturb.worlds=5"],
     },
+    "hoop_cmaes_p_servo": {
+        # measured (session 8), not the config: trained with the servo law of a Dynamixel PRO told only goal
+        # positions (no velocity feed-forward), the law of the twin's P servo; for §5.4's transfer
+        "label": "§5.3.2 sim hoop, the config as it is with servos that see only goal positions "
+        "(backend.servo_feedforward none)",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["backend.servo_feedforward=none"],
+    },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
         # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets

@@ -7,6 +7,8 @@ thing in either engine (shared/specs/manipulator-h.md); what each engine does wi
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -24,6 +26,14 @@ class SimOptions(BaseModel):
     rolling_friction: float = Field(0.001, ge=0.0, description="ball rolling friction (so it comes to rest)")
     servo_kp: float = Field(
         100.0, gt=0.0, description="servo position-loop gain, 1/s (velocity = ff + kp·error, |v| ≤ limit)"
+    )
+    servo_feedforward: Literal["command", "none"] = Field(
+        "command",
+        description="the servo law's ff: 'command' = the command's velocity (the runtime's trajectory "
+        "controller's); 'none' = 0, a position loop that sees only goal positions, as a Dynamixel PRO in "
+        "position mode does with Goal Position writes (shared/specs/dynamixel-pro.md; docs/simulation.md). "
+        "The digital twin, whose servos see only Goal Positions: 'command' estimates the velocity from the "
+        "writes' rate, 'none' is the P servo",
     )
     settle_time: float = Field(
         0.1, ge=0.0, description="s of physics with the arms holding the start pose before the throw"

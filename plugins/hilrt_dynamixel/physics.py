@@ -274,7 +274,9 @@ class PhysicsTwin:
         self.hand: Callable[[float], tuple[np.ndarray, np.ndarray] | None] | None = None
         """People moving the limp joints (kinesthetic teaching; :class:`hilrt_dynamixel.hand.HandPlayback`):
         wall time -> (q (12,), qd (12,)) or None. Only joints with Torque Enable 0 follow it (robot's hook)."""
-        self.ff_mode = str(os.environ.get("HILRT_TWIN_FF", "rate"))
+        self.ff_mode = "rate" if opts.servo_feedforward == "command" else "none"
+        """The servo law's ff: "rate" (the goals' rate, :func:`goal_rate`) or "none" (a P servo), from
+        ``backend.physics.servo_feedforward``."""
         self.lock = threading.RLock()
         """Held while stepping and while the control channel changes the scene."""
         self.steps = 0

@@ -194,6 +194,8 @@ class MuJoCoBackend:
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self._v_min = -self.v_max  # the servo law's lower clip, once (not a negation per tick)
         self._v = np.empty(12)  # the servo law's output buffer (copied into ctrl and the motor log)
+        self._ff_zero = np.zeros(12) if options.servo_feedforward == "none" else None
+        """servo_feedforward none: the servo law's ff (a position loop that sees only the goals)."""
         self._torque_key = np.ones(12, dtype=bool).tobytes()
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
@@ -427,7 +429,7 @@ class MuJoCoBackend:
             v = servo_velocity(
                 self.q,
                 self.target,
-                self.ff,
+                self.ff if self._ff_zero is None else self._ff_zero,
                 self.options.servo_kp,
                 self.v_max,
                 self._v if views is None else views[3],

@@ -80,6 +80,8 @@ class PyBulletBackend:
         self.v_max = np.concatenate([rm.VELOCITY, rm.VELOCITY])
         self._v_min = -self.v_max
         self._v = np.zeros(12)  # the servo law's output, reused every tick
+        self._ff_zero = np.zeros(12) if options.servo_feedforward == "none" else None
+        """servo_feedforward none: the servo law's ff (a position loop that sees only the goals)."""
         self.arms: dict[str, SimArm] = {
             "left": SimArm(self, "left", slice(0, 6)),
             "right": SimArm(self, "right", slice(6, 12)),
@@ -364,6 +366,8 @@ class PyBulletBackend:
                 target, ff = self._delayed[0]
             if self._tick_rng is not None:
                 target, ff = self._miss_ticks(target, ff)
+            if self._ff_zero is not None:
+                ff = self._ff_zero
             v = servo_velocity(self.q, target, ff, self._kp, self.v_max, self._v, self._v_min).tolist()
             if self.motor_log is not None:
                 self.motor_log.append((v, n))

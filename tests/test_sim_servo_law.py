@@ -1,0 +1,68 @@
+"""The simulated servos' law (``backend.servo_feedforward``): told the command's velocity, or a position loop that
+sees only the goals (what a Dynamixel PRO does with Goal Position writes), in PyBullet, MuJoCo and the twin."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hilrt.config import load_config
+from hilrt.learn.episode import Episode, RolloutTask
+from hilrt.learn.runner import prepare_config
+from hilrt.plugins import PluginManager
+
+pytestmark = pytest.mark.physics
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _throw(sets: list[str]) -> tuple[np.ndarray, list[list[float]], float]:
+    """The demonstration's throw: its landing, the servos' velocity commands per tick (while the robot is
+    stepped) and the largest gap between a joint's commanded and measured position during it, rad."""
+    cfg = prepare_config(load_config(CONFIGS / "sim_hoop.yaml", ["bus.enabled=false", *sets]))
+    ep = Episode.from_config(cfg, PluginManager.default())
+    try:
+        b = ep.backend
+        b.motor_log = []
+        lag: list[float] = []
+        tick = b._tick
+
+        def spy(n: int, record: bool) -> None:
+            if b.torque.all():
+                lag.append(float(np.max(np.abs(b.target - b.q))))
+            tick(n, record)
+
+        b._tick = spy
+        res = ep.run_sync(RolloutTask(0, 0, ep.policy.x0, 1, False))
+        assert res.executed and res.trail is not None
+        return np.asarray(res.trail.xyz[-1]), [v for v, _ in b.motor_log if v is not None], float(np.percentile(lag, 90))
+    finally:
+        ep.close()
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
+def test_a_servo_without_feed_forward_lags_its_command_and_throws_elsewhere(backend: str) -> None:
+    if backend == "mujoco":
+        pytest.importorskip("mujoco")
+    sets = [f"backend.name={backend}"] + (["evaluator.name=inline"] if backend == "mujoco" else [])
+    told, v_told, lag_told = _throw(sets)
+    p_only, v_p, lag_p = _throw([*sets, "backend.servo_feedforward=none"])
+    # The same plan: the position loop alone has to build up an error to move, so it trails the command by
+    # about speed / kp (100 /s: 0.03 rad at 3 rad/s); the told servo lags only where the load or the velocity
+    # limit holds it back (measured, 90th percentile: 0.008 against 0.031 rad in PyBullet, 0.006 against 0.031
+    # in MuJoCo; the demonstration's landing moves 4-7 mm).
+    assert lag_p > 2.5 * lag_told
+    assert np.linalg.norm(p_only - told) > 1e-3
+    assert v_p != v_told
+
+
+def test_the_twin_takes_its_servo_law_from_the_same_option() -> None:
+    from hilrt.config import ExperimentConfig
+    from hilrt_dynamixel.physics import PhysicsTwin
+
+    cfg = ExperimentConfig(name="x")
+    for value, mode in (("command", "rate"), ("none", "none")):
+        with PhysicsTwin(cfg, physics={"servo_feedforward": value}) as twin:
+            assert twin.ff_mode == mode
