@@ -37,7 +37,11 @@ def _throw(sets: list[str]) -> tuple[np.ndarray, list[list[float]], float]:
         b._tick = spy
         res = ep.run_sync(RolloutTask(0, 0, ep.policy.x0, 1, False))
         assert res.executed and res.trail is not None
-        return np.asarray(res.trail.xyz[-1]), [v for v, _ in b.motor_log if v is not None], float(np.percentile(lag, 90))
+        return (
+            np.asarray(res.trail.xyz[-1]),
+            [v for v, _ in b.motor_log if v is not None],
+            float(np.percentile(lag, 90)),
+        )
     finally:
         ep.close()
 
