@@ -70,3 +70,16 @@ def test_the_twin_takes_its_servo_law_from_the_same_option() -> None:
     for value, mode in (("command", "rate"), ("none", "none")):
         with PhysicsTwin(cfg, physics={"servo_feedforward": value}) as twin:
             assert twin.ff_mode == mode
+
+
+def test_a_wrong_twin_physics_option_is_named_when_the_config_is_checked() -> None:
+    from hilrt.config import ConfigError, resolve_plugins
+
+    def check(value: str) -> None:
+        resolve_plugins(load_config(CONFIGS / "hil_hoop.yaml", [value]), PluginManager.default())
+
+    with pytest.raises(ConfigError, match="servo_feedforward: input should be"):
+        check("backend.physics.servo_feedforward=bogus")
+    with pytest.raises(ConfigError, match="servo_feedforwrd: extra inputs"):
+        check("backend.physics.servo_feedforwrd=none")
+    check("backend.physics.servo_feedforward=none")

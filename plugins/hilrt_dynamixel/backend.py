@@ -214,6 +214,23 @@ class DynamixelOptions(BaseModel):
         description="twin: peak joint speed of the pick's empty moves (half with the ball), rad/s",
     )
 
+    @field_validator("physics")
+    @classmethod
+    def _physics(cls, v: dict[str, Any]) -> dict[str, Any]:
+        # The twin's process builds the simulated world from these; a wrong key or value is named here, at
+        # validate time, rather than when that process starts (it would fail there with no config path).
+        from pydantic import ValidationError
+
+        from hilrt_pybullet.options import PyBulletOptions
+
+        try:
+            PyBulletOptions(**v)
+        except ValidationError as e:
+            err = e.errors()[0]
+            where = ".".join(str(x) for x in err["loc"])
+            raise ValueError(f"{where}: {err['msg']}") from None
+        return v
+
     @field_validator("baud")
     @classmethod
     def _baud(cls, v: int) -> int:
