@@ -92,6 +92,14 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": ["backend.servo_feedforward=none"],
     },
+    "hoop_cmaes_p_servo_missed": {
+        # measured (session 8), not the config: the P servo, and the perturbed rollouts (training after the
+        # mean hits, checks, replays) miss 10 % of their ticks per arm (the twin's rate of missed deadlines)
+        "label": "§5.3.2 sim hoop, the config as it is with servos that see only goal positions and 10 % missed "
+        "ticks in the perturbed rollouts",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["backend.servo_feedforward=none", "perturb.missed_ticks=0.1"],
+    },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
         # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets
