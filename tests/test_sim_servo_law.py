@@ -67,8 +67,13 @@ def test_the_twin_takes_its_servo_law_from_the_same_option() -> None:
     from hilrt_dynamixel.physics import PhysicsTwin
 
     cfg = ExperimentConfig(name="x")
-    for value, mode in (("command", "rate"), ("none", "none")):
-        with PhysicsTwin(cfg, physics={"servo_feedforward": value}) as twin:
+    # The twin's default is the P servo (a PRO's position mode), not the simulation's told servo.
+    for physics, mode in (
+        ({"servo_feedforward": "command"}, "rate"),
+        ({"servo_kp": 100.0}, "none"),
+        (None, "none"),
+    ):
+        with PhysicsTwin(cfg, physics=physics) as twin:
             assert twin.ff_mode == mode
 
 

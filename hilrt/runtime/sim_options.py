@@ -32,8 +32,8 @@ class SimOptions(BaseModel):
         description="the servo law's ff: 'command' = the command's velocity (the runtime's trajectory "
         "controller's); 'none' = 0, a position loop that sees only goal positions, as a Dynamixel PRO in "
         "position mode does with Goal Position writes (shared/specs/dynamixel-pro.md; docs/simulation.md). "
-        "The digital twin, whose servos see only Goal Positions: 'command' estimates the velocity from the "
-        "writes' rate, 'none' is the P servo",
+        "The digital twin (backend.physics), whose servos see only Goal Positions: 'none', its default, is "
+        "the P servo; 'command' estimates the velocity from the writes' rate",
     )
     settle_time: float = Field(
         0.1, ge=0.0, description="s of physics with the arms holding the start pose before the throw"

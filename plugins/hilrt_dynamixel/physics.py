@@ -7,7 +7,8 @@ the physics on the wall clock at ``physics_hz``; every step each joint's velocit
 
     v = clip(ff + kp·(goal − q), ±v_max),   force ≤ effort   (0 with Torque Enable = 0: a limp joint)
 
-with ``goal`` = the Goal Position register, ``ff`` = the goals' rate (:func:`goal_rate`: the servo's
+with ``goal`` = the Goal Position register, ``ff`` = 0 by default (a PRO in position mode has no velocity
+input: ``backend.physics.servo_feedforward: none``) or, with ``command``, the goals' rate (:func:`goal_rate`: an
 estimate of what the simulation's servos get as the command's velocity), ``kp`` from the Position P Gain register, ``v_max`` from Goal Velocity /
 Velocity Limit (capped at the joint's physical limit) and ``effort`` from Torque Limit. Present Position,
 Velocity and Current are the simulated joint's. The servos' register handling (packets, errors, replies) is
@@ -245,7 +246,10 @@ class PhysicsTwin:
         from hilrt_pybullet.world import World
 
         self.experiment = experiment
-        opts = PyBulletOptions(**{**(physics or {}), "gui": gui})
+        # A PRO in position mode is told Goal Positions only (shared/specs/dynamixel-pro.md: a position P loop
+        # over a velocity PI loop, no velocity input), so the twin's servos default to the P servo; the
+        # simulation's default ("command") is the ideal servo told the command's velocity.
+        opts = PyBulletOptions(**{"servo_feedforward": "none", **(physics or {}), "gui": gui})
         self.options = opts
         self.hz = float(opts.physics_hz)
         self.control_period = 1.0 / experiment.runtime.rate_hz
