@@ -88,3 +88,20 @@ def test_a_wrong_twin_physics_option_is_named_when_the_config_is_checked() -> No
     with pytest.raises(ConfigError, match="servo_feedforwrd: extra inputs"):
         check("backend.physics.servo_feedforwrd=none")
     check("backend.physics.servo_feedforward=none")
+
+
+def test_bench_twin_replays_a_run_in_the_simulator_it_ran_in(tmp_path: Path) -> None:
+    from hilrt.config import ConfigError, dump_config
+    from hilrt_dynamixel.bench_twin import _sim_config
+
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = prepare_config(load_config(CONFIGS / "sim_hoop.yaml", ["backend.servo_feedforward=none"]))
+    (run / "config.yaml").write_text(dump_config(cfg))
+    assert _sim_config(run).backend.servo_feedforward == "none"  # not sim_hoop.yaml's servo
+    twin = prepare_config(load_config(CONFIGS / "hil_hoop.yaml"))
+    (run / "config.yaml").write_text(dump_config(twin))
+    with pytest.raises(ConfigError, match="a simulator's run is needed"):
+        _sim_config(run)
+    with pytest.raises(ConfigError, match=r"no config\.yaml"):
+        _sim_config(tmp_path)

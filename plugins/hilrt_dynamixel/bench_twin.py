@@ -1,7 +1,7 @@
 """``hilrt bench twin``: the same parameter vectors through the pure simulator and through the digital twin.
 
-For each vector (the demonstration's x0, a sim run's best rollout and its final mean): one rollout on
-``pybullet`` (virtual clock; the simulator's truth trail) and ``--repeats`` rollouts on the twin
+For each vector (the demonstration's x0, a sim run's best rollout and its final mean): one rollout in the
+simulator the run used (its ``config.yaml``: backend and servo law, task; virtual clock; the truth trail) and ``--repeats`` rollouts on the twin
 (``configs/hil_hoop.yaml``: driver, ptys, physics-mode emulator, rendered camera, tracker, trail). Reported:
 cost and landing point side by side; the camera trail against the twin's own simulated ball (position error
 per sample, interpolated at each frame's time) and the release time (the truth's last contact with the robot)
@@ -27,7 +27,12 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--run", type=Path, required=True, help="a finished sim_hoop run directory")
+    p.add_argument(
+        "--run",
+        type=Path,
+        required=True,
+        help="a finished simulator run directory (its config.yaml is the sim side)",
+    )
     p.add_argument("--repeats", type=int, default=2, help="twin rollouts per vector (default 2)")
     p.add_argument(
         "--camera-baseline",
@@ -95,6 +100,22 @@ def _vectors(policy: Any, run: Path) -> dict[str, np.ndarray]:
     }
 
 
+def _sim_config(run: Path) -> Any:
+    """The simulator the run's vectors came from: the run's own config.yaml (its backend's options, e.g.
+    ``servo_feedforward``, and its task), not today's ``configs/sim_hoop.yaml``."""
+    from hilrt.config import ConfigError, load_config
+
+    path = run / "config.yaml"
+    if not path.exists():
+        raise ConfigError(f"--run {run}: not a run directory (no config.yaml)")
+    cfg = load_config(path, ["bus.enabled=false", "evaluator.name=inline"])
+    if cfg.backend.name not in ("pybullet", "mujoco"):
+        raise ConfigError(
+            f"--run {run}: a simulator's run is needed; this one ran on backend {cfg.backend.name!r}"
+        )
+    return cfg
+
+
 def _twin_variants(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     out = [("twin", [])]
     if args.camera_baseline:
@@ -159,7 +180,7 @@ def main(args: argparse.Namespace) -> int:
     from hilrt.learn.episode import Episode, RolloutTask
 
     load0 = os.getloadavg()
-    sim_cfg = load_config(CONFIGS / "sim_hoop.yaml", ["bus.enabled=false"])
+    sim_cfg = _sim_config(args.run)
     twin_cfg = load_config(CONFIGS / "hil_hoop.yaml", ["bus.enabled=false"])  # its task: the hoop
     loop_cfg = load_config(CONFIGS / "hil_loop.yaml", ["bus.enabled=false"])
     sim = Episode.from_config(sim_cfg)
@@ -208,11 +229,20 @@ def main(args: argparse.Namespace) -> int:
         )
     finally:
         loop.close()
-    out = {"load_before": load0, "load_after": os.getloadavg(), "run": str(args.run), "rows": rows}
+    sim_backend = sim_cfg.backend.model_dump()
+    out = {
+        "load_before": load0,
+        "load_after": os.getloadavg(),
+        "run": str(args.run),
+        "sim_backend": sim_backend,
+        "rows": rows,
+    }
     if args.json:
         print(json.dumps(out, default=float))
         return 0
     print(f"load {load0[0]:.1f} → {out['load_after'][0]:.1f} (1-min average, 2 cores)")
+    ff = sim_backend.get("servo_feedforward", "command")
+    print(f"sim rows: the run's config.yaml (backend {sim_backend.get('name')}, servo_feedforward {ff})")
     print(
         "| vector | where | cost (camera) | hit | truth cost | landing x, y | release s | camera err median / "
         "p90 mm (frames) | renderer CPU s | wall s |"
