@@ -100,6 +100,13 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": ["backend.servo_feedforward=none", "perturb.missed_ticks=0.1"],
     },
+    "hoop_cmaes_missed": {
+        # measured (session 8), not the config: the simulator's told servo, and 10 % missed ticks in the perturbed
+        # rollouts (which of the two, P servo or missed ticks, carries hoop_cmaes_p_servo_missed's twin hits)
+        "label": "§5.3.2 sim hoop, the config as it is with 10 % missed ticks in the perturbed rollouts",
+        "config": "configs/sim_hoop.yaml",
+        "sets": ["perturb.missed_ticks=0.1"],
+    },
     "hoop_cmaes": {
         # the hoop config before session 6 (5b4bdc0-e9ba1cd): one perturbed world per generation once the mean
         # hits, σ × 0.3 at the first nominal hit; the baseline of the two options the config now sets
