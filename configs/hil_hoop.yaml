@@ -4,7 +4,8 @@
 # camera through the capture task, the HSV tracker and the trail code. Each rollout: ball back on its stand,
 # the pick, the move to the start pose, the throw at 250 Hz, the flight watched by the camera (~12-15 s of wall
 # time on a 2-core host). Start it from a finished simulation run: `hilrt run configs/hil_hoop.yaml
-# --init-from runs/sim_hoop-…` (the run's final mean and step size); watch it with `hilrt monitor`.
+# --init-from runs/sim_hoop_robot-…` (the run's final mean and step size; configs/sim_hoop_robot.yaml trains with
+# the robot's servo law and missed deadlines, docs/results.md §5.4); watch it with `hilrt monitor`.
 name: hil_hoop
 description: Hoop task on the digital twin (dynamixel driver on ptys, physics-mode emulator, rendered camera)
 seed: 1

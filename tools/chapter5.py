@@ -93,8 +93,8 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "sets": ["backend.servo_feedforward=none"],
     },
     "hoop_cmaes_p_servo_missed": {
-        # measured (session 8), not the config: the P servo, and the perturbed rollouts (training after the
-        # mean hits, checks, replays) miss 10 % of their ticks per arm (the twin's rate of missed deadlines)
+        # measured (session 8), resolves to configs/sim_hoop_robot.yaml: the P servo, and the perturbed rollouts
+        # (training after the mean hits, checks, replays) miss 10 % of their ticks per arm (the twin's rate)
         "label": "§5.3.2 sim hoop, the config as it is with servos that see only goal positions and 10 % missed "
         "ticks in the perturbed rollouts",
         "config": "configs/sim_hoop.yaml",
