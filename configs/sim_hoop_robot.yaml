@@ -1,9 +1,9 @@
 # The sim run whose policy goes to the robot (configs/hil_hoop.yaml on the twin, configs/robot_hoop.yaml):
 # configs/sim_hoop.yaml with the robot's servo law and its missed deadlines (docs/results.md §5.4 "Training for
-# the robot"). Its ten deployed means hit 83/100 twin rollouts through the camera against 54/100 for
-# sim_hoop.yaml's (python tools/bench_learning.py --experiment hoop_cmaes_p_servo_missed --seeds 10 --replays 20,
-# then hilrt evaluate configs/hil_hoop.yaml --run RUN --repeats 10); the missed ticks alone gave 77/100, the P servo
-# alone 57/100. The two changes from sim_hoop.yaml:
+# the robot"). Its ten deployed means hit 83/100 twin rollouts through the camera against 69/100 for
+# sim_hoop.yaml's on the idle machine (python tools/bench_learning.py --experiment hoop_cmaes_p_servo_missed --seeds
+# 10 --replays 20, then hilrt evaluate configs/hil_hoop.yaml --run RUN --repeats 10); the missed ticks alone gave
+# 77/100, the P servo alone 57/100. The two changes from sim_hoop.yaml:
 # - backend.servo_feedforward: none — a Dynamixel PRO in position mode is told Goal Positions only (a position P
 #   loop over its velocity PI loop, shared/specs/dynamixel-pro.md), not the command's velocity.
 # - perturb.missed_ticks: 0.1 — in the perturbed rollouts (training after the mean hits, the robust checks, the
