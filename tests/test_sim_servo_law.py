@@ -20,7 +20,8 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 def _throw(sets: list[str]) -> tuple[np.ndarray, list[list[float]], float]:
     """The demonstration's throw: its landing, the servos' velocity commands per tick (while the robot is
-    stepped) and the largest gap between a joint's commanded and measured position during it, rad."""
+    stepped) and the 90th percentile over its ticks of the largest gap between a joint's commanded and measured
+    position, rad."""
     cfg = prepare_config(load_config(CONFIGS / "sim_hoop.yaml", ["bus.enabled=false", *sets]))
     ep = Episode.from_config(cfg, PluginManager.default())
     try:

@@ -3,8 +3,8 @@
 For each vector (the demonstration's x0, a sim run's best rollout and its final mean): one rollout in the
 simulator the run used (its ``config.yaml``: backend and servo law, task; virtual clock; the truth trail) and
 ``--repeats`` rollouts on the twin (``configs/hil_hoop.yaml``: driver, ptys, physics-mode emulator, rendered
-camera, tracker, trail). Reported: cost and landing point side by side; the camera trail against the twin's own simulated ball (position error
-per sample, interpolated at each frame's time) and the release time (the truth's last contact with the robot)
+camera, tracker, trail). Reported: cost and landing point side by side; the camera trail against the twin's
+own simulated ball (position error per sample, interpolated at each frame's time) and the release time (the truth's last contact with the robot)
 on both; the twin's wall time per rollout, its loop statistics (per-arm period / overruns / read latency,
 barrier skew) and physics slips; and the same loop statistics of one rollout on emulated servos without
 physics (``configs/hil_loop.yaml``). Also ``uptime``'s load, since every wall-clock figure here depends on it.
@@ -241,8 +241,9 @@ def main(args: argparse.Namespace) -> int:
         print(json.dumps(out, default=float))
         return 0
     print(f"load {load0[0]:.1f} → {out['load_after'][0]:.1f} (1-min average, 2 cores)")
-    ff = sim_backend.get("servo_feedforward", "command")
-    print(f"sim rows: the run's config.yaml (backend {sim_backend.get('name')}, servo_feedforward {ff})")
+    # The options the run set (servo law, physics rate, …); the others are the backend's defaults.
+    opts = {k: v for k, v in sim_backend.items() if k != "name"}
+    print(f"sim rows: the run's config.yaml (backend {sim_backend.get('name')}, options {opts or 'default'})")
     print(
         "| vector | where | cost (camera) | hit | truth cost | landing x, y | release s | camera err median / "
         "p90 mm (frames) | renderer CPU s | wall s |"
