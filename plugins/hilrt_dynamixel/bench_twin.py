@@ -3,11 +3,12 @@
 For each vector (the demonstration's x0, a sim run's best rollout and its final mean): one rollout in the
 simulator the run used (its ``config.yaml``: backend and servo law, task; virtual clock; the truth trail) and
 ``--repeats`` rollouts on the twin (``configs/hil_hoop.yaml``: driver, ptys, physics-mode emulator, rendered
-camera, tracker, trail). Reported: cost and landing point side by side; the camera trail against the twin's
-own simulated ball (position error per sample, interpolated at each frame's time) and the release time (the truth's last contact with the robot)
-on both; the twin's wall time per rollout, its loop statistics (per-arm period / overruns / read latency,
-barrier skew) and physics slips; and the same loop statistics of one rollout on emulated servos without
-physics (``configs/hil_loop.yaml``). Also ``uptime``'s load, since every wall-clock figure here depends on it.
+camera, tracker, trail). Reported: cost and landing point side by side; the camera trail against the twin's own
+simulated ball (position error per sample, interpolated at each frame's time) and the release time (the truth's
+last contact with the robot) on both; the twin's wall time per rollout, its loop statistics (per-arm period /
+overruns / read latency, barrier skew) and physics slips; and the same loop statistics of one rollout on
+emulated servos without physics (``configs/hil_loop.yaml``). Also ``uptime``'s load, since every wall-clock
+figure here depends on it.
 
     hilrt bench twin --run runs/sim_hoop-… [--repeats 2] [--json]
 """

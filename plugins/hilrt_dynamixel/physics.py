@@ -7,12 +7,13 @@ the physics on the wall clock at ``physics_hz``; every step each joint's velocit
 
     v = clip(ff + kp·(goal − q), ±v_max),   force ≤ effort   (0 with Torque Enable = 0: a limp joint)
 
-with ``goal`` = the Goal Position register, ``ff`` = 0 by default (a PRO in position mode has no velocity
-input: ``backend.physics.servo_feedforward: none``) or, with ``command``, the goals' rate (:func:`goal_rate`:
-an estimate of what the simulation's servos get as the command's velocity), ``kp`` from the Position P Gain
+with ``goal`` = the Goal Position register, ``ff`` = 0 by default (a PRO in position mode has no velocity input:
+``backend.physics.servo_feedforward: none``) or, with ``command``, the goals' rate (:func:`goal_rate`: an
+estimate of what the simulation's servos get as the command's velocity), ``kp`` from the Position P Gain
 register, ``v_max`` from Goal Velocity / Velocity Limit (capped at the joint's physical limit) and ``effort``
-from Torque Limit. Present Position, Velocity and Current are the simulated joint's. The servos' register handling (packets, errors, replies) is
-the emulator's own, so the driver sees the bytes a real chain of servos sends.
+from Torque Limit. Present Position, Velocity and Current are the simulated joint's. The servos' register
+handling (packets, errors, replies) is the emulator's own, so the driver sees the bytes a real chain of servos
+sends.
 
 Side channels, none of which the robot's software uses (they are the "world" around the robot):
 
