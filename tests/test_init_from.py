@@ -1,4 +1,5 @@
-"""``hilrt run --init-from RUN_DIR``: the search starts from a finished run's final mean and step size."""
+"""``hilrt run --init-from RUN_DIR``: the search starts from a finished run's final mean and step size, only where
+those parameters mean the same motion, and the dry run checks the plans around that start."""
 
 from __future__ import annotations
 
@@ -8,12 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hilrt.config import ConfigError, load_config
-from hilrt.learn.init_from import apply_init_from, search_start
+from hilrt.cli import main
+from hilrt.config import ConfigError, dump_config, load_config
+from hilrt.learn.init_from import apply_init_from, search_start, source_config, task_differences
 from hilrt.learn.runner import init_x0
+from hilrt.motion.policy import ThrowPolicy
 from hilrt.plugins import PluginManager
 
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
 
 
 class _Policy:
@@ -22,25 +26,92 @@ class _Policy:
     upper = np.ones(3)
 
 
-def _run(tmp_path: Path, x: list[float], sigmas: list[float]) -> Path:
+def _run(
+    tmp_path: Path, x: list[float], sigmas: list[float], config: str = "sim_hoop.yaml", *sets: str
+) -> Path:
+    """A finished run's directory: the resolved ``config`` (its demonstration's path absolute, as a run stores
+    it), the final mean ``x`` and one generation per step size (plus a torn last line)."""
     run = tmp_path / "sim_hoop-1"
     run.mkdir()
-    (run / "config.yaml").write_text("name: sim_hoop\n")
+    cfg = load_config(CONFIGS / config, sets)
+    cfg.demonstration.path = cfg.resolve_path(cfg.demonstration.path)
+    (run / "config.yaml").write_text(dump_config(cfg))
     (run / "policy.json").write_text(json.dumps({"x": x}))
     lines = [json.dumps({"generation": g, "optimizer": {"sigma": s}}) for g, s in enumerate(sigmas)]
     (run / "generations.jsonl").write_text("\n".join([*lines, '{"torn']) + "\n")
     return run
 
 
+def _mean(config: str = "sim_hoop.yaml") -> list[float]:
+    """A mean a run could end with: the demonstration's x0, moved."""
+    x0 = ThrowPolicy.from_config(load_config(CONFIGS / config)).x0
+    return (x0 + 0.15 * np.random.default_rng(0).standard_normal(x0.size)).tolist()
+
+
 def test_init_from_takes_the_final_mean_and_the_last_step_size(tmp_path: Path) -> None:
-    run = _run(tmp_path, [0.5, -2.0, 0.25], [1.0, 0.6, 0.31])
-    assert search_start(run) == ([0.5, -2.0, 0.25], 0.31)
+    x = _mean()
+    run = _run(tmp_path, x, [1.0, 0.6, 0.31])
+    assert search_start(run) == (x, 0.31)
     cfg = apply_init_from(load_config(CONFIGS / "hil_hoop.yaml"), run, PluginManager.default())
-    assert cfg.init.x0 == [0.5, -2.0, 0.25] and cfg.init.sigma0 == 0.31 and cfg.init.run == run.resolve()
+    assert cfg.init.x0 == x and cfg.init.sigma0 == 0.31 and cfg.init.run == run.resolve()
     assert cfg.optimizer.options["sigma0"] == 0.31  # was the config's 1.0
     # The optimiser starts there (clipped into the bounds), not at the demonstration's x0.
+    cfg.init.x0 = [0.5, -2.0, 0.25]
     assert init_x0(cfg, _Policy()).tolist() == [0.5, -1.0, 0.25]
     assert init_x0(load_config(CONFIGS / "hil_hoop.yaml"), _Policy()).tolist() == [0.0, 0.0, 0.0]
+
+
+def test_init_from_refuses_a_mean_that_would_be_another_motion(tmp_path: Path) -> None:
+    """The same numbers under another demonstration, basis count or codec are another throw: refused, with
+    what differs, before anything moves (a robot run with its own recorded demonstration, say)."""
+    run = _run(tmp_path, _mean(), [0.4])
+    demo = tmp_path / "my_demo.csv"
+    lines = (ROOT / "data" / "demo_throw.csv").read_text().splitlines()
+    # the same throw, 0.02 rad further back in every joint: a demonstration recorded on another day
+    head = [ln for ln in lines if ln.startswith("#") or ln.startswith("t,")]
+    rows = [ln.split(",") for ln in lines if ln and not ln.startswith("#") and not ln.startswith("t,")]
+    moved = [",".join([r[0], *(f"{float(v) + 0.02:.6f}" for v in r[1:])]) for r in rows]
+    demo.write_text("\n".join([*head, *moved]) + "\n")
+    cases = [
+        (
+            [f"demonstration.path={demo}"],
+            r"another motion here \(the left arm's joints move up to .* rad "
+            r"elsewhere; differing: the demonstration\)",
+        ),
+        (["policy.n_basis=12"], r"54 parameters, this run's 45; differing: policy\.n_basis"),
+        (["policy.codec=offsets"], r"54 parameters, this run's 162; differing: policy\.codec"),
+    ]
+    for sets, match in cases:
+        with pytest.raises(ConfigError, match=match):
+            apply_init_from(load_config(CONFIGS / "sim_hoop.yaml", sets), run)
+    # settings that leave the motion alone are not differences
+    apply_init_from(load_config(CONFIGS / "sim_hoop.yaml", ["policy.redraw_rejected=0", "seed=7"]), run)
+
+
+def test_init_from_names_the_task_the_source_learned(tmp_path: Path) -> None:
+    run = _run(tmp_path, _mean(), [0.4])
+    assert task_differences(source_config(run), load_config(CONFIGS / "hil_hoop.yaml")) == []
+    assert task_differences(source_config(run), load_config(CONFIGS / "robot_hoop.yaml")) == [
+        "task.ball.mass: 0.25 in the source run, 0.2 here",
+        "task.hoop.radius: 0.25 in the source run, 0.16 here",
+    ]
+
+
+def test_dry_run_plans_around_the_start_it_was_given(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--dry-run`` is the check before the robot moves: with ``--init-from`` it plans the source's mean and
+    the samples drawn around it, not the demonstration, and says the source learned another task."""
+    run = _run(tmp_path, _mean(), [0.4])
+    args = ["run", str(CONFIGS / "sim_hoop.yaml"), "--dry-run", "--set", "bus.enabled=false"]
+    assert main(args) == 0
+    demo_plans = capsys.readouterr().out
+    assert main([*args, "--init-from", str(run), "--set", "task.hoop.radius=0.16"]) == 0
+    out, err = capsys.readouterr()
+    assert f"the start (the mean of {run.resolve()}): valid" in out and "demonstration (x0)" not in out
+    assert out.splitlines()[2:5] != demo_plans.splitlines()[2:5]  # other plans: other waypoints and durations
+    assert "warning: --init-from: the source run learned another task: task.hoop.radius: 0.25" in err
+    assert main([*args, "--init-from", str(run), "--set", "policy.n_basis=12"]) == 2
 
 
 def test_init_from_refuses_what_is_not_a_finished_run(tmp_path: Path) -> None:

@@ -100,6 +100,19 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "config": "configs/sim_hoop.yaml",
         "sets": ["backend.servo_feedforward=none", "perturb.missed_ticks=0.1"],
     },
+    "hoop_cmaes_robot_task": {
+        # measured (session 9): sim_hoop_robot on the real robot's task (robot_hoop.yaml: hoop radius 0.16 m,
+        # ball 0.20 kg), so the hit window is 0.06 m instead of 0.15 m; what a robot run's --init-from needs
+        "label": "§5.4 sim hoop for the robot (servos that see only goal positions, 10 % missed ticks) on the real "
+        "robot's task: hoop radius 0.16 m, ball 0.20 kg",
+        "config": "configs/sim_hoop.yaml",
+        "sets": [
+            "backend.servo_feedforward=none",
+            "perturb.missed_ticks=0.1",
+            "task.hoop.radius=0.16",
+            "task.ball.mass=0.2",
+        ],
+    },
     "hoop_cmaes_missed": {
         # measured (session 8), not the config: the simulator's told servo, and 10 % missed ticks in the perturbed
         # rollouts (which of the two, P servo or missed ticks, carries hoop_cmaes_p_servo_missed's twin hits)

@@ -70,19 +70,22 @@ def _peak_speed(plan: Any) -> float:
 
 
 def plan_checks(cfg: ExperimentConfig, pm: PluginManager, parts: Parts, rollouts: int) -> DryRunReport:
-    """Plan and validate x0 and the first ``rollouts`` vectors of the optimiser's first generation."""
-    from hilrt.learn.runner import _finest_groups
+    """Plan and validate the search's start (the demonstration's x0, or ``--init-from``'s mean) and the first
+    ``rollouts`` vectors of the optimiser's first generation, drawn around it as the run will draw them."""
+    from hilrt.learn.runner import _finest_groups, init_x0
 
     policy = parts.policy(cfg)
+    start = init_x0(cfg, policy)
     context: dict[str, Any] = {
-        "x0": np.asarray(policy.x0, dtype=float),
+        "x0": start,
         "lower": np.asarray(policy.lower, dtype=float),
         "upper": np.asarray(policy.upper, dtype=float),
         "groups": {k: list(v) for k, v in dict(_finest_groups(policy)).items()},
         "seed": cfg.seed,
     }
     optimizer = pm.create("optimizer", cfg.optimizer.name, cfg.optimizer.options, **context)
-    xs = [("demonstration (x0)", np.asarray(policy.x0, dtype=float))]
+    label = "demonstration (x0)" if cfg.init.x0 is None else f"the start (the mean of {cfg.init.run})"
+    xs = [(label, start)]
     first = np.atleast_2d(np.asarray(optimizer.ask(), dtype=float))
     xs += [(f"generation 1 rollout {i}", x) for i, x in enumerate(first[:rollouts])]
     report = DryRunReport()
