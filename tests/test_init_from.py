@@ -110,7 +110,7 @@ def test_dry_run_plans_around_the_start_it_was_given(
     out, err = capsys.readouterr()
     assert f"the start (the mean of {run.resolve()}): valid" in out and "demonstration (x0)" not in out
     assert out.splitlines()[2:5] != demo_plans.splitlines()[2:5]  # other plans: other waypoints and durations
-    assert "warning: --init-from: the source run learned another task: task.hoop.radius: 0.25" in err
+    assert "the source run learned another task: task.hoop.radius: 0.25 in the source run, 0.16 here" in err
     assert main([*args, "--init-from", str(run), "--set", "policy.n_basis=12"]) == 2
 
 
@@ -124,3 +124,18 @@ def test_init_from_refuses_what_is_not_a_finished_run(tmp_path: Path) -> None:
     cfg.init.x0 = [0.0, 1.0]
     with pytest.raises(ConfigError, match=r"init\.x0 has 2 parameters"):
         init_x0(cfg, _Policy())
+
+
+def test_init_from_a_run_copied_without_its_demonstration_says_it_cannot_check(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A sim run copied from another machine (its demonstration's absolute path not here) still starts the
+    search, and says the motion was not compared."""
+    x = _mean()
+    run = _run(tmp_path, x, [0.4])
+    text = (run / "config.yaml").read_text()
+    (run / "config.yaml").write_text(text.replace(str(ROOT / "data"), "/elsewhere/data"))
+    with caplog.at_level("WARNING", logger="hilrt.learn"):
+        cfg = apply_init_from(load_config(CONFIGS / "sim_hoop.yaml"), run)
+    assert cfg.init.x0 == x
+    assert "its demonstration (/elsewhere/data/demo_throw.csv) is not on this machine" in caplog.text

@@ -235,14 +235,12 @@ def main(args: argparse.Namespace) -> int:
         cfg = prepare_config(cfg, seed=args.seed, generations=args.generations, workers=args.workers)
         if getattr(args, "init_from", None) is not None:
             from hilrt.config import ConfigError
-            from hilrt.learn.init_from import apply_init_from, source_config, task_differences
+            from hilrt.learn.init_from import apply_init_from
 
             try:
-                cfg = apply_init_from(cfg, args.init_from, pm)
-                for line in task_differences(source_config(args.init_from), cfg):
-                    print(
-                        f"warning: --init-from: the source run learned another task: {line}", file=sys.stderr
-                    )
+                cfg = apply_init_from(
+                    cfg, args.init_from, pm
+                )  # logs a warning if the source had another task
             except ConfigError as exc:
                 raise CLIError(str(exc)) from None
         if getattr(args, "yes", False):

@@ -17,12 +17,15 @@ which is allowed (a warm start on another task) but worth a warning.
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hilrt.config import ConfigError, ExperimentConfig, PluginSection, load_config
+
+_log = logging.getLogger("hilrt.learn")
 
 MOTION_ATOL = 1e-9
 """Joint angles (rad) closer than this count as the same motion (the decode is deterministic; only the last bits
@@ -162,7 +165,23 @@ def apply_init_from(cfg: ExperimentConfig, run_dir: Path, manager: Any = None) -
     """
     x, sigma = search_start(run_dir)
     source = source_config(run_dir)
-    differs = motion_difference(source, cfg, x)
+    try:
+        source_demo = source.resolve_path(source.demonstration.path)
+    except (TypeError, ValueError, OSError):  # an unresolvable path is a missing file here
+        source_demo = None
+    if source_demo is None or not Path(source_demo).exists():
+        # a run copied from another machine: its demonstration stayed there, so the motion cannot be compared
+        _log.warning(
+            "--init-from %s: its demonstration (%s) is not on this machine, so whether its mean is the same "
+            "throw here is not checked",
+            run_dir,
+            source.demonstration.path,
+        )
+        differs = None
+    else:
+        differs = motion_difference(source, cfg, x)
+    for line in task_differences(source, cfg):
+        _log.warning("--init-from %s: the source run learned another task: %s", run_dir, line)
     if differs is not None:
         sections = ", ".join(_what_defines_the_motion(source, cfg)) or "nothing in the configs"
         raise ConfigError(
