@@ -65,6 +65,12 @@ def main(args: argparse.Namespace) -> int:
         x, what = policy.x0, "the demonstration"
     else:
         x, what = vector_from(policy, run=args.run, which=args.which, params=args.params)
+        if args.run is not None:
+            from hilrt.learn.replay import run_vector
+            from hilrt.learn.transfer import check_transfer
+
+            # the same throw here as in the run that learned it (not another demonstration's), else refused
+            check_transfer(args.run, cfg, run_vector(args.run, args.which), x, what="evaluate --run")
     try:
         out = replay(
             cfg,

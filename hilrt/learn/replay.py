@@ -81,6 +81,16 @@ def vector_from(
     return x, what
 
 
+def run_vector(run: Path, which: str = "mean") -> np.ndarray:
+    """The normalised vector a run stored (``policy.json``'s or ``best.json``'s ``x``), as the run's own
+    experiment decodes it; shape (n,)."""
+    data = _read_json(Path(run) / {"mean": "policy.json", "best": "best.json"}[which])
+    x = data.get("x") if isinstance(data, dict) else data
+    if x is None:
+        raise ConfigError(f"{run}: its {which} has no 'x' (normalised vector)")
+    return np.asarray(x, dtype=float).reshape(-1)
+
+
 def repeat_record(i: int, seed: int, r: RolloutResult) -> dict[str, Any]:
     trail = r.trail
     return {
@@ -170,4 +180,4 @@ def replay(
     }
 
 
-__all__ = ["EVAL_STREAM", "repeat_record", "replay", "summarise", "vector_from"]
+__all__ = ["EVAL_STREAM", "repeat_record", "replay", "run_vector", "summarise", "vector_from"]

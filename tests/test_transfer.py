@@ -1,5 +1,6 @@
 """``hilrt run --init-from RUN_DIR``: the search starts from a finished run's final mean and step size, only where
-those parameters mean the same motion, and the dry run checks the plans around that start."""
+those parameters mean the same motion (as ``hilrt evaluate --run`` replays only the same throw), and the dry run
+checks the plans around that start."""
 
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ import pytest
 
 from hilrt.cli import main
 from hilrt.config import ConfigError, dump_config, load_config
-from hilrt.learn.init_from import apply_init_from, search_start, source_config, task_differences
+from hilrt.learn.init_from import apply_init_from, search_start
 from hilrt.learn.runner import init_x0
+from hilrt.learn.transfer import source_config, task_differences
 from hilrt.motion.policy import ThrowPolicy
 from hilrt.plugins import PluginManager
 
@@ -61,17 +63,22 @@ def test_init_from_takes_the_final_mean_and_the_last_step_size(tmp_path: Path) -
     assert init_x0(load_config(CONFIGS / "hil_hoop.yaml"), _Policy()).tolist() == [0.0, 0.0, 0.0]
 
 
-def test_init_from_refuses_a_mean_that_would_be_another_motion(tmp_path: Path) -> None:
-    """The same numbers under another demonstration, basis count or codec are another throw: refused, with
-    what differs, before anything moves (a robot run with its own recorded demonstration, say)."""
-    run = _run(tmp_path, _mean(), [0.4])
+def _other_demo(tmp_path: Path) -> Path:
+    """The shipped throw, 0.02 rad further back in every joint: a demonstration recorded on another day."""
     demo = tmp_path / "my_demo.csv"
     lines = (ROOT / "data" / "demo_throw.csv").read_text().splitlines()
-    # the same throw, 0.02 rad further back in every joint: a demonstration recorded on another day
     head = [ln for ln in lines if ln.startswith("#") or ln.startswith("t,")]
     rows = [ln.split(",") for ln in lines if ln and not ln.startswith("#") and not ln.startswith("t,")]
     moved = [",".join([r[0], *(f"{float(v) + 0.02:.6f}" for v in r[1:])]) for r in rows]
     demo.write_text("\n".join([*head, *moved]) + "\n")
+    return demo
+
+
+def test_init_from_refuses_a_mean_that_would_be_another_motion(tmp_path: Path) -> None:
+    """The same numbers under another demonstration, basis count or codec are another throw: refused, with
+    what differs, before anything moves (a robot run with its own recorded demonstration, say)."""
+    run = _run(tmp_path, _mean(), [0.4])
+    demo = _other_demo(tmp_path)
     cases = [
         (
             [f"demonstration.path={demo}"],
@@ -139,3 +146,14 @@ def test_init_from_a_run_copied_without_its_demonstration_says_it_cannot_check(
         cfg = apply_init_from(load_config(CONFIGS / "sim_hoop.yaml"), run)
     assert cfg.init.x0 == x
     assert "its demonstration (/elsewhere/data/demo_throw.csv) is not on this machine" in caplog.text
+
+
+def test_evaluate_replays_only_the_throw_the_run_learned(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``hilrt evaluate --run`` on an experiment with another demonstration would throw something the run never
+    learned (on the robot: executed): refused before any rollout, naming the demonstration."""
+    run = _run(tmp_path, _mean(), [0.4])
+    args = ["evaluate", str(CONFIGS / "sim_hoop.yaml"), "--run", str(run), "--set", "bus.enabled=false"]
+    assert main([*args, "--set", f"demonstration.path={_other_demo(tmp_path)}"]) == 2
+    assert "another motion here" in capsys.readouterr().err
