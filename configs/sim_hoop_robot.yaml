@@ -9,6 +9,9 @@
 # - perturb.missed_ticks: 0.1 — in the perturbed rollouts (training after the mean hits, the robust checks, the
 #   replays) each arm's command misses its tick with probability 0.1, the rate of missed deadlines the twin's loop
 #   shows on 2 cores (docs/results.md §5.4 "Missed deadlines").
+# The task stays the simulation's (hoop radius 0.25 m, ball 0.25 kg), also for robot_hoop.yaml's 0.16 m / 0.20 kg:
+# these means hit the robot's hoop on the twin 53/100, those trained on it 32/100 (docs/results.md §5.4 "The
+# robot's task"), so --init-from's warning that the source learned another task is expected there.
 # Run: hilrt run configs/sim_hoop_robot.yaml; then hilrt run configs/hil_hoop.yaml --init-from runs/sim_hoop_robot-…
 name: sim_hoop_robot
 description: "Throw the ball into the hoop (simulation for the robot: its servo law and missed deadlines)"
