@@ -43,3 +43,20 @@ def test_run_holds_the_lock_while_its_command_runs(monkeypatch, tmp_path):
     assert cmd[cmd.index("--init-from") + 1] == "runs/src/s8" and cmd[cmd.index("--seed") + 1] == "3"
     with open(lock) as again:  # released afterwards
         fcntl.flock(again, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def test_summary_counts_the_means_that_hit(tmp_path):
+    """Learning on the twin is a mean that keeps hitting: the table counts every generation's mean that hit, not
+    only the first."""
+    import json
+
+    d = tmp_path / "twin_s1_seed1"
+    d.mkdir()
+    rollouts = [{"executed": True, "valid": True, "cost": c, "success": c < 0.15} for c in (0.3, 0.1, 0.4)]
+    rollouts.append({"executed": False, "valid": False, "cost": 10.0, "success": False})
+    means = [{"executed": True, "cost": c, "success": c < 0.15} for c in (0.12, 0.37, 0.09)]
+    (d / "rollouts.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rollouts))
+    (d / "means.jsonl").write_text("".join(json.dumps(m) + "\n" for m in means))
+    s = tool.summary(d)
+    assert s["means_hit"] == "2 of 3" and s["hits"] == 3 and s["final"] == "0.090 hit"
+    assert (s["samples"], s["executed"], s["invalid"]) == (4, 3, 1)

@@ -105,6 +105,8 @@ def summary(d: Path) -> dict | None:
         "final": (f"{ms[-1]['cost']:.3f}" + (" hit" if ms[-1].get("success") else "")) if ms else "—",
         "best": round(min([r["cost"] for r in ex] or [float("nan")]), 3),
         "hits": sum(bool(r.get("success")) for r in rs) + sum(bool(m.get("success")) for m in ms),
+        # learning on the twin is a mean that keeps hitting, not one that hit once
+        "means_hit": f"{sum(bool(m.get('success')) for m in ms)} of {len(ms)}",
         "samples": len(rs),
         "executed": len(ex),
         "invalid": sum(not r.get("valid") for r in rs),
@@ -135,13 +137,15 @@ def main() -> int:
             for src in [None, *args.sources]:
                 run(args.out, seed, src, args.generations, args.popsize, args.lock, args.nice)
     head = ["run", "mean cost per generation (the first: the start)", "best sample", "hits", "first hit",
-            "the mean hit", "final mean", "samples: executed / rejected plan / failed", "s per throw"]  # fmt: skip
+            "the mean hit", "means that hit", "final mean", "samples: executed / rejected plan / failed",
+            "s per throw"]  # fmt: skip
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for d in sorted(args.out.glob("twin_*_seed*")):
         s = summary(d)
         if s is not None:
-            row = [s["run"], " → ".join(map(str, s["means"])), s["best"], s["hits"], s["first"], s["learned"], s["final"],
+            row = [s["run"], " → ".join(map(str, s["means"])), s["best"], s["hits"], s["first"], s["learned"],
+                   s["means_hit"], s["final"],
                    f"{s['samples']}: {s['executed']} / {s['invalid']} / {s['failed']}", s["wall_per_throw"]]  # fmt: skip
             print("| " + " | ".join(map(str, row)) + " |")
     return 0
