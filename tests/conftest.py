@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import asyncio
+import signal
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
+
+# A shell without job control starts background jobs with SIGINT ignored, and that disposition is inherited by
+# every process the tests start: the Ctrl-C tests would then see an ignored SIGINT (a hang, not a failure of
+# hilrt). Ctrl-C's default, as in a terminal; a caught signal is back to its default in the children (exec).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
