@@ -237,10 +237,8 @@ def main(args: argparse.Namespace) -> int:
             from hilrt.config import ConfigError
             from hilrt.learn.init_from import apply_init_from
 
-            try:
-                cfg = apply_init_from(
-                    cfg, args.init_from, pm
-                )  # logs a warning if the source had another task
+            try:  # refuses another throw; logs a warning if the source learned another task
+                cfg = apply_init_from(cfg, args.init_from, pm)
             except ConfigError as exc:
                 raise CLIError(str(exc)) from None
         if getattr(args, "yes", False):
