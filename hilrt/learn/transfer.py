@@ -48,6 +48,14 @@ def _leaves(value: Any, prefix: str) -> dict[str, Any]:
     return {prefix: value}
 
 
+def _differing(source: ExperimentConfig, cfg: ExperimentConfig, section: str) -> list[tuple[str, Any, Any]]:
+    """(key, the source's value, this one's) for every leaf of ``section`` the two set otherwise, sorted by key."""
+    there = _leaves(getattr(source, section).model_dump(mode="json"), section)
+    here = _leaves(getattr(cfg, section).model_dump(mode="json"), section)
+    keys = sorted(set(there) | set(here))
+    return [(k, there.get(k), here.get(k)) for k in keys if there.get(k) != here.get(k)]
+
+
 def task_differences(source: ExperimentConfig, cfg: ExperimentConfig) -> list[str]:
     """Every ``task:`` value of ``source`` that ``cfg`` sets otherwise, as ``"task.hoop.radius: 0.25 in the source
     run, 0.16 here"``; empty when both ask the same task.
@@ -58,13 +66,7 @@ def task_differences(source: ExperimentConfig, cfg: ExperimentConfig) -> list[st
     >>> task_differences(a, b)
     ['task.hoop.radius: 0.25 in the source run, 0.16 here']
     """
-    there = _leaves(source.task.model_dump(mode="json"), "task")
-    here = _leaves(cfg.task.model_dump(mode="json"), "task")
-    return [
-        f"{key}: {there.get(key)} in the source run, {here.get(key)} here"
-        for key in sorted(set(there) | set(here))
-        if there.get(key) != here.get(key)
-    ]
+    return [f"{key}: {a} in the source run, {b} here" for key, a, b in _differing(source, cfg, "task")]
 
 
 def motion_difference(
@@ -106,19 +108,15 @@ def motion_difference(
 
 def _what_defines_the_motion(source: ExperimentConfig, cfg: ExperimentConfig) -> list[str]:
     """The sections a motion difference can come from that differ between the two experiments."""
-    out = []
-    for name in ("policy", "robot"):
-        there = _leaves(getattr(source, name).model_dump(mode="json"), name)
-        here = _leaves(getattr(cfg, name).model_dump(mode="json"), name)
-        out += [key for key in sorted(set(there) | set(here)) if there.get(key) != here.get(key)]
+    out = [key for name in ("policy", "robot") for key, _, _ in _differing(source, cfg, name)]
     if source.runtime.rate_hz != cfg.runtime.rate_hz:
         out.append("runtime.rate_hz")
     if source.task.ball.radius != cfg.task.ball.radius:
         out.append("task.ball.radius (the hold's tolerance)")
     try:
         same_demo = (
-            Path(source.resolve_path(source.demonstration.path)).read_bytes()
-            == Path(cfg.resolve_path(cfg.demonstration.path)).read_bytes()
+            source.resolve_path(source.demonstration.path).read_bytes()
+            == cfg.resolve_path(cfg.demonstration.path).read_bytes()
         )
     except OSError:
         same_demo = False
@@ -136,11 +134,7 @@ def check_transfer(run_dir: Path, cfg: ExperimentConfig, x: Any, x_here: Any = N
         ConfigError: the joint paths differ (with the values of the configs that differ and can cause it).
     """
     source = source_config(run_dir, what=what)
-    try:
-        source_demo: Path | None = Path(source.resolve_path(source.demonstration.path))
-    except (TypeError, ValueError, OSError):  # an unresolvable path is a missing file here
-        source_demo = None
-    if source_demo is None or not source_demo.exists():
+    if not source.resolve_path(source.demonstration.path).exists():
         # a run copied from another machine: its demonstration stayed there, so the motion cannot be compared
         _log.warning(
             "%s %s: its demonstration (%s) is not on this machine, so whether its policy is the same throw here "
